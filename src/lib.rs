@@ -1,1 +1,46 @@
-//! placeholder
+//! The `dme` launcher: the command-line interface, and the supervisor that starts one world
+//! server and one robot process per robot (by re-executing itself with a hidden role
+//! argument), collects their result, and cleans up their shared memory.
+
+pub mod cmd;
+pub mod launch;
+pub mod loopback;
+
+use clap::{Parser, Subcommand};
+
+/// Decentralized multi-robot exploration with deep reinforcement learning (DME-DRL), one
+/// OS process per robot over iceoryx2 shared memory.
+#[derive(Debug, Parser)]
+#[command(name = "dme", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run one exploration episode (world server + one process per robot) and print a
+    /// summary; writes result.json, trajectory.csv and final.png.
+    Explore(cmd::explore::ExploreArgs),
+    /// List, render and describe maps.
+    #[command(subcommand)]
+    Maps(cmd::maps::MapsCommand),
+    /// Role: the world server of a run (started by the launcher).
+    #[command(name = "__server", hide = true)]
+    Server(sim_server::ServerArgs),
+    /// Role: one robot of a run (started by the launcher).
+    #[command(name = "__agent", hide = true)]
+    Agent(robot_agent::AgentArgs),
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Explore(args) => cmd::explore::run(&args),
+        Command::Maps(cmd) => cmd::maps::run(cmd),
+        Command::Server(args) => sim_server::run(&args),
+        Command::Agent(args) => robot_agent::run(&args),
+    }
+}

@@ -1,0 +1,598 @@
+//! The robot's mind: its belief map, its commitment (target and path), the decision rule
+//! and the layered communication, as a pure state machine.
+//!
+//! [`Agent::handle_wake`] takes one wake-up from the world server plus the peer messages that
+//! arrived, and returns the commitment to send back and the peer messages to send. It does no
+//! I/O, so the same code runs in the robot process (over iceoryx2, see `ipc`) and in tests.
+//!
+//! Decision rule (the same whether the server wakes the agent every tick or only on events):
+//! the robot decides at the episode start, at a round start (rounds schedule), after a
+//! rejected step, and, in the async schedule, when its target is reached, stops being a
+//! frontier, or its path becomes blocked, and when it is idle and its map changed. In the
+//! rounds schedule those last events end the macro-action instead, and the robot waits for
+//! the next round. Each commitment carries a watch list (the target, its 4-neighbours and
+//! the path cells, with their current states), so the server knows when to call again.
+//!
+//! Communication: when the robot decides, and on every communication tick, it sends to each
+//! linked peer a map message (if the link allows maps) or a position message (if it allows
+//! positions), but at most one message per peer per communication period, so the bytes
+//! sent do not grow with the decision rate. Messages carry the sender's phase number and are consumed only by a later
+//! phase, in (phase, sender) order, which keeps runs deterministic.
+
+use crate::policy::{
+    Choice, CostUtility, DecisionCtx, NearestFrontier, Policy, RandomFrontier, SectorGreedy,
+    Teammate,
+};
+use rand_chacha::ChaCha8Rng;
+use shared::config::{Fault, MapEncoding, PlanMode, PolicyKind, RunConfig, Schedule};
+use shared::frontier::{frontier_cells, is_frontier};
+use shared::grid::{Belief, BeliefGrid, Cell, Grid};
+use shared::mapcodec::{MapDecodeError, decode_delta, decode_full, encode_delta, encode_full};
+use shared::msg::{
+    INTENT_FLAG_DECIDED, INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader, IntentKind,
+    LINK_MAP, LINK_POSITION, MapCoding, PeerHeader, PeerKind, WAKE_FLAG_COMM_DUE,
+    WAKE_FLAG_REJECTED, WakeHeader, WakeKind, WakeView, pack_cell,
+};
+use shared::plan::{DistanceField, Planner, Traversal};
+use shared::rng::{Stream, rng_for};
+use std::collections::VecDeque;
+
+/// A peer message as received (an owned copy of the iceoryx2 sample).
+#[derive(Debug, Clone)]
+pub struct PeerMsg {
+    /// The header.
+    pub header: PeerHeader,
+    /// The encoded map (empty for position messages).
+    pub payload: Vec<u8>,
+}
+
+/// A commitment to send to the server.
+#[derive(Debug, Clone, Default)]
+pub struct Commit {
+    /// The header.
+    pub header: IntentHeader,
+    /// Path cell indices then packed watch words.
+    pub words: Vec<u32>,
+}
+
+/// Cumulative statistics of one agent in one episode.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AgentStats {
+    /// Decisions taken.
+    pub decisions: u32,
+    /// Bytes of map messages sent (headers included).
+    pub bytes_map: u64,
+    /// Bytes of position messages sent (headers included).
+    pub bytes_position: u64,
+    /// Map messages sent.
+    pub msgs_map: u32,
+    /// Position messages sent.
+    pub msgs_position: u32,
+    /// Messages detected lost (sequence gaps).
+    pub msgs_lost: u32,
+    /// Messages that could not be decoded.
+    pub msgs_bad: u32,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct PeerState {
+    mate: Teammate,
+    /// Cells changed at a phase `>= sent_upto` have not been sent to this peer yet.
+    sent_upto: u64,
+    /// Next message counter to use towards this peer.
+    next_out: u32,
+    /// Last message counter received from this peer.
+    last_in: u32,
+    /// Tick of the last message sent to this peer.
+    last_sent_tick: Option<u64>,
+}
+
+/// What the agent decided in one phase, for observers (the trainer hook, tests).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DecisionRecord {
+    /// The tick.
+    pub tick: u64,
+    /// The choice, or `None` when the robot went idle.
+    pub choice: Option<Choice>,
+}
+
+/// One robot's agent state.
+pub struct Agent {
+    robot: usize,
+    cfg: RunConfig,
+    n_robots: usize,
+    belief: BeliefGrid,
+    /// Phase at which each cell last changed in this robot's belief.
+    stamp: Vec<u64>,
+    pose: Cell,
+    path: VecDeque<Cell>,
+    target: Option<Cell>,
+    idle: bool,
+    macro_done: bool,
+    dirty: bool,
+    policy: Box<dyn Policy>,
+    rng: ChaCha8Rng,
+    field: DistanceField,
+    planner: Planner,
+    frontiers: Vec<Cell>,
+    candidates: Vec<Cell>,
+    peers: Vec<PeerState>,
+    teammates: Vec<Teammate>,
+    stash: Vec<PeerMsg>,
+    stats: AgentStats,
+    fault_pending: bool,
+    tick: u64,
+    pid: u32,
+    last_decision: Option<DecisionRecord>,
+}
+
+/// The classic policy for `kind`; `None` for the learned ones, which the caller supplies.
+pub fn classic_policy(kind: PolicyKind) -> Option<Box<dyn Policy>> {
+    match kind {
+        PolicyKind::Rf => Some(Box::new(RandomFrontier)),
+        PolicyKind::Nf => Some(Box::new(NearestFrontier)),
+        PolicyKind::NfSector => Some(Box::new(SectorGreedy)),
+        PolicyKind::Utility => Some(Box::new(CostUtility::default())),
+        PolicyKind::Maddpg | PolicyKind::DmeDrl => None,
+    }
+}
+
+impl Agent {
+    /// An agent for robot `robot` of a run configured by `cfg`, deciding with `policy`.
+    pub fn new(robot: usize, cfg: RunConfig, policy: Box<dyn Policy>) -> Self {
+        let n_robots = cfg.robots as usize;
+        Self {
+            robot,
+            rng: rng_for(cfg.seed, Stream::Policy, robot as u64),
+            fault_pending: cfg.fault.is_some_and(|f| f.robot as usize == robot),
+            n_robots,
+            belief: Grid::new(0, 0, Belief::Unknown),
+            stamp: Vec::new(),
+            pose: Cell::default(),
+            path: VecDeque::new(),
+            target: None,
+            idle: false,
+            macro_done: false,
+            dirty: false,
+            policy,
+            field: DistanceField::default(),
+            planner: Planner::new(),
+            frontiers: Vec::new(),
+            candidates: Vec::new(),
+            peers: vec![PeerState::default(); n_robots],
+            teammates: vec![Teammate::default(); n_robots],
+            stash: Vec::new(),
+            stats: AgentStats::default(),
+            tick: 0,
+            pid: std::process::id(),
+            last_decision: None,
+            cfg,
+        }
+    }
+
+    /// This robot's belief map.
+    pub fn belief(&self) -> &BeliefGrid {
+        &self.belief
+    }
+
+    /// This robot's cell.
+    pub fn pose(&self) -> Cell {
+        self.pose
+    }
+
+    /// Statistics so far.
+    pub fn stats(&self) -> AgentStats {
+        self.stats
+    }
+
+    /// What the robot heard of each teammate.
+    pub fn teammates(&self) -> &[Teammate] {
+        &self.teammates
+    }
+
+    /// The decision taken in the last phase, if any.
+    pub fn last_decision(&self) -> Option<DecisionRecord> {
+        self.last_decision
+    }
+
+    /// The remaining committed path.
+    pub fn path(&self) -> impl Iterator<Item = &Cell> {
+        self.path.iter()
+    }
+
+    /// Replaces the decision policy (learned policies get new weights between episodes).
+    pub fn set_policy(&mut self, policy: Box<dyn Policy>) {
+        self.policy = policy;
+    }
+
+    /// The run configuration.
+    pub fn config(&self) -> &RunConfig {
+        &self.cfg
+    }
+
+    fn reset(&mut self, width: u32, height: u32, episode: u32) {
+        self.belief = Grid::new(width, height, Belief::Unknown);
+        self.stamp = vec![0; self.belief.len()];
+        self.path.clear();
+        self.target = None;
+        self.idle = false;
+        self.macro_done = false;
+        self.dirty = false;
+        self.peers = vec![PeerState::default(); self.n_robots];
+        self.teammates = vec![Teammate::default(); self.n_robots];
+        self.stash.clear();
+        self.stats = AgentStats::default();
+        self.last_decision = None;
+        self.cfg.episode = episode;
+        self.rng = rng_for(
+            self.cfg.seed,
+            Stream::Policy,
+            self.robot as u64 | u64::from(episode) << 32,
+        );
+    }
+
+    /// Handles one wake-up: updates the belief from the scans and `inbox`, decides if a
+    /// decision is due, appends the peer messages to send to `out`, and returns the
+    /// commitment for the server.
+    pub fn handle_wake(
+        &mut self,
+        header: &WakeHeader,
+        view: &WakeView<'_>,
+        inbox: &mut Vec<PeerMsg>,
+        out: &mut Vec<PeerMsg>,
+    ) -> Commit {
+        let kind = WakeKind::from_u32(header.kind);
+        self.tick = header.tick;
+        self.last_decision = None;
+        if let Some(start) = view.start {
+            self.reset(start.width, start.height, start.episode);
+        }
+        if kind == WakeKind::End {
+            return self.commit(header.seq, IntentKind::Bye, 0, 0);
+        }
+        let seq = header.seq;
+        for rec in &view.records {
+            if self.path.front() == Some(&rec.pose) {
+                self.path.pop_front();
+            }
+            self.pose = rec.pose;
+            for &word in rec.cells {
+                let (idx, b) = shared::msg::unpack_cell(word);
+                let idx = idx as usize;
+                if idx < self.belief.len() && self.belief[idx] != b {
+                    self.belief[idx] = b;
+                    self.stamp[idx] = seq;
+                    self.dirty = true;
+                }
+            }
+        }
+        let rejected = header.flags & WAKE_FLAG_REJECTED != 0;
+        if rejected {
+            self.path.clear();
+        }
+        self.consume_messages(seq, inbox);
+
+        let round_start = matches!(kind, WakeKind::Start | WakeKind::RoundStart);
+        let mut decide = false;
+        match self.cfg.schedule {
+            Schedule::Async => {
+                decide = round_start
+                    || rejected
+                    || (self.idle && self.dirty)
+                    || (!self.idle && self.commitment_over());
+            }
+            Schedule::Rounds => {
+                if round_start {
+                    decide = true;
+                } else if !self.macro_done && !self.idle && (rejected || self.commitment_over()) {
+                    self.macro_done = true;
+                    self.path.clear();
+                }
+            }
+        }
+        let mut flags = 0;
+        if decide {
+            self.decide();
+            flags |= INTENT_FLAG_DECIDED;
+        }
+        let mut sent_mask = 0u64;
+        if decide || header.flags & WAKE_FLAG_COMM_DUE != 0 {
+            for link in &view.links {
+                if let Some(bit) = self.send(seq, link.peer as usize, link.flags, out) {
+                    sent_mask |= bit;
+                }
+            }
+        }
+        if self.idle {
+            flags |= INTENT_FLAG_IDLE;
+        }
+        if self.macro_done {
+            flags |= INTENT_FLAG_MACRO_DONE;
+        }
+        let mut c = self.commit(seq, IntentKind::Commit, flags, sent_mask);
+        self.inject_fault(&mut c);
+        c
+    }
+
+    /// True when the current commitment has ended: path walked, target no longer a
+    /// frontier, or path blocked.
+    fn commitment_over(&self) -> bool {
+        let Some(target) = self.target else {
+            return true;
+        };
+        if self.path.is_empty() || !is_frontier(&self.belief, target) {
+            return true;
+        }
+        let passable = |b: Belief| match self.cfg.plan {
+            PlanMode::Known => b == Belief::Free,
+            PlanMode::Optimistic => b != Belief::Occupied,
+        };
+        !self
+            .path
+            .iter()
+            .all(|&c| self.belief.get(c).is_some_and(passable))
+    }
+
+    fn traversal(&self) -> Traversal {
+        match self.cfg.plan {
+            PlanMode::Known => Traversal::KnownFree,
+            PlanMode::Optimistic => Traversal::Optimistic,
+        }
+    }
+
+    fn decide(&mut self) {
+        self.stats.decisions += 1;
+        self.dirty = false;
+        self.macro_done = false;
+        frontier_cells(&self.belief, &mut self.frontiers);
+        let pose = self.pose;
+        self.frontiers.retain(|&c| c != pose);
+        let traversal = self.traversal();
+        let mut ctx = DecisionCtx::new(
+            self.robot,
+            &self.belief,
+            pose,
+            &self.frontiers,
+            &self.teammates,
+            self.cfg.sensor.range,
+            self.tick,
+            &mut self.rng,
+            traversal,
+            &mut self.planner,
+            &mut self.field,
+            &mut self.candidates,
+        );
+        let choice = self.policy.choose(&mut ctx);
+        let planned = choice.and_then(|c| ctx.path_to(c.target).map(|p| (c, p)));
+        self.path.clear();
+        self.target = None;
+        match planned {
+            Some((c, p)) if !p.cells.is_empty() => {
+                self.target = Some(c.target);
+                self.path.extend(p.cells);
+                self.idle = false;
+            }
+            _ => {
+                self.idle = true;
+                if self.cfg.schedule == Schedule::Rounds {
+                    self.macro_done = true;
+                }
+            }
+        }
+        self.last_decision = Some(DecisionRecord {
+            tick: self.tick,
+            choice: choice.filter(|_| !self.idle),
+        });
+    }
+
+    fn consume_messages(&mut self, seq: u64, inbox: &mut Vec<PeerMsg>) {
+        self.stash.append(inbox);
+        if self.stash.is_empty() {
+            return;
+        }
+        self.stash
+            .sort_by_key(|m| (m.header.seq, m.header.from, m.header.msg_seq));
+        let ready = self.stash.partition_point(|m| m.header.seq < seq);
+        let msgs: Vec<PeerMsg> = self.stash.drain(..ready).collect();
+        for m in &msgs {
+            self.receive(seq, m);
+        }
+    }
+
+    fn receive(&mut self, seq: u64, m: &PeerMsg) {
+        let h = &m.header;
+        let from = h.from as usize;
+        if h.to as usize != self.robot || from >= self.n_robots || from == self.robot {
+            self.stats.msgs_bad += 1;
+            return;
+        }
+        let peer = &mut self.peers[from];
+        if h.msg_seq > peer.last_in + 1 {
+            self.stats.msgs_lost += h.msg_seq - peer.last_in - 1;
+        }
+        peer.last_in = peer.last_in.max(h.msg_seq);
+        let mate = Teammate {
+            pose: Some(Cell::new(h.pose_x, h.pose_y)),
+            target: (h.target_x >= 0).then_some(Cell::new(h.target_x, h.target_y)),
+            heard_at: Some(self.tick),
+        };
+        self.peers[from].mate = mate;
+        self.teammates[from] = mate;
+        if h.kind == PeerKind::Map as u32 {
+            if let Err(_e) = self.merge_map(seq, m) {
+                self.stats.msgs_bad += 1;
+            }
+        }
+    }
+
+    /// Known beats unknown: a cell known to the peer fills an unknown cell; known cells
+    /// keep this robot's own value.
+    fn merge_map(&mut self, seq: u64, m: &PeerMsg) -> Result<(), MapDecodeError> {
+        let h = &m.header;
+        let n = self.belief.len();
+        if h.width != self.belief.width() || h.height != self.belief.height() {
+            return Err(MapDecodeError::WrongSize(m.payload.len(), n));
+        }
+        let belief = &mut self.belief;
+        let stamp = &mut self.stamp;
+        let mut changed = false;
+        let sink = |idx: usize, b: Belief| {
+            if b.is_known() && belief[idx] == Belief::Unknown {
+                belief[idx] = b;
+                stamp[idx] = seq;
+                changed = true;
+            }
+        };
+        if h.coding == MapCoding::Delta as u32 {
+            decode_delta(&m.payload, n, sink)?;
+        } else {
+            decode_full(&m.payload, n, sink)?;
+        }
+        if changed {
+            self.dirty = true;
+        }
+        Ok(())
+    }
+
+    /// Sends to `peer` what the link allows; returns the peer's bit if anything was sent.
+    fn send(&mut self, seq: u64, peer: usize, link: u32, out: &mut Vec<PeerMsg>) -> Option<u64> {
+        if peer >= self.n_robots || peer == self.robot {
+            return None;
+        }
+        let kind = if link & LINK_MAP != 0 {
+            PeerKind::Map
+        } else if link & LINK_POSITION != 0 {
+            PeerKind::Position
+        } else {
+            return None;
+        };
+        let state = &mut self.peers[peer];
+        let period = u64::from(self.cfg.comm_period);
+        if state
+            .last_sent_tick
+            .is_some_and(|t| self.tick < t + period)
+        {
+            // At most one message per peer per communication period.
+            return None;
+        }
+        state.last_sent_tick = Some(self.tick);
+        state.next_out += 1;
+        let (tx, ty) = self.target.map_or((-1, -1), |t| (t.x, t.y));
+        let mut header = PeerHeader {
+            seq,
+            from: self.robot as u32,
+            to: peer as u32,
+            kind: kind as u32,
+            coding: MapCoding::Full as u32,
+            msg_seq: state.next_out,
+            pose_x: self.pose.x,
+            pose_y: self.pose.y,
+            target_x: tx,
+            target_y: ty,
+            width: self.belief.width(),
+            height: self.belief.height(),
+            reserved: 0,
+        };
+        let mut payload = Vec::new();
+        if kind == PeerKind::Map {
+            match self.cfg.map_encoding {
+                MapEncoding::Full => encode_full(&self.belief, &mut payload),
+                MapEncoding::Delta => {
+                    header.coding = MapCoding::Delta as u32;
+                    let since = state.sent_upto;
+                    let belief = &self.belief;
+                    let stamp = &self.stamp;
+                    encode_delta(
+                        belief,
+                        |i| stamp[i] >= since && belief[i].is_known(),
+                        &mut payload,
+                    );
+                }
+            }
+            state.sent_upto = seq + 1;
+        }
+        let bytes = (std::mem::size_of::<PeerHeader>() + payload.len()) as u64;
+        if kind == PeerKind::Map {
+            self.stats.bytes_map += bytes;
+            self.stats.msgs_map += 1;
+        } else {
+            self.stats.bytes_position += bytes;
+            self.stats.msgs_position += 1;
+        }
+        out.push(PeerMsg { header, payload });
+        Some(1u64 << peer)
+    }
+
+    fn commit(&self, seq: u64, kind: IntentKind, flags: u32, sent_mask: u64) -> Commit {
+        let mut words = Vec::new();
+        let mut n_watch = 0;
+        if kind == IntentKind::Commit {
+            words.extend(self.path.iter().map(|&c| self.belief.index_of(c) as u32));
+            if let Some(t) = self.target.filter(|_| !self.idle && !self.macro_done) {
+                for c in std::iter::once(t).chain(t.neighbors4()).chain(self.path.iter().copied())
+                {
+                    if let Some(b) = self.belief.get(c) {
+                        words.push(pack_cell(self.belief.index_of(c) as u32, b));
+                        n_watch += 1;
+                    }
+                }
+            }
+        }
+        let (tx, ty) = self.target.map_or((-1, -1), |t| (t.x, t.y));
+        Commit {
+            header: IntentHeader {
+                seq,
+                robot: self.robot as u32,
+                kind: kind as u32,
+                flags,
+                n_path: self.path.len() as u32,
+                n_watch,
+                pid: self.pid,
+                sent_mask,
+                bytes_map: self.stats.bytes_map,
+                bytes_position: self.stats.bytes_position,
+                msgs_map: self.stats.msgs_map,
+                msgs_position: self.stats.msgs_position,
+                decisions: self.stats.decisions,
+                msgs_lost: self.stats.msgs_lost,
+                target_x: tx,
+                target_y: ty,
+            },
+            words,
+        }
+    }
+
+    /// Test hook: corrupt the first real commitment as the configured fault says.
+    fn inject_fault(&mut self, c: &mut Commit) {
+        if !self.fault_pending || c.header.n_path == 0 {
+            return;
+        }
+        let Some(spec) = self.cfg.fault else {
+            return;
+        };
+        let w = self.belief.width() as i32;
+        let bad = match spec.fault {
+            Fault::PathJump => {
+                // Two cells away from the robot: a jump the server must refuse.
+                let c2 = self.pose.offset(2, 0);
+                self.belief.contains(c2).then_some(c2)
+            }
+            Fault::PathWall => self
+                .pose
+                .neighbors8()
+                .into_iter()
+                .find(|&n| self.belief.get(n) == Some(Belief::Occupied)),
+            Fault::Crash(_) => None,
+        };
+        if let Some(bad) = bad {
+            c.words[0] = (bad.y * w + bad.x) as u32;
+            self.fault_pending = false;
+        }
+    }
+
+    /// True if this robot should crash itself now (fault injection).
+    pub fn crash_due(&self, tick: u64) -> bool {
+        matches!(self.cfg.fault, Some(spec) if spec.robot as usize == self.robot
+            && matches!(spec.fault, Fault::Crash(at) if tick >= at))
+    }
+}

@@ -1,0 +1,216 @@
+//! The robot process's iceoryx2 ports: wake-ups in, commitments out, peer messages both ways.
+//!
+//! This is the only module of the crate that touches iceoryx2. The world server creates
+//! every service of the run with its final QoS; agents open them (with retries, since the
+//! processes start concurrently). Nodes run with signal handling disabled, so SIGTERM and
+//! SIGINT keep their default effect on a robot process; the launcher cleans up after it.
+
+use crate::agent::{Commit, PeerMsg};
+use anyhow::{Context, Result, bail};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use shared::iox::{node, svc};
+use shared::msg::{IntentHeader, PeerHeader, WakeHeader, services};
+use std::time::{Duration, Instant};
+
+/// How long to keep retrying to open the services the server creates.
+pub const OPEN_TIMEOUT: Duration = Duration::from_secs(30);
+/// Pause between attempts to open a service.
+const OPEN_RETRY: Duration = Duration::from_millis(10);
+
+/// Calls `open` until it succeeds or [`OPEN_TIMEOUT`] passes.
+pub fn open_with_retry<T, E: std::fmt::Debug>(
+    what: &str,
+    mut open: impl FnMut() -> std::result::Result<T, E>,
+) -> Result<T> {
+    let t0 = Instant::now();
+    loop {
+        match open() {
+            Ok(v) => return Ok(v),
+            Err(e) if t0.elapsed() > OPEN_TIMEOUT => {
+                bail!("opening service {what}: gave up after {OPEN_TIMEOUT:?}: {e:?}")
+            }
+            Err(_) => std::thread::sleep(OPEN_RETRY),
+        }
+    }
+}
+
+/// The ports of one robot process.
+pub struct AgentPorts {
+    node: Node<ipc::Service>,
+    wake: Subscriber<ipc::Service, [u32], WakeHeader>,
+    wake_listener: Listener<ipc::Service>,
+    intent: Publisher<ipc::Service, [u32], IntentHeader>,
+    reply: Notifier<ipc::Service>,
+    inbox: Subscriber<ipc::Service, [u8], PeerHeader>,
+    peers: Vec<Option<Publisher<ipc::Service, [u8], PeerHeader>>>,
+}
+
+impl AgentPorts {
+    /// Opens every port robot `robot` of an `n_robots` team needs.
+    pub fn open(run_id: &str, robot: usize, n_robots: usize) -> Result<Self> {
+        let node = node(run_id, &format!("agent-{robot}"))?;
+        let wake_name = svc(run_id, &format!("{}/{robot}", services::WAKE))?;
+        let wake_svc = open_with_retry(&wake_name.to_string(), || {
+            node.service_builder(&wake_name)
+                .publish_subscribe::<[u32]>()
+                .user_header::<WakeHeader>()
+                .open()
+        })?;
+        let wake = wake_svc
+            .subscriber_builder()
+            .create()
+            .context("creating wake subscriber")?;
+        let evt_name = svc(run_id, &format!("{}/{robot}", services::WAKE_EVENT))?;
+        let evt = open_with_retry(&evt_name.to_string(), || {
+            node.service_builder(&evt_name).event().open()
+        })?;
+        let wake_listener = evt
+            .listener_builder()
+            .create()
+            .context("creating wake listener")?;
+        let intent_name = svc(run_id, &format!("{}/{robot}", services::INTENT))?;
+        let intent_svc = open_with_retry(&intent_name.to_string(), || {
+            node.service_builder(&intent_name)
+                .publish_subscribe::<[u32]>()
+                .user_header::<IntentHeader>()
+                .open()
+        })?;
+        let intent = intent_svc
+            .publisher_builder()
+            .initial_max_slice_len(4096)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .context("creating intent publisher")?;
+        let reply_name = svc(run_id, services::REPLY_EVENT)?;
+        let reply_svc = open_with_retry(&reply_name.to_string(), || {
+            node.service_builder(&reply_name).event().open()
+        })?;
+        let reply = reply_svc
+            .notifier_builder()
+            .create()
+            .context("creating reply notifier")?;
+        let inbox_name = svc(run_id, &format!("{}/{robot}", services::PEER))?;
+        let inbox_svc = open_with_retry(&inbox_name.to_string(), || {
+            node.service_builder(&inbox_name)
+                .publish_subscribe::<[u8]>()
+                .user_header::<PeerHeader>()
+                .open()
+        })?;
+        let inbox = inbox_svc
+            .subscriber_builder()
+            .create()
+            .context("creating peer inbox subscriber")?;
+        let mut peers = Vec::with_capacity(n_robots);
+        for j in 0..n_robots {
+            if j == robot {
+                peers.push(None);
+                continue;
+            }
+            let name = svc(run_id, &format!("{}/{j}", services::PEER))?;
+            let s = open_with_retry(&name.to_string(), || {
+                node.service_builder(&name)
+                    .publish_subscribe::<[u8]>()
+                    .user_header::<PeerHeader>()
+                    .open()
+            })?;
+            peers.push(Some(
+                s.publisher_builder()
+                    .initial_max_slice_len(64 * 1024)
+                    .allocation_strategy(AllocationStrategy::PowerOfTwo)
+                    .create()
+                    .with_context(|| format!("creating peer publisher to robot {j}"))?,
+            ));
+        }
+        // The services must outlive the ports' creation only; the ports keep them alive.
+        drop((wake_svc, evt, intent_svc, reply_svc, inbox_svc));
+        Ok(Self {
+            node,
+            wake,
+            wake_listener,
+            intent,
+            reply,
+            inbox,
+            peers,
+        })
+    }
+
+    /// The node (for liveness checks).
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    /// Waits up to `timeout` for a wake-up and calls `f` on each one received (zero copy:
+    /// the slice is read in place).
+    pub fn wait_wake(
+        &self,
+        timeout: Duration,
+        mut f: impl FnMut(&WakeHeader, &[u32]) -> Result<()>,
+    ) -> Result<usize> {
+        let mut n = 0;
+        // Drain first: a wake-up may already be waiting (notifications coalesce).
+        while let Some(s) = self.wake.receive().context("receiving wake-up")? {
+            f(s.user_header(), s.payload())?;
+            n += 1;
+        }
+        if n > 0 {
+            self.wake_listener
+                .try_wait(|_| {})
+                .context("clearing wake events")?;
+            return Ok(n);
+        }
+        self.wake_listener
+            .timed_wait(|_| {}, timeout)
+            .context("waiting for wake event")?;
+        while let Some(s) = self.wake.receive().context("receiving wake-up")? {
+            f(s.user_header(), s.payload())?;
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Moves every waiting peer message into `inbox`.
+    pub fn drain_inbox(&self, inbox: &mut Vec<PeerMsg>) -> Result<()> {
+        while let Some(s) = self.inbox.receive().context("receiving peer message")? {
+            inbox.push(PeerMsg {
+                header: *s.user_header(),
+                payload: s.payload().to_vec(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Publishes peer messages, each written in place into a loaned sample.
+    pub fn send_peers(&self, out: &[PeerMsg]) -> Result<()> {
+        for m in out {
+            let Some(Some(p)) = self.peers.get(m.header.to as usize) else {
+                continue;
+            };
+            let mut s = p
+                .loan_slice_uninit(m.payload.len())
+                .with_context(|| format!("loaning a peer message to robot {}", m.header.to))?;
+            *s.user_header_mut() = m.header;
+            s.write_from_slice(&m.payload)
+                .send()
+                .with_context(|| format!("sending a peer message to robot {}", m.header.to))?;
+        }
+        Ok(())
+    }
+
+    /// Publishes a commitment and notifies the server.
+    pub fn send_commit(&self, c: &Commit) -> Result<()> {
+        let mut s = self
+            .intent
+            .loan_slice_uninit(c.words.len())
+            .context("loaning an intent")?;
+        *s.user_header_mut() = c.header;
+        s.write_from_slice(&c.words)
+            .send()
+            .context("sending an intent")?;
+        self.reply.notify().context("notifying the server")?;
+        Ok(())
+    }
+}

@@ -1,0 +1,155 @@
+//! Exploration policies: given the robot's own belief, its reachable frontier cells and what
+//! it heard from teammates, pick the next target.
+//!
+//! Every policy is decentralized: it runs inside the robot's process and sees only that
+//! robot's belief map and messages. The agent extracts the frontier cells once per decision;
+//! path costs over the robot's own map come from the context on demand, and only reachable
+//! frontiers are ever chosen.
+
+mod classic;
+mod utility;
+
+pub use classic::{NearestFrontier, RandomFrontier, SectorGreedy};
+pub use utility::CostUtility;
+
+use rand_chacha::ChaCha8Rng;
+use shared::grid::{BeliefGrid, Cell};
+use shared::plan::{DistanceField, Path, Planner, Traversal};
+
+/// What the agent knows about a teammate from its messages.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Teammate {
+    /// Last known pose.
+    pub pose: Option<Cell>,
+    /// Last announced target.
+    pub target: Option<Cell>,
+    /// Tick of the last message heard.
+    pub heard_at: Option<u64>,
+}
+
+/// Everything a policy may look at when it decides. Path costs are computed on demand:
+/// [`DecisionCtx::nearest`] stops at the first frontier it reaches, while
+/// [`DecisionCtx::field`] settles every reachable cell once per decision.
+pub struct DecisionCtx<'a> {
+    /// This robot's index.
+    pub robot: usize,
+    /// This robot's belief map.
+    pub belief: &'a BeliefGrid,
+    /// This robot's cell.
+    pub pose: Cell,
+    /// Frontier cells other than the robot's own cell, row-major (reachable or not).
+    pub frontiers: &'a [Cell],
+    /// Per robot index, what this robot heard (its own entry is empty).
+    pub teammates: &'a [Teammate],
+    /// Sensor range in cells.
+    pub sensor_range: u32,
+    /// The decision tick.
+    pub tick: u64,
+    /// This robot's policy RNG (seeded from the run seed).
+    pub rng: &'a mut ChaCha8Rng,
+    /// Planner traversal mode.
+    pub traversal: Traversal,
+    planner: &'a mut Planner,
+    field: &'a mut DistanceField,
+    field_ready: bool,
+    reachable: &'a mut Vec<Cell>,
+    /// A path found by [`DecisionCtx::nearest`], reused if that target is chosen.
+    found: Option<Path>,
+}
+
+impl<'a> DecisionCtx<'a> {
+    /// A context over the given state and scratch buffers.
+    #[expect(clippy::too_many_arguments, reason = "a plain bundle of borrowed state")]
+    pub fn new(
+        robot: usize,
+        belief: &'a BeliefGrid,
+        pose: Cell,
+        frontiers: &'a [Cell],
+        teammates: &'a [Teammate],
+        sensor_range: u32,
+        tick: u64,
+        rng: &'a mut ChaCha8Rng,
+        traversal: Traversal,
+        planner: &'a mut Planner,
+        field: &'a mut DistanceField,
+        reachable: &'a mut Vec<Cell>,
+    ) -> Self {
+        Self {
+            robot,
+            belief,
+            pose,
+            frontiers,
+            teammates,
+            sensor_range,
+            tick,
+            rng,
+            traversal,
+            planner,
+            field,
+            field_ready: false,
+            reachable,
+            found: None,
+        }
+    }
+
+    /// Path costs from the robot's cell to every reachable cell (computed once).
+    pub fn field(&mut self) -> &DistanceField {
+        if !self.field_ready {
+            self.field.compute(self.belief, self.pose, self.traversal);
+            self.reachable.clear();
+            let field = &*self.field;
+            self.reachable
+                .extend(self.frontiers.iter().copied().filter(|&c| field.dist(c).is_some()));
+            self.field_ready = true;
+        }
+        self.field
+    }
+
+    /// The reachable frontier cells, row-major.
+    pub fn reachable_frontiers(&mut self) -> &[Cell] {
+        self.field();
+        self.reachable
+    }
+
+    /// The frontier cell with the smallest path cost (ties: smallest row-major index),
+    /// found by a search that stops there.
+    pub fn nearest(&mut self) -> Option<Cell> {
+        let path = self
+            .planner
+            .nearest(self.belief, self.pose, self.traversal, self.frontiers)?;
+        let target = *path.cells.last()?;
+        self.found = Some(path);
+        Some(target)
+    }
+
+    /// The path to `target`: from the search that found it, else from the field, else a
+    /// fresh A* query.
+    pub fn path_to(&mut self, target: Cell) -> Option<Path> {
+        if let Some(p) = self.found.take()
+            && p.cells.last() == Some(&target)
+        {
+            return Some(p);
+        }
+        if self.field_ready {
+            return self.field.path_to(target);
+        }
+        self.planner
+            .astar(self.belief, self.pose, target, self.traversal)
+    }
+}
+
+/// A policy's decision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Choice {
+    /// The target cell, one of the candidates.
+    pub target: Cell,
+    /// The sector action (0..8) for sector-based policies.
+    pub action: Option<usize>,
+}
+
+/// An exploration policy.
+pub trait Policy {
+    /// Picks a target among `ctx.candidates`; `None` when there is none.
+    fn choose(&mut self, ctx: &mut DecisionCtx<'_>) -> Option<Choice>;
+}
+

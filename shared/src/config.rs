@@ -1,0 +1,415 @@
+//! The configuration of one run: what every process of the run reads at start-up.
+//!
+//! The launcher builds a [`RunConfig`] from the command line, validates it, writes it as
+//! JSON into the run directory, and every role (world server, agents, trainer) reads the
+//! same file, so the processes cannot disagree about a parameter.
+
+use crate::sensor::SensorConfig;
+use serde::{Deserialize, Serialize};
+
+/// An exploration policy, selectable by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum PolicyKind {
+    /// Random frontier: a uniformly random reachable frontier cell.
+    Rf,
+    /// Nearest frontier: the reachable frontier cell with the smallest path cost.
+    Nf,
+    /// The reference code's sector greedy: the sector whose frontier centroid is nearest,
+    /// then the nearest frontier cell in it.
+    NfSector,
+    /// Coordinated cost-utility (Burgard-style): information gain around a target,
+    /// discounted near teammates' announced targets, minus path cost.
+    Utility,
+    /// Raw MADDPG baseline: an MLP over per-sector frontier distances and laser ranges.
+    Maddpg,
+    /// DME-DRL: CNN over the belief map, recurrent layer over the last frames, 8 sectors.
+    DmeDrl,
+}
+
+impl PolicyKind {
+    /// The name used on the command line and in results.
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyKind::Rf => "rf",
+            PolicyKind::Nf => "nf",
+            PolicyKind::NfSector => "nf-sector",
+            PolicyKind::Utility => "utility",
+            PolicyKind::Maddpg => "maddpg",
+            PolicyKind::DmeDrl => "dme-drl",
+        }
+    }
+
+    /// True for the policies that need a trained checkpoint.
+    pub fn is_learned(self) -> bool {
+        matches!(self, PolicyKind::Maddpg | PolicyKind::DmeDrl)
+    }
+}
+
+/// Communication model (design section 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum CommModel {
+    /// No communication at all.
+    Nc,
+    /// Complete communication: maps within D2.
+    Cc,
+    /// Layered communication: maps within D1, positions within D2.
+    Lc,
+}
+
+impl CommModel {
+    /// The name used on the command line and in results.
+    pub fn name(self) -> &'static str {
+        match self {
+            CommModel::Nc => "nc",
+            CommModel::Cc => "cc",
+            CommModel::Lc => "lc",
+        }
+    }
+}
+
+/// How map messages are encoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum MapEncoding {
+    /// The whole map, one byte per cell, every time (the paper's accounting).
+    Full,
+    /// Only the cells changed since the last exchange with that peer, 2 bits per cell.
+    Delta,
+}
+
+/// When robots decide (design section 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Schedule {
+    /// Each robot decides whenever its own macro-action ends; the others keep moving.
+    Async,
+    /// The paper's Algorithm 1: all robots decide together, then move until every robot's
+    /// macro-action has ended; one round is one RL timestep.
+    Rounds,
+}
+
+/// When the server calls on an agent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum WakeMode {
+    /// Only when something the agent committed to watch happens (its path ends, a watched
+    /// cell changes, a peer message or a communication tick arrives). Results are
+    /// identical to `every-tick`, only faster.
+    Event,
+    /// Every tick, the plain lockstep protocol (for checking and benchmarking).
+    EveryTick,
+}
+
+/// Which cells a robot's planner may cross.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlanMode {
+    /// Only cells known to be free.
+    Known,
+    /// Unknown cells too (optimistic).
+    Optimistic,
+}
+
+/// A fault to inject, for tests of the failure handling.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Fault {
+    /// The robot's first committed path jumps two cells.
+    PathJump,
+    /// The robot's first committed path steps into a wall.
+    PathWall,
+    /// The robot's process sends itself SIGKILL when woken at or after this tick.
+    Crash(u64),
+}
+
+/// A fault injected into one robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FaultSpec {
+    /// The robot that misbehaves.
+    pub robot: u32,
+    /// What it does.
+    pub fault: Fault,
+}
+
+/// Everything one exploration run needs; the same object for every process of the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// Map spec (see `shared::map`).
+    pub map: String,
+    /// Number of robots.
+    pub robots: u32,
+    /// Exploration policy.
+    pub policy: PolicyKind,
+    /// Communication model.
+    pub comm: CommModel,
+    /// Map-exchange radius D1 in cells (LC).
+    pub d1: f64,
+    /// Position radius D2 in cells (LC), and map radius for CC.
+    pub d2: f64,
+    /// Map message encoding.
+    pub map_encoding: MapEncoding,
+    /// Decision schedule.
+    pub schedule: Schedule,
+    /// The run's seed: every random choice derives from it.
+    pub seed: u64,
+    /// Tick limit of the episode.
+    pub max_ticks: u64,
+    /// Round limit of the episode (rounds schedule only).
+    pub max_rounds: u32,
+    /// Sensor model.
+    pub sensor: SensorConfig,
+    /// Radio links are blocked by walls (line of sight).
+    pub los: bool,
+    /// Probability that a link is down at a tick (seeded).
+    pub dropout: f64,
+    /// Ticks between periodic exchanges (a robot also sends when it decides).
+    pub comm_period: u32,
+    /// Team coverage at which the episode ends.
+    pub coverage_target: f64,
+    /// When the server calls on agents.
+    pub wake: WakeMode,
+    /// Planner traversal mode.
+    pub plan: PlanMode,
+    /// Milliseconds the server waits for an agent before declaring it failed.
+    pub agent_timeout_ms: u64,
+    /// Actor checkpoint for learned policies (a `.safetensors` file or a checkpoint dir).
+    pub checkpoint: Option<String>,
+    /// Where outputs go (`result.json`, `trajectory.csv`, `final.png`).
+    pub out_dir: Option<String>,
+    /// Write an animated GIF of the episode.
+    pub gif: bool,
+    /// Fault injection for tests.
+    pub fault: Option<FaultSpec>,
+    /// Episode index (training and evaluation run many episodes).
+    pub episode: u32,
+}
+
+/// Default map radius D1 (cells), as the reference.
+pub const DEFAULT_D1: f64 = 20.0;
+/// Default position radius D2 (cells), as the reference.
+pub const DEFAULT_D2: f64 = 60.0;
+/// Default ticks between periodic exchanges.
+pub const DEFAULT_COMM_PERIOD: u32 = 20;
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            map: crate::map::DEFAULT_MAP_SPEC.to_string(),
+            robots: 3,
+            policy: PolicyKind::Nf,
+            comm: CommModel::Lc,
+            d1: DEFAULT_D1,
+            d2: DEFAULT_D2,
+            map_encoding: MapEncoding::Full,
+            schedule: Schedule::Async,
+            seed: 1,
+            max_ticks: 20_000,
+            max_rounds: 100,
+            sensor: SensorConfig::default(),
+            los: false,
+            dropout: 0.0,
+            comm_period: DEFAULT_COMM_PERIOD,
+            coverage_target: 0.95,
+            wake: WakeMode::Event,
+            plan: PlanMode::Known,
+            agent_timeout_ms: 10_000,
+            checkpoint: None,
+            out_dir: None,
+            gif: false,
+            fault: None,
+            episode: 0,
+        }
+    }
+}
+
+/// A configuration that cannot run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// Robot count outside 1..=64.
+    #[error("--robots {0} is out of range: a run holds 1 to {max} robots", max = crate::msg::MAX_ROBOTS)]
+    Robots(u32),
+    /// D1 larger than D2.
+    #[error("--d1 {d1} is larger than --d2 {d2}: maps are exchanged within D1 and positions within D2, so D1 <= D2")]
+    RadiiOrder {
+        /// D1 in cells.
+        d1: f64,
+        /// D2 in cells.
+        d2: f64,
+    },
+    /// A negative or non-finite radius.
+    #[error("communication radii must be finite and >= 0 (got d1 {0}, d2 {1})")]
+    Radius(f64, f64),
+    /// Dropout outside [0, 1].
+    #[error("--dropout {0} is not a probability in [0, 1]")]
+    Dropout(f64),
+    /// Zero communication period.
+    #[error("--comm-period must be at least 1 tick")]
+    CommPeriod,
+    /// Zero sensor range.
+    #[error("--sensor-range must be at least 1 cell")]
+    SensorRange,
+    /// Coverage target outside (0, 1].
+    #[error("coverage target {0} is not in (0, 1]")]
+    CoverageTarget(f64),
+    /// Zero tick limit.
+    #[error("--max-ticks must be at least 1")]
+    MaxTicks,
+    /// A fault for a robot that does not exist.
+    #[error("fault injected into robot {0}, but the run has {1} robots")]
+    FaultRobot(u32, u32),
+}
+
+/// Why a run configuration file could not be read or written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigFileError {
+    /// Reading or writing the file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not a valid run configuration.
+    #[error("{path}: not a valid run configuration: {source}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// The parse error.
+        source: serde_json::Error,
+    },
+}
+
+/// The configuration file of run `run_id`.
+pub fn config_path(run_id: &str) -> String {
+    format!("{}config.json", crate::msg::run_dir(run_id))
+}
+
+impl RunConfig {
+    /// Reads a configuration written by [`RunConfig::write`].
+    pub fn read(path: &str) -> Result<Self, ConfigFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigFileError::Io {
+            path: path.to_string(),
+            source,
+        })?;
+        serde_json::from_str(&text).map_err(|source| ConfigFileError::Parse {
+            path: path.to_string(),
+            source,
+        })
+    }
+
+    /// Writes this configuration as pretty JSON.
+    pub fn write(&self, path: &str) -> Result<(), ConfigFileError> {
+        let text = serde_json::to_string_pretty(self).map_err(|source| ConfigFileError::Parse {
+            path: path.to_string(),
+            source,
+        })?;
+        std::fs::write(path, text).map_err(|source| ConfigFileError::Io {
+            path: path.to_string(),
+            source,
+        })
+    }
+
+    /// Checks everything that can be checked without loading the map.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.robots == 0 || self.robots as usize > crate::msg::MAX_ROBOTS {
+            return Err(ConfigError::Robots(self.robots));
+        }
+        if !(self.d1.is_finite() && self.d2.is_finite() && self.d1 >= 0.0 && self.d2 >= 0.0) {
+            return Err(ConfigError::Radius(self.d1, self.d2));
+        }
+        if self.d1 > self.d2 {
+            return Err(ConfigError::RadiiOrder {
+                d1: self.d1,
+                d2: self.d2,
+            });
+        }
+        if !(0.0..=1.0).contains(&self.dropout) {
+            return Err(ConfigError::Dropout(self.dropout));
+        }
+        if self.comm_period == 0 {
+            return Err(ConfigError::CommPeriod);
+        }
+        if self.sensor.range == 0 {
+            return Err(ConfigError::SensorRange);
+        }
+        if !(self.coverage_target > 0.0 && self.coverage_target <= 1.0) {
+            return Err(ConfigError::CoverageTarget(self.coverage_target));
+        }
+        if self.max_ticks == 0 {
+            return Err(ConfigError::MaxTicks);
+        }
+        if let Some(f) = self.fault
+            && f.robot >= self.robots
+        {
+            return Err(ConfigError::FaultRobot(f.robot, self.robots));
+        }
+        Ok(())
+    }
+
+    /// The radius within which robots exchange maps under this config's model.
+    pub fn map_radius(&self) -> Option<f64> {
+        match self.comm {
+            CommModel::Nc => None,
+            CommModel::Cc => Some(self.d2),
+            CommModel::Lc => Some(self.d1),
+        }
+    }
+
+    /// The radius within which robots exchange positions only (LC).
+    pub fn position_radius(&self) -> Option<f64> {
+        match self.comm {
+            CommModel::Lc => Some(self.d2),
+            CommModel::Nc | CommModel::Cc => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_config_is_valid_and_round_trips_through_json() {
+        let cfg = RunConfig::default();
+        cfg.validate().expect("valid");
+        let json = serde_json::to_string(&cfg).expect("serialises");
+        let back: RunConfig = serde_json::from_str(&json).expect("parses");
+        assert_eq!(back, cfg);
+    }
+
+    #[test]
+    fn d1_larger_than_d2_is_rejected() {
+        let cfg = RunConfig {
+            d1: 70.0,
+            ..RunConfig::default()
+        };
+        assert!(matches!(cfg.validate(), Err(ConfigError::RadiiOrder { .. })));
+    }
+
+    #[test]
+    fn robot_count_out_of_range_is_rejected() {
+        for robots in [0, 65] {
+            let cfg = RunConfig {
+                robots,
+                ..RunConfig::default()
+            };
+            assert_eq!(cfg.validate(), Err(ConfigError::Robots(robots)));
+        }
+    }
+
+    #[test]
+    fn radii_follow_the_comm_model() {
+        let mut cfg = RunConfig::default();
+        cfg.comm = CommModel::Lc;
+        assert_eq!((cfg.map_radius(), cfg.position_radius()), (Some(20.0), Some(60.0)));
+        cfg.comm = CommModel::Cc;
+        assert_eq!((cfg.map_radius(), cfg.position_radius()), (Some(60.0), None));
+        cfg.comm = CommModel::Nc;
+        assert_eq!((cfg.map_radius(), cfg.position_radius()), (None, None));
+    }
+}

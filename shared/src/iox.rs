@@ -1,0 +1,65 @@
+//! Run isolation for iceoryx2: the config, node and service names every process of a run
+//! derives from the run id, so parallel runs never see each other.
+//!
+//! This is the one place outside the binaries' `ipc` modules that names iceoryx2 types; it
+//! holds no ports and does no messaging, only the derivation that all processes must agree
+//! on (prefix, root path, service names).
+
+use crate::msg::{iox_prefix, iox_root, service_name};
+use iceoryx2::config::Config;
+use iceoryx2::prelude::*;
+
+/// Why a run's iceoryx2 identity could not be built.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum IoxSetupError {
+    /// The run id does not make a valid file prefix or root path.
+    #[error("run id {0:?} does not make a valid iceoryx2 prefix or root path")]
+    RunId(String),
+    /// A node or service name is not valid.
+    #[error("invalid iceoryx2 name {0:?}")]
+    Name(String),
+    /// The node could not be created.
+    #[error("creating iceoryx2 node {name} for run {run_id}: {reason}")]
+    Node {
+        /// Node name.
+        name: String,
+        /// Run id.
+        run_id: String,
+        /// What iceoryx2 said.
+        reason: String,
+    },
+}
+
+/// The iceoryx2 configuration of run `run_id`: its own prefix and root path, nothing read
+/// from disk (a stray `config/iceoryx2.toml` in the working directory is ignored).
+pub fn run_config(run_id: &str) -> Result<Config, IoxSetupError> {
+    let bad = || IoxSetupError::RunId(run_id.to_string());
+    let mut cfg = Config::default();
+    cfg.global.prefix = FileName::new(iox_prefix(run_id).as_bytes()).map_err(|_| bad())?;
+    cfg.global
+        .set_root_path(&Path::new(iox_root(run_id).as_bytes()).map_err(|_| bad())?);
+    Ok(cfg)
+}
+
+/// A node of run `run_id` named `name`. Signal handling is left to the OS, so SIGTERM and
+/// SIGINT keep their default effect; the launcher cleans up after killed processes.
+pub fn node(run_id: &str, name: &str) -> Result<Node<ipc::Service>, IoxSetupError> {
+    let cfg = run_config(run_id)?;
+    NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(|_| IoxSetupError::Name(name.to_string()))?)
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| IoxSetupError::Node {
+            name: name.to_string(),
+            run_id: run_id.to_string(),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// The service name `dme/<run>/<suffix>`.
+pub fn svc(run_id: &str, suffix: &str) -> Result<ServiceName, IoxSetupError> {
+    let name = service_name(run_id, suffix);
+    ServiceName::new(&name).map_err(|_| IoxSetupError::Name(name))
+}

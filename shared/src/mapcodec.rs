@@ -1,0 +1,226 @@
+//! Map message encodings: `full` (one byte per cell, the whole map: the paper's accounting)
+//! and `delta` (only selected cells, packed at 2 bits per cell in runs).
+//!
+//! Delta layout: a LEB128 varint `n_runs`; then `n_runs` pairs of varints `(gap, len)` where
+//! `gap` is the number of cells skipped since the end of the previous run (row-major) and
+//! `len >= 1` the run length; then the 2-bit belief codes of every cell in the runs, in
+//! order, four per byte, lowest bits first. A scan reveals discs of cells that are
+//! contiguous along rows, so runs are long and the overhead per cell is close to 2 bits.
+
+use crate::grid::{Belief, BeliefGrid};
+
+/// Why a map message could not be decoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum MapDecodeError {
+    /// The payload ended early or a varint was malformed.
+    #[error("map message truncated or malformed")]
+    Malformed,
+    /// A run addresses a cell outside the receiver's map.
+    #[error("map message addresses cell {0} outside a map of {1} cells")]
+    OutOfRange(usize, usize),
+    /// A full map message has the wrong number of bytes.
+    #[error("full map message of {0} bytes for a map of {1} cells")]
+    WrongSize(usize, usize),
+}
+
+fn push_varint(out: &mut Vec<u8>, mut v: u64) {
+    while v >= 0x80 {
+        out.push((v as u8) | 0x80);
+        v >>= 7;
+    }
+    out.push(v as u8);
+}
+
+fn read_varint(bytes: &[u8], pos: &mut usize) -> Result<u64, MapDecodeError> {
+    let mut v = 0u64;
+    for shift in (0..64).step_by(7) {
+        let b = *bytes.get(*pos).ok_or(MapDecodeError::Malformed)?;
+        *pos += 1;
+        v |= u64::from(b & 0x7f) << shift;
+        if b & 0x80 == 0 {
+            return Ok(v);
+        }
+    }
+    Err(MapDecodeError::Malformed)
+}
+
+/// Appends the whole map, one byte per cell.
+pub fn encode_full(belief: &BeliefGrid, out: &mut Vec<u8>) {
+    out.extend(belief.cells().iter().map(|b| b.code()));
+}
+
+/// Appends a delta message holding exactly the cells for which `include(index)` is true.
+/// Returns the number of cells encoded.
+pub fn encode_delta(belief: &BeliefGrid, include: impl Fn(usize) -> bool, out: &mut Vec<u8>) -> usize {
+    let cells = belief.cells();
+    // First pass: the runs.
+    let mut runs: Vec<(u64, u64)> = Vec::new();
+    let mut prev_end = 0usize;
+    let mut i = 0usize;
+    while i < cells.len() {
+        if !include(i) {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < cells.len() && include(i) {
+            i += 1;
+        }
+        runs.push(((start - prev_end) as u64, (i - start) as u64));
+        prev_end = i;
+    }
+    push_varint(out, runs.len() as u64);
+    for &(gap, len) in &runs {
+        push_varint(out, gap);
+        push_varint(out, len);
+    }
+    // Second pass: the packed codes.
+    let mut n = 0usize;
+    let mut acc = 0u8;
+    let mut pos = 0usize;
+    for &(gap, len) in &runs {
+        pos += gap as usize;
+        for idx in pos..pos + len as usize {
+            acc |= cells[idx].code() << (2 * (n % 4));
+            n += 1;
+            if n % 4 == 0 {
+                out.push(acc);
+                acc = 0;
+            }
+        }
+        pos += len as usize;
+    }
+    if n % 4 != 0 {
+        out.push(acc);
+    }
+    n
+}
+
+/// Calls `sink(index, belief)` for every known cell of a full map message.
+pub fn decode_full(
+    bytes: &[u8],
+    n_cells: usize,
+    mut sink: impl FnMut(usize, Belief),
+) -> Result<(), MapDecodeError> {
+    if bytes.len() != n_cells {
+        return Err(MapDecodeError::WrongSize(bytes.len(), n_cells));
+    }
+    for (i, &b) in bytes.iter().enumerate() {
+        let belief = Belief::from_code(b);
+        if belief.is_known() {
+            sink(i, belief);
+        }
+    }
+    Ok(())
+}
+
+/// Calls `sink(index, belief)` for every cell of a delta message.
+pub fn decode_delta(
+    bytes: &[u8],
+    n_cells: usize,
+    mut sink: impl FnMut(usize, Belief),
+) -> Result<(), MapDecodeError> {
+    let mut pos = 0usize;
+    let n_runs = read_varint(bytes, &mut pos)? as usize;
+    let mut runs = Vec::with_capacity(n_runs.min(bytes.len()));
+    let mut total = 0usize;
+    let mut end = 0usize;
+    for _ in 0..n_runs {
+        let gap = read_varint(bytes, &mut pos)? as usize;
+        let len = read_varint(bytes, &mut pos)? as usize;
+        let start = end.checked_add(gap).ok_or(MapDecodeError::Malformed)?;
+        end = start.checked_add(len).ok_or(MapDecodeError::Malformed)?;
+        if end > n_cells {
+            return Err(MapDecodeError::OutOfRange(end - 1, n_cells));
+        }
+        runs.push((start, len));
+        total += len;
+    }
+    let packed = bytes.get(pos..).ok_or(MapDecodeError::Malformed)?;
+    if packed.len() != total.div_ceil(4) {
+        return Err(MapDecodeError::Malformed);
+    }
+    let mut n = 0usize;
+    for (start, len) in runs {
+        for idx in start..start + len {
+            let code = (packed[n / 4] >> (2 * (n % 4))) & 3;
+            sink(idx, Belief::from_code(code));
+            n += 1;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Grid;
+    use proptest::prelude::*;
+
+    fn grid_from(codes: &[u8], width: u32) -> BeliefGrid {
+        let cells = codes.iter().map(|&c| Belief::from_code(c % 3)).collect();
+        Grid::from_vec(width, codes.len() as u32 / width, cells).expect("size")
+    }
+
+    #[test]
+    fn full_map_is_one_byte_per_cell() {
+        let g = Grid::new(20, 10, Belief::Free);
+        let mut out = Vec::new();
+        encode_full(&g, &mut out);
+        assert_eq!(out.len(), 200);
+    }
+
+    #[test]
+    fn delta_of_nothing_is_one_byte() {
+        let g = Grid::new(20, 10, Belief::Free);
+        let mut out = Vec::new();
+        assert_eq!(encode_delta(&g, |_| false, &mut out), 0);
+        assert_eq!(out, vec![0]);
+    }
+
+    #[test]
+    fn wrong_full_size_is_rejected() {
+        assert_eq!(
+            decode_full(&[1, 2], 3, |_, _| {}),
+            Err(MapDecodeError::WrongSize(2, 3))
+        );
+    }
+
+    #[test]
+    fn delta_out_of_range_is_rejected() {
+        let g = Grid::new(10, 10, Belief::Free);
+        let mut out = Vec::new();
+        encode_delta(&g, |i| i > 90, &mut out);
+        assert!(matches!(
+            decode_delta(&out, 50, |_, _| {}),
+            Err(MapDecodeError::OutOfRange(_, 50))
+        ));
+    }
+
+    proptest! {
+        #[test]
+        fn delta_round_trips_exactly_the_selected_cells(
+            codes in proptest::collection::vec(0u8..3, 1..400),
+            mask in proptest::collection::vec(any::<bool>(), 400),
+        ) {
+            let width = 1 + (codes.len() as u32 % 17);
+            let n = (codes.len() as u32 / width * width) as usize;
+            prop_assume!(n > 0);
+            let g = grid_from(&codes[..n], width);
+            let mut out = Vec::new();
+            let encoded = encode_delta(&g, |i| mask[i], &mut out);
+            let mut got = Vec::new();
+            decode_delta(&out, n, |i, b| got.push((i, b))).expect("decodes");
+            let want: Vec<_> = (0..n).filter(|&i| mask[i]).map(|i| (i, g[i])).collect();
+            prop_assert_eq!(encoded, want.len());
+            prop_assert_eq!(got, want);
+        }
+
+        #[test]
+        fn garbage_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..64)) {
+            let _ = decode_delta(&bytes, 100, |_, _| {});
+            let _ = decode_full(&bytes, 100, |_, _| {});
+        }
+    }
+}

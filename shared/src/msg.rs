@@ -1,0 +1,561 @@
+//! Wire types and service names: everything two processes of a run must agree on.
+//!
+//! Every payload that crosses iceoryx2 is a `#[repr(C)]`, heap-free `ZeroCopySend` header
+//! plus a slice of plain words or bytes written in place into a loaned sample. The slice
+//! layouts are documented on each header and encoded by the small codecs at the bottom of
+//! this file (no serde on the hot path).
+//!
+//! Services of a run (all names are prefixed with `dme/<run-id>/`):
+//!
+//! | service            | pattern              | direction            |
+//! |--------------------|----------------------|----------------------|
+//! | `wake/<i>`         | pub/sub `[u32]` + [`WakeHeader`]   | server -> agent i |
+//! | `wake-evt/<i>`     | event                | server -> agent i    |
+//! | `intent/<i>`       | pub/sub `[u32]` + [`IntentHeader`] | agent i -> server |
+//! | `reply-evt`        | event                | agents -> server     |
+//! | `peer/<j>`         | pub/sub `[u8]` + [`PeerHeader`]    | agent i -> agent j |
+//! | `peer-evt/<j>`     | event (unused by the lockstep protocol, kept for tools) | |
+//! | `traj`             | pub/sub `[f32]` + [`TrajHeader`]   | agents -> trainer |
+//! | `weights`          | pub/sub `[f32]` + [`WeightsHeader`]| trainer -> agents |
+//! | `train-evt`        | event                | both ways (trainer)  |
+
+
+use crate::grid::{Belief, Cell};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of the wire layout; bumped whenever a header or slice layout changes. It is part
+/// of every `type_name`, so processes of different builds refuse to talk to each other.
+pub const WIRE_VERSION: u32 = 1;
+
+/// Most robots a run can hold (the peer bit masks are `u64`).
+pub const MAX_ROBOTS: usize = 64;
+
+/// Prefix of every service name of the run `run_id`.
+pub fn service_name(run_id: &str, suffix: &str) -> String {
+    format!("dme/{run_id}/{suffix}")
+}
+
+/// Service-name suffixes, combined with [`service_name`] (and a robot index where noted).
+pub mod services {
+    /// Server -> agent i wake-ups with batched scans: `wake/<i>`.
+    pub const WAKE: &str = "wake";
+    /// Event that tells agent i a wake-up is waiting: `wake-evt/<i>`.
+    pub const WAKE_EVENT: &str = "wake-evt";
+    /// Agent i -> server commitments: `intent/<i>`.
+    pub const INTENT: &str = "intent";
+    /// Event that tells the server an intent is waiting.
+    pub const REPLY_EVENT: &str = "reply-evt";
+    /// Inbox of agent j for peer messages: `peer/<j>`.
+    pub const PEER: &str = "peer";
+    /// Trajectory segments, agents -> trainer.
+    pub const TRAJ: &str = "traj";
+    /// Versioned actor weights, trainer -> agents.
+    pub const WEIGHTS: &str = "weights";
+    /// Event that wakes the trainer (a segment arrived) or the agents (weights arrived).
+    pub const TRAIN_EVENT: &str = "train-evt";
+    /// Event the trainer uses to tell the server a new weights version is live.
+    pub const TRAIN_ACK_EVENT: &str = "train-ack-evt";
+}
+
+/// The iceoryx2 file prefix of a run: only the prefix separates runs in `/dev/shm`.
+pub fn iox_prefix(run_id: &str) -> String {
+    format!("dme{run_id}_")
+}
+
+/// Directory that holds everything of a run outside `/dev/shm`.
+pub fn run_dir(run_id: &str) -> String {
+    format!("{RUNS_ROOT}{run_id}/")
+}
+
+/// The iceoryx2 root path of a run (short: unix socket paths are limited to 108 bytes).
+pub fn iox_root(run_id: &str) -> String {
+    format!("{RUNS_ROOT}{run_id}/iox/")
+}
+
+/// Parent of all run directories.
+pub const RUNS_ROOT: &str = "/tmp/dme-iox2/";
+
+/// The kind of a wake-up the server sends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum WakeKind {
+    /// First wake-up of the episode: the payload starts with [`StartInfo`] words.
+    Start = 0,
+    /// An ordinary wake-up: something the agent asked to be woken for happened.
+    Step = 1,
+    /// Rounds schedule: every robot decides now.
+    RoundStart = 2,
+    /// The episode is over: reply with a final intent and exit.
+    End = 3,
+}
+
+impl WakeKind {
+    /// Decodes the `kind` field; unknown values are read as `Step`.
+    pub fn from_u32(v: u32) -> Self {
+        match v {
+            0 => WakeKind::Start,
+            2 => WakeKind::RoundStart,
+            3 => WakeKind::End,
+            _ => WakeKind::Step,
+        }
+    }
+}
+
+/// Wake flag: the server rejected the last step of the committed path (through a wall or a
+/// jump of more than one cell); the robot stopped and its path was dropped.
+pub const WAKE_FLAG_REJECTED: u32 = 1;
+/// Wake flag: this tick is a communication tick (`tick % comm_period == 0`).
+pub const WAKE_FLAG_COMM_DUE: u32 = 2;
+
+/// Header of a server -> agent wake-up.
+///
+/// Slice layout (`[u32]`): for `Start`, first the [`StartInfo`] words; then `n_records` tick
+/// records, each `[tick, x, y, n_cells, cells...]` where a cell word is
+/// `index << 2 | belief code` (the cells of the robot's own scan at that tick that differ from
+/// what its own earlier scans reported); then `n_links` link records `[peer, dist_bits,
+/// link_flags]` for the links at `tick` (see [`LINK_MAP`], [`LINK_POSITION`]).
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dme::WakeHeader.v1")]
+#[repr(C)]
+pub struct WakeHeader {
+    /// Phase sequence number, strictly increasing over the episode (`2 * tick + phase`).
+    pub seq: u64,
+    /// The tick this wake-up belongs to.
+    pub tick: u64,
+    /// A [`WakeKind`] as `u32`.
+    pub kind: u32,
+    /// `WAKE_FLAG_*` bits.
+    pub flags: u32,
+    /// Number of tick records in the slice.
+    pub n_records: u32,
+    /// Number of link records in the slice.
+    pub n_links: u32,
+}
+
+/// Link flag: maps may be exchanged over this link.
+pub const LINK_MAP: u32 = 1;
+/// Link flag: positions may be exchanged over this link.
+pub const LINK_POSITION: u32 = 2;
+
+/// Episode facts an agent may know: sent once, at the start of the slice of a `Start` wake.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartInfo {
+    /// Map width in cells.
+    pub width: u32,
+    /// Map height in cells.
+    pub height: u32,
+    /// Metres per cell.
+    pub resolution: f32,
+    /// Number of robots in the team.
+    pub n_robots: u32,
+    /// Episode index (training runs many).
+    pub episode: u32,
+}
+
+impl StartInfo {
+    /// Number of `u32` words this occupies in a slice.
+    pub const WORDS: usize = 5;
+
+    /// Appends the words.
+    pub fn write(&self, out: &mut Vec<u32>) {
+        out.extend_from_slice(&[
+            self.width,
+            self.height,
+            self.resolution.to_bits(),
+            self.n_robots,
+            self.episode,
+        ]);
+    }
+
+    /// Reads the words written by [`StartInfo::write`].
+    pub fn read(words: &[u32]) -> Option<Self> {
+        let w = words.get(..Self::WORDS)?;
+        Some(Self {
+            width: w[0],
+            height: w[1],
+            resolution: f32::from_bits(w[2]),
+            n_robots: w[3],
+            episode: w[4],
+        })
+    }
+}
+
+/// Packs a scan cell for the wire.
+pub const fn pack_cell(index: u32, state: Belief) -> u32 {
+    (index << 2) | state.code() as u32
+}
+
+/// Unpacks a word written by [`pack_cell`].
+pub const fn unpack_cell(word: u32) -> (u32, Belief) {
+    (word >> 2, Belief::from_code((word & 3) as u8))
+}
+
+/// Most cells a packed cell word can address (30 bits).
+pub const MAX_CELLS: usize = 1 << 30;
+
+/// One tick of a robot's own observation, as decoded from a wake-up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickRecord<'a> {
+    /// The tick.
+    pub tick: u32,
+    /// The robot's pose at that tick (after moving).
+    pub pose: Cell,
+    /// Packed cell words (see [`unpack_cell`]).
+    pub cells: &'a [u32],
+}
+
+/// A link from this robot to a peer at the wake-up's tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Link {
+    /// The peer's robot index.
+    pub peer: u32,
+    /// Euclidean distance in cells.
+    pub dist: f32,
+    /// `LINK_*` bits.
+    pub flags: u32,
+}
+
+/// Builds the slice of a wake-up; reused between wake-ups to avoid allocations.
+#[derive(Debug, Default, Clone)]
+pub struct WakeWriter {
+    /// The words so far.
+    pub words: Vec<u32>,
+    /// Number of tick records written.
+    pub n_records: u32,
+    /// Number of links written.
+    pub n_links: u32,
+}
+
+impl WakeWriter {
+    /// Forgets everything written.
+    pub fn clear(&mut self) {
+        self.words.clear();
+        self.n_records = 0;
+        self.n_links = 0;
+    }
+
+    /// Appends one tick record. Records must all come before the links.
+    pub fn push_record(&mut self, tick: u32, pose: Cell, cells: &[u32]) {
+        debug_assert_eq!(self.n_links, 0, "records after links");
+        self.words.extend_from_slice(&[
+            tick,
+            pose.x as u32,
+            pose.y as u32,
+            cells.len() as u32,
+        ]);
+        self.words.extend_from_slice(cells);
+        self.n_records += 1;
+    }
+
+    /// Appends one link.
+    pub fn push_link(&mut self, link: Link) {
+        self.words
+            .extend_from_slice(&[link.peer, link.dist.to_bits(), link.flags]);
+        self.n_links += 1;
+    }
+}
+
+/// Why a wake-up slice could not be decoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WakeDecodeError {
+    /// The slice ended before the header's counts were satisfied.
+    #[error("wake-up slice truncated")]
+    Truncated,
+}
+
+/// A decoded wake-up slice, borrowing the words.
+#[derive(Debug, Clone)]
+pub struct WakeView<'a> {
+    /// Episode facts (only in `Start` wake-ups).
+    pub start: Option<StartInfo>,
+    /// The tick records, in tick order.
+    pub records: Vec<TickRecord<'a>>,
+    /// The links at the wake-up's tick.
+    pub links: Vec<Link>,
+}
+
+impl<'a> WakeView<'a> {
+    /// Decodes `words` according to `header`.
+    pub fn decode(header: &WakeHeader, words: &'a [u32]) -> Result<Self, WakeDecodeError> {
+        let mut pos = 0usize;
+        let start = if WakeKind::from_u32(header.kind) == WakeKind::Start {
+            let info = StartInfo::read(words).ok_or(WakeDecodeError::Truncated)?;
+            pos += StartInfo::WORDS;
+            Some(info)
+        } else {
+            None
+        };
+        let mut records = Vec::with_capacity(header.n_records as usize);
+        for _ in 0..header.n_records {
+            let head = words
+                .get(pos..pos + 4)
+                .ok_or(WakeDecodeError::Truncated)?;
+            let n = head[3] as usize;
+            let cells = words
+                .get(pos + 4..pos + 4 + n)
+                .ok_or(WakeDecodeError::Truncated)?;
+            records.push(TickRecord {
+                tick: head[0],
+                pose: Cell::new(head[1] as i32, head[2] as i32),
+                cells,
+            });
+            pos += 4 + n;
+        }
+        let mut links = Vec::with_capacity(header.n_links as usize);
+        for _ in 0..header.n_links {
+            let l = words
+                .get(pos..pos + 3)
+                .ok_or(WakeDecodeError::Truncated)?;
+            links.push(Link {
+                peer: l[0],
+                dist: f32::from_bits(l[1]),
+                flags: l[2],
+            });
+            pos += 3;
+        }
+        Ok(Self {
+            start,
+            records,
+            links,
+        })
+    }
+}
+
+/// The kind of an agent -> server intent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum IntentKind {
+    /// The agent's ports are up; sent once before the first wake-up.
+    Hello = 0,
+    /// The agent's commitment for the coming ticks.
+    Commit = 1,
+    /// Final statistics after an `End` wake-up.
+    Bye = 2,
+}
+
+impl IntentKind {
+    /// Decodes the `kind` field; unknown values are read as `Commit`.
+    pub fn from_u32(v: u32) -> Self {
+        match v {
+            0 => IntentKind::Hello,
+            2 => IntentKind::Bye,
+            _ => IntentKind::Commit,
+        }
+    }
+}
+
+/// Intent flag: the robot has nothing to do (no reachable frontier); wake it when any of
+/// its own observations changes its map.
+pub const INTENT_FLAG_IDLE: u32 = 1;
+/// Intent flag (rounds schedule): this robot's macro-action has ended.
+pub const INTENT_FLAG_MACRO_DONE: u32 = 2;
+/// Intent flag: the robot took a new decision in this phase.
+pub const INTENT_FLAG_DECIDED: u32 = 4;
+
+/// Header of an agent -> server intent.
+///
+/// Slice layout (`[u32]`): `n_path` cell indices (the path still to walk, starting with the
+/// next cell; the server moves the robot one cell per tick along it), then `n_watch` packed
+/// cell words (see [`pack_cell`]): cells and the state the agent believes they have; the
+/// server wakes the agent when one of its own observations changes one of them.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dme::IntentHeader.v1")]
+#[repr(C)]
+pub struct IntentHeader {
+    /// The `seq` of the wake-up this answers (0 for `Hello`).
+    pub seq: u64,
+    /// Robot index.
+    pub robot: u32,
+    /// An [`IntentKind`] as `u32`.
+    pub kind: u32,
+    /// `INTENT_FLAG_*` bits.
+    pub flags: u32,
+    /// Number of path cells in the slice.
+    pub n_path: u32,
+    /// Number of watch words in the slice.
+    pub n_watch: u32,
+    /// Process id of the agent (reported in the result).
+    pub pid: u32,
+    /// Bit j set: the agent sent a peer message to robot j in this phase.
+    pub sent_mask: u64,
+    /// Cumulative bytes of map messages sent (headers included).
+    pub bytes_map: u64,
+    /// Cumulative bytes of position messages sent (headers included).
+    pub bytes_position: u64,
+    /// Cumulative number of map messages sent.
+    pub msgs_map: u32,
+    /// Cumulative number of position messages sent.
+    pub msgs_position: u32,
+    /// Cumulative number of decisions taken.
+    pub decisions: u32,
+    /// Cumulative number of peer messages detected lost (sequence gaps).
+    pub msgs_lost: u32,
+    /// Current target, `x` (or -1 without target).
+    pub target_x: i32,
+    /// Current target, `y` (or -1 without target).
+    pub target_y: i32,
+}
+
+/// The kind of a peer message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum PeerKind {
+    /// Pose and target only (the header); no slice.
+    Position = 1,
+    /// Pose, target and map cells in the slice.
+    Map = 2,
+}
+
+/// How a map message's slice is encoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum MapCoding {
+    /// One byte per cell, the whole map, row-major (the paper's accounting).
+    Full = 0,
+    /// Only the cells changed since the last exchange with that peer; see
+    /// [`crate::mapcodec`].
+    Delta = 1,
+}
+
+/// Header of a peer message (robot -> robot). Its size counts in the bytes sent.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dme::PeerHeader.v1")]
+#[repr(C)]
+pub struct PeerHeader {
+    /// The sender's phase `seq` when it sent; receivers consume only messages with a `seq`
+    /// smaller than the wake-up they are processing, which keeps runs deterministic.
+    pub seq: u64,
+    /// Sender robot index.
+    pub from: u32,
+    /// Receiver robot index.
+    pub to: u32,
+    /// A [`PeerKind`] as `u32`.
+    pub kind: u32,
+    /// A [`MapCoding`] as `u32` (map messages only).
+    pub coding: u32,
+    /// Per (sender, receiver) message counter, starting at 1; gaps reveal loss.
+    pub msg_seq: u32,
+    /// Sender pose `x`.
+    pub pose_x: i32,
+    /// Sender pose `y`.
+    pub pose_y: i32,
+    /// Sender's current target `x` (-1 without target).
+    pub target_x: i32,
+    /// Sender's current target `y` (-1 without target).
+    pub target_y: i32,
+    /// Sender's map width (map messages), so receivers can check it.
+    pub width: u32,
+    /// Sender's map height (map messages).
+    pub height: u32,
+    /// Padding to a multiple of 8 bytes.
+    pub reserved: u32,
+}
+
+/// Header of a trajectory segment (agent -> trainer); the `[f32]` slice holds the encoded
+/// observation (see the robot-agent's observation module for its layout).
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dme::TrajHeader.v1")]
+#[repr(C)]
+pub struct TrajHeader {
+    /// Episode index.
+    pub episode: u32,
+    /// Round index within the episode (one RL timestep).
+    pub round: u32,
+    /// Robot index.
+    pub robot: u32,
+    /// Number of robots.
+    pub n_robots: u32,
+    /// The action taken (sector 0..8).
+    pub action: u32,
+    /// Bit k set: sector k had a reachable frontier when the action was taken.
+    pub action_mask: u32,
+    /// Reward earned by the previous action (reported with this observation).
+    pub reward: f32,
+    /// 1 if this observation is terminal (episode over), else 0.
+    pub done: u32,
+    /// Version of the actor weights that chose the action.
+    pub weights_version: u32,
+    /// Number of `f32` in the slice.
+    pub len: u32,
+}
+
+/// Header of a weights broadcast (trainer -> agents); the `[f32]` slice holds the actor's
+/// parameters flattened in sorted-name order.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dme::WeightsHeader.v1")]
+#[repr(C)]
+pub struct WeightsHeader {
+    /// Monotonic version, starting at 1.
+    pub version: u32,
+    /// Number of `f32` in the slice.
+    pub len: u32,
+    /// Checksum of the parameter names and shapes, so a mismatched actor is refused.
+    pub layout_hash: u64,
+}
+
+const _: () = assert!(std::mem::size_of::<WakeHeader>() == 32);
+const _: () = assert!(std::mem::size_of::<IntentHeader>() == 80);
+const _: () = assert!(std::mem::size_of::<PeerHeader>() == 56);
+const _: () = assert!(std::mem::size_of::<TrajHeader>() == 40);
+const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 16);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wake_slice_round_trips() {
+        let mut w = WakeWriter::default();
+        let start = StartInfo {
+            width: 200,
+            height: 180,
+            resolution: 0.05,
+            n_robots: 3,
+            episode: 7,
+        };
+        start.write(&mut w.words);
+        w.push_record(1, Cell::new(5, 6), &[pack_cell(10, Belief::Free)]);
+        w.push_record(2, Cell::new(6, 6), &[]);
+        w.push_link(Link {
+            peer: 2,
+            dist: 12.5,
+            flags: LINK_MAP | LINK_POSITION,
+        });
+        let header = WakeHeader {
+            seq: 4,
+            tick: 2,
+            kind: WakeKind::Start as u32,
+            flags: 0,
+            n_records: w.n_records,
+            n_links: w.n_links,
+        };
+        let view = WakeView::decode(&header, &w.words).expect("decodes");
+        assert_eq!(view.start, Some(start));
+        assert_eq!(view.records.len(), 2);
+        assert_eq!(view.records[0].pose, Cell::new(5, 6));
+        assert_eq!(unpack_cell(view.records[0].cells[0]), (10, Belief::Free));
+        assert_eq!(view.links[0].peer, 2);
+        assert_eq!(view.links[0].dist, 12.5);
+    }
+
+    #[test]
+    fn truncated_wake_slice_is_an_error() {
+        let header = WakeHeader {
+            n_records: 1,
+            kind: WakeKind::Step as u32,
+            ..Default::default()
+        };
+        assert_eq!(
+            WakeView::decode(&header, &[1, 2]).err(),
+            Some(WakeDecodeError::Truncated)
+        );
+    }
+
+    #[test]
+    fn packed_cells_round_trip() {
+        for (i, b) in [(0, Belief::Unknown), (999_999, Belief::Occupied), (7, Belief::Free)] {
+            assert_eq!(unpack_cell(pack_cell(i, b)), (i, b));
+        }
+    }
+}

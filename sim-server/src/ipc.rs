@@ -1,0 +1,247 @@
+//! The world server's iceoryx2 ports and the [`Transport`] over them.
+//!
+//! This is the only module of the crate that touches iceoryx2. The server creates every
+//! service of the run, with explicit QoS sized for the lockstep protocol (the defaults are
+//! tiny and drop silently), before any agent opens them:
+//! - `wake/<i>` and `intent/<i>`: one sample in flight per direction per phase; buffers of 4;
+//! - `peer/<j>`: every teammate may publish to robot j's inbox in the same phase, so the
+//!   buffer holds `n + 2` samples; safe overflow stays on so that a crashed robot's full
+//!   inbox can never block a live sender, and receivers count sequence gaps;
+//! - events: one notifier per agent on the shared reply event.
+
+use crate::world::{Answer, Reply, Transport, Wake};
+use anyhow::{Context, Result, bail};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use shared::iox::{node, svc};
+use shared::msg::{IntentHeader, IntentKind, PeerHeader, WakeHeader, services};
+use std::time::{Duration, Instant};
+
+
+/// How long the server waits for every agent's `Hello`.
+pub const HELLO_TIMEOUT: Duration = Duration::from_secs(60);
+/// How often, while waiting for answers, the server checks that agent processes live.
+const LIVENESS_PERIOD: Duration = Duration::from_millis(50);
+/// Longest single wait on the reply event.
+const REPLY_POLL: Duration = Duration::from_millis(20);
+
+type PubSub<T> = publish_subscribe::PortFactory<ipc::Service, [u32], T>;
+
+/// Every port and service the server holds for a run.
+pub struct ServerPorts {
+    _node: Node<ipc::Service>,
+    _services: (
+        Vec<PubSub<WakeHeader>>,
+        Vec<PubSub<IntentHeader>>,
+        Vec<event::PortFactory<ipc::Service>>,
+        Vec<publish_subscribe::PortFactory<ipc::Service, [u8], PeerHeader>>,
+    ),
+    wake: Vec<Publisher<ipc::Service, [u32], WakeHeader>>,
+    wake_evt: Vec<Notifier<ipc::Service>>,
+    intent: Vec<Subscriber<ipc::Service, [u32], IntentHeader>>,
+    reply: Listener<ipc::Service>,
+    pids: Vec<u32>,
+    timeout: Duration,
+}
+
+impl ServerPorts {
+    /// Creates every service of a run of `n` robots.
+    pub fn create(run_id: &str, n: usize, agent_timeout: Duration) -> Result<Self> {
+        let node = node(run_id, "world-server")?;
+        let nodes = n + 4;
+        let mut wake_svcs = Vec::with_capacity(n);
+        let mut intent_svcs = Vec::with_capacity(n);
+        let mut events = Vec::with_capacity(n + 1);
+        let mut peer_svcs = Vec::with_capacity(n);
+        let mut wake = Vec::with_capacity(n);
+        let mut wake_evt = Vec::with_capacity(n);
+        let mut intent = Vec::with_capacity(n);
+        for i in 0..n {
+            let s = node
+                .service_builder(&svc(run_id, &format!("{}/{i}", services::WAKE))?)
+                .publish_subscribe::<[u32]>()
+                .user_header::<WakeHeader>()
+                .max_publishers(1)
+                .max_subscribers(2)
+                .max_nodes(nodes)
+                .subscriber_max_buffer_size(4)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .create()
+                .with_context(|| format!("creating service wake/{i}"))?;
+            wake.push(
+                s.publisher_builder()
+                    .initial_max_slice_len(16 * 1024)
+                    .allocation_strategy(AllocationStrategy::PowerOfTwo)
+                    .create()
+                    .with_context(|| format!("creating publisher wake/{i}"))?,
+            );
+            wake_svcs.push(s);
+            let e = node
+                .service_builder(&svc(run_id, &format!("{}/{i}", services::WAKE_EVENT))?)
+                .event()
+                .max_notifiers(2)
+                .max_listeners(2)
+                .max_nodes(nodes)
+                .create()
+                .with_context(|| format!("creating event wake-evt/{i}"))?;
+            wake_evt.push(
+                e.notifier_builder()
+                    .create()
+                    .with_context(|| format!("creating notifier wake-evt/{i}"))?,
+            );
+            events.push(e);
+            let s = node
+                .service_builder(&svc(run_id, &format!("{}/{i}", services::INTENT))?)
+                .publish_subscribe::<[u32]>()
+                .user_header::<IntentHeader>()
+                .max_publishers(2)
+                .max_subscribers(1)
+                .max_nodes(nodes)
+                .subscriber_max_buffer_size(4)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .create()
+                .with_context(|| format!("creating service intent/{i}"))?;
+            intent.push(
+                s.subscriber_builder()
+                    .create()
+                    .with_context(|| format!("creating subscriber intent/{i}"))?,
+            );
+            intent_svcs.push(s);
+            let p = node
+                .service_builder(&svc(run_id, &format!("{}/{i}", services::PEER))?)
+                .publish_subscribe::<[u8]>()
+                .user_header::<PeerHeader>()
+                .max_publishers(n.max(2))
+                .max_subscribers(2)
+                .max_nodes(nodes)
+                .subscriber_max_buffer_size(n + 2)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .create()
+                .with_context(|| format!("creating service peer/{i}"))?;
+            peer_svcs.push(p);
+        }
+        let e = node
+            .service_builder(&svc(run_id, services::REPLY_EVENT)?)
+            .event()
+            .max_notifiers(n + 2)
+            .max_listeners(2)
+            .max_nodes(nodes)
+            .create()
+            .context("creating event reply-evt")?;
+        let reply = e
+            .listener_builder()
+            .create()
+            .context("creating listener reply-evt")?;
+        events.push(e);
+        Ok(Self {
+            _node: node,
+            _services: (wake_svcs, intent_svcs, events, peer_svcs),
+            wake,
+            wake_evt,
+            intent,
+            reply,
+            pids: vec![0; n],
+            timeout: agent_timeout,
+        })
+    }
+
+    /// Waits until every agent has said hello; returns their pids by robot index.
+    pub fn wait_hello(&mut self) -> Result<Vec<u32>> {
+        let n = self.intent.len();
+        let mut seen = vec![false; n];
+        let t0 = Instant::now();
+        while seen.iter().any(|s| !s) {
+            self.reply
+                .timed_wait(|_| {}, REPLY_POLL)
+                .context("waiting for agents' hello")?;
+            for (i, sub) in self.intent.iter().enumerate() {
+                while let Some(s) = sub.receive().context("receiving hello")? {
+                    let h = s.user_header();
+                    if IntentKind::from_u32(h.kind) == IntentKind::Hello {
+                        seen[i] = true;
+                        self.pids[i] = h.pid;
+                    }
+                }
+            }
+            if t0.elapsed() > HELLO_TIMEOUT {
+                let missing: Vec<usize> = (0..n).filter(|&i| !seen[i]).collect();
+                bail!("robots {missing:?} did not start within {HELLO_TIMEOUT:?}");
+            }
+        }
+        Ok(self.pids.clone())
+    }
+}
+
+fn process_alive(pid: u32) -> bool {
+    pid != 0 && nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), None).is_ok()
+}
+
+impl Transport for ServerPorts {
+    fn exchange(&mut self, wakes: &[Wake<'_>], answers: &mut Vec<(usize, Answer)>) -> Result<()> {
+        let n = self.intent.len();
+        let mut expected: Vec<Option<u64>> = vec![None; n];
+        for w in wakes {
+            let p = &self.wake[w.robot];
+            let mut s = p
+                .loan_slice_uninit(w.words.len())
+                .with_context(|| format!("loaning a wake-up for robot {}", w.robot))?;
+            *s.user_header_mut() = w.header;
+            s.write_from_slice(w.words)
+                .send()
+                .with_context(|| format!("sending a wake-up to robot {}", w.robot))?;
+            self.wake_evt[w.robot]
+                .notify()
+                .with_context(|| format!("notifying robot {}", w.robot))?;
+            expected[w.robot] = Some(w.header.seq);
+        }
+        let mut pending = wakes.len();
+        let t0 = Instant::now();
+        let mut last_check = t0;
+        while pending > 0 {
+            self.reply
+                .timed_wait(|_| {}, REPLY_POLL)
+                .context("waiting for intents")?;
+            for (i, sub) in self.intent.iter().enumerate() {
+                let Some(seq) = expected[i] else { continue };
+                while let Some(s) = sub.receive().context("receiving an intent")? {
+                    let h = *s.user_header();
+                    if h.seq == seq && IntentKind::from_u32(h.kind) != IntentKind::Hello {
+                        answers.push((
+                            i,
+                            Answer::Reply(Reply {
+                                header: h,
+                                words: s.payload().to_vec(),
+                            }),
+                        ));
+                        expected[i] = None;
+                        pending -= 1;
+                        break;
+                    }
+                }
+            }
+            if pending == 0 {
+                break;
+            }
+            let now = Instant::now();
+            let timed_out = now.duration_since(t0) > self.timeout;
+            if timed_out || now.duration_since(last_check) > LIVENESS_PERIOD {
+                last_check = now;
+                for i in 0..n {
+                    if expected[i].is_some() && (timed_out || !process_alive(self.pids[i])) {
+                        answers.push((i, Answer::Failed));
+                        expected[i] = None;
+                        pending -= 1;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,753 @@
+//! The world: ground truth, true poses, the sensor model, the tick clock, the link table,
+//! coverage and metrics.
+//!
+//! This module is pure: it talks to agents only through the [`Transport`] trait, so the same
+//! tick loop runs over iceoryx2 (the `ipc` module) and in-process in tests.
+//!
+//! The tick protocol (design section 3). In tick `k` the world moves every live robot one
+//! cell along the path it committed to, scans, computes the link table, and then calls on
+//! the agents that have a reason to be woken (phase `seq = 2k`): their path ended, a cell
+//! they watch changed, a peer sent them a message in the previous phase, the tick is a
+//! communication tick and they have a link, or a step of theirs was rejected. With
+//! [`WakeMode::EveryTick`] every live agent is woken every tick instead; the agents behave
+//! identically either way because they only act on those same reasons. Rounds schedule: when
+//! every live robot's macro-action has ended, a second phase `2k + 1` wakes everyone to
+//! decide together.
+
+use hdrhistogram::Histogram;
+use rand_chacha::ChaCha8Rng;
+use shared::config::{RunConfig, Schedule, WakeMode};
+use shared::coverage::CoverageTracker;
+use shared::grid::{Belief, BeliefGrid, Cell, Grid, Truth, step_allowed};
+use shared::map::WorldMap;
+use shared::metrics::{EndReason, EpisodeResult, MapInfo, Percentiles, RobotResult, Timing};
+use shared::msg::{
+    INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader, IntentKind,
+    LINK_MAP, LINK_POSITION, Link, StartInfo, WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED, WakeHeader,
+    WakeKind, WakeWriter, pack_cell, unpack_cell,
+};
+use shared::rng::{Stream, hash_unit, rng_for};
+use shared::sensor::Sensor;
+use std::collections::{HashMap, VecDeque};
+use std::time::Instant;
+
+/// A wake-up to deliver to one agent.
+#[derive(Debug)]
+pub struct Wake<'a> {
+    /// Robot index.
+    pub robot: usize,
+    /// The header.
+    pub header: WakeHeader,
+    /// The slice (see [`WakeHeader`]).
+    pub words: &'a [u32],
+}
+
+/// An agent's answer to a wake-up.
+#[derive(Debug, Clone)]
+pub struct Reply {
+    /// The header.
+    pub header: IntentHeader,
+    /// The slice (see [`IntentHeader`]).
+    pub words: Vec<u32>,
+}
+
+/// What came back from one woken agent.
+#[derive(Debug, Clone)]
+pub enum Answer {
+    /// The agent answered.
+    Reply(Reply),
+    /// The agent did not answer in time or its process died.
+    Failed,
+}
+
+/// How the world reaches its agents.
+pub trait Transport {
+    /// Delivers `wakes` and returns one answer per woken robot, in any order.
+    fn exchange(
+        &mut self,
+        wakes: &[Wake<'_>],
+        answers: &mut Vec<(usize, Answer)>,
+    ) -> anyhow::Result<()>;
+}
+
+/// Why the world could not be set up.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WorldSetupError {
+    /// More robots than distinct reachable free cells.
+    #[error("the map {map} has {cells} reachable free cells, too few to place {robots} robots")]
+    TooManyRobots {
+        /// Map name.
+        map: String,
+        /// Reachable free cells.
+        cells: usize,
+        /// Robots requested.
+        robots: u32,
+    },
+}
+
+// Reasons to wake an agent (bit set).
+const REASON_ARRIVED: u32 = 1;
+const REASON_WATCH: u32 = 2;
+const REASON_MESSAGE: u32 = 4;
+const REASON_COMM: u32 = 8;
+const REASON_REJECTED: u32 = 16;
+const REASON_CHANGED: u32 = 32;
+
+/// Capture a GIF frame every this many ticks (doubled when there are too many frames).
+const GIF_FIRST_INTERVAL: u64 = 4;
+/// Most GIF frames kept.
+const GIF_MAX_FRAMES: usize = 240;
+
+#[derive(Debug)]
+struct Robot {
+    pose: Cell,
+    start: Cell,
+    heading: f64,
+    path: VecDeque<Cell>,
+    watch: HashMap<u32, Belief>,
+    idle: bool,
+    macro_done: bool,
+    /// What this robot's own scans have reported, cell by cell.
+    own: BeliefGrid,
+    batch: WakeWriter,
+    reasons: u32,
+    distance: f64,
+    alive: bool,
+    failed_at: Option<u64>,
+    rejected: u64,
+    last: IntentHeader,
+    noise_rng: ChaCha8Rng,
+    trail: Vec<Cell>,
+}
+
+/// One animation frame: the team's known map and the robots' poses at a tick.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// The tick.
+    pub tick: u64,
+    /// Team belief at that tick.
+    pub team: BeliefGrid,
+    /// Robot poses.
+    pub poses: Vec<Cell>,
+}
+
+/// Everything the outputs need after an episode.
+#[derive(Debug)]
+pub struct EpisodeOutputs {
+    /// The metrics.
+    pub result: EpisodeResult,
+    /// Per robot, the cell at every tick from 0 to the end.
+    pub trails: Vec<Vec<Cell>>,
+    /// Team coverage after every tick.
+    pub coverage: Vec<f64>,
+    /// What the team knows at the end.
+    pub team: BeliefGrid,
+    /// Animation frames (empty unless asked for).
+    pub frames: Vec<Frame>,
+}
+
+/// The world of one episode.
+pub struct World {
+    map: WorldMap,
+    cfg: RunConfig,
+    sensor: Sensor,
+    robots: Vec<Robot>,
+    coverage: CoverageTracker,
+    team: BeliefGrid,
+    tick: u64,
+    round: u32,
+    scan_buf: Vec<(u32, Belief)>,
+    changed_buf: Vec<u32>,
+    links: Vec<Vec<Link>>,
+    writers: Vec<WakeWriter>,
+    answers: Vec<(usize, Answer)>,
+    rtt: Histogram<u64>,
+    phases: u64,
+    coverage_log: Vec<f64>,
+    frames: Vec<Frame>,
+    gif_interval: u64,
+    idle_ticks: u64,
+}
+
+impl World {
+    /// Sets up an episode: places the robots (seeded) and takes the first scans.
+    pub fn new(map: WorldMap, cfg: RunConfig) -> Result<Self, WorldSetupError> {
+        let n = cfg.robots as usize;
+        if map.n_reachable < n {
+            return Err(WorldSetupError::TooManyRobots {
+                map: map.name.clone(),
+                cells: map.n_reachable,
+                robots: cfg.robots,
+            });
+        }
+        let starts = start_poses(&map, &cfg);
+        let (w, h) = (map.truth.width(), map.truth.height());
+        let robots = starts
+            .iter()
+            .enumerate()
+            .map(|(i, &start)| Robot {
+                pose: start,
+                start,
+                heading: 0.0,
+                path: VecDeque::new(),
+                watch: HashMap::new(),
+                idle: false,
+                macro_done: false,
+                own: Grid::new(w, h, Belief::Unknown),
+                batch: WakeWriter::default(),
+                reasons: 0,
+                distance: 0.0,
+                alive: true,
+                failed_at: None,
+                rejected: 0,
+                last: IntentHeader::default(),
+                noise_rng: rng_for(cfg.seed, Stream::SensorNoise, i as u64),
+                trail: vec![start],
+            })
+            .collect();
+        let rtt = Histogram::new_with_bounds(1, 60_000_000_000, 3)
+            .expect("static histogram bounds are valid");
+        let coverage = CoverageTracker::new(&map.reachable, n);
+        Ok(Self {
+            sensor: Sensor::new(cfg.sensor),
+            team: Grid::new(w, h, Belief::Unknown),
+            coverage,
+            robots,
+            tick: 0,
+            round: 0,
+            scan_buf: Vec::new(),
+            changed_buf: Vec::new(),
+            links: vec![Vec::new(); n],
+            writers: vec![WakeWriter::default(); n],
+            answers: Vec::new(),
+            rtt,
+            phases: 0,
+            coverage_log: Vec::new(),
+            frames: Vec::new(),
+            gif_interval: GIF_FIRST_INTERVAL,
+            idle_ticks: 0,
+            map,
+            cfg,
+        })
+    }
+
+    /// The robots' start cells.
+    pub fn starts(&self) -> Vec<Cell> {
+        self.robots.iter().map(|r| r.start).collect()
+    }
+
+    /// Runs the episode to its end over `transport`.
+    pub fn run(mut self, transport: &mut dyn Transport) -> anyhow::Result<EpisodeOutputs> {
+        let started = Instant::now();
+        for i in 0..self.robots.len() {
+            self.sense(i, true);
+        }
+        self.coverage_log.push(self.coverage.team_fraction());
+        self.compute_links();
+        self.capture_frame();
+        let all: Vec<usize> = (0..self.robots.len()).collect();
+        self.phase(transport, &all, 0, WakeKind::Start)?;
+        let end = loop {
+            if let Some(reason) = self.end_reason() {
+                break reason;
+            }
+            self.tick += 1;
+            for i in 0..self.robots.len() {
+                if self.robots[i].alive {
+                    self.advance(i);
+                }
+            }
+            self.coverage_log.push(self.coverage.team_fraction());
+            self.compute_links();
+            self.capture_frame();
+            let woken: Vec<usize> = (0..self.robots.len())
+                .filter(|&i| self.should_wake(i))
+                .collect();
+            if !woken.is_empty() {
+                self.phase(transport, &woken, 0, WakeKind::Step)?;
+            }
+            if self.cfg.schedule == Schedule::Rounds && self.round_over() {
+                self.round += 1;
+                if self.round >= self.cfg.max_rounds {
+                    break EndReason::RoundLimit;
+                }
+                let live: Vec<usize> = self.live();
+                self.phase(transport, &live, 1, WakeKind::RoundStart)?;
+                if self.robots.iter().filter(|r| r.alive).all(|r| r.idle) {
+                    // Everyone decided with everything merged and nobody has a frontier.
+                    break EndReason::Stalled;
+                }
+            }
+            let busy = self.robots.iter().any(|r| r.alive && !r.idle);
+            self.idle_ticks = if busy { 0 } else { self.idle_ticks + 1 };
+        };
+        let live = self.live();
+        self.phase(transport, &live, 0, WakeKind::End)?;
+        let wall = started.elapsed().as_secs_f64();
+        Ok(self.finish(end, wall))
+    }
+
+    fn live(&self) -> Vec<usize> {
+        (0..self.robots.len())
+            .filter(|&i| self.robots[i].alive)
+            .collect()
+    }
+
+    fn end_reason(&self) -> Option<EndReason> {
+        if self.robots.iter().all(|r| !r.alive) {
+            return Some(EndReason::AllFailed);
+        }
+        if self.coverage.team_fraction() >= self.cfg.coverage_target {
+            return Some(EndReason::Coverage);
+        }
+        if self.tick >= self.cfg.max_ticks {
+            return Some(EndReason::TickLimit);
+        }
+        // Nobody has moved or been called on for two communication periods: nothing can
+        // change any more.
+        if self.idle_ticks > 2 * u64::from(self.cfg.comm_period) {
+            return Some(EndReason::Stalled);
+        }
+        None
+    }
+
+    fn round_over(&self) -> bool {
+        self.robots
+            .iter()
+            .filter(|r| r.alive)
+            .all(|r| r.macro_done || r.idle)
+    }
+
+    /// Moves robot `i` one cell along its path and scans.
+    fn advance(&mut self, i: usize) {
+        let truth = &self.map.truth;
+        let r = &mut self.robots[i];
+        let mut moved = false;
+        if let Some(next) = r.path.pop_front() {
+            let free = |c: Cell| truth.get(c) == Some(Truth::Free);
+            if step_allowed(r.pose, next, free) {
+                if next != r.pose {
+                    r.distance += r.pose.step_length(next);
+                    r.heading = f64::from(-(next.y - r.pose.y)).atan2(f64::from(next.x - r.pose.x));
+                    r.pose = next;
+                    moved = true;
+                }
+                if r.path.is_empty() && !r.idle {
+                    r.reasons |= REASON_ARRIVED;
+                }
+            } else {
+                r.rejected += 1;
+                r.path.clear();
+                r.reasons |= REASON_REJECTED;
+            }
+        }
+        r.trail.push(r.pose);
+        let rescan = moved || self.cfg.sensor.noise_std > 0.0;
+        self.sense(i, rescan);
+    }
+
+    /// Scans robot `i` (if `scan`) and appends its tick record when anything is new.
+    fn sense(&mut self, i: usize, scan: bool) {
+        self.changed_buf.clear();
+        if scan {
+            let r = &mut self.robots[i];
+            self.scan_buf.clear();
+            self.sensor.scan(
+                &self.map.truth,
+                r.pose,
+                r.heading,
+                &mut r.noise_rng,
+                &mut self.scan_buf,
+            );
+            for &(idx, b) in &self.scan_buf {
+                let cell = &mut r.own[idx as usize];
+                if *cell != b {
+                    *cell = b;
+                    self.changed_buf.push(pack_cell(idx, b));
+                    self.team[idx as usize] = b;
+                    if let Some(w) = r.watch.get_mut(&idx)
+                        && *w != b
+                    {
+                        *w = b;
+                        r.reasons |= REASON_WATCH;
+                    }
+                }
+            }
+            self.coverage.observe(i, &self.scan_buf);
+            if r.idle && !self.changed_buf.is_empty() {
+                r.reasons |= REASON_CHANGED;
+            }
+        }
+        let r = &mut self.robots[i];
+        let moved = r.trail.len() < 2 || r.trail[r.trail.len() - 2] != r.pose;
+        if moved || !self.changed_buf.is_empty() {
+            r.batch
+                .push_record(self.tick as u32, r.pose, &self.changed_buf);
+        }
+    }
+
+    fn compute_links(&mut self) {
+        for l in &mut self.links {
+            l.clear();
+        }
+        let map_r = self.cfg.map_radius();
+        let pos_r = self.cfg.position_radius();
+        if map_r.is_none() && pos_r.is_none() {
+            return;
+        }
+        let n = self.robots.len();
+        for i in 0..n {
+            for j in i + 1..n {
+                let (a, b) = (&self.robots[i], &self.robots[j]);
+                if !a.alive || !b.alive {
+                    continue;
+                }
+                let d = a.pose.dist(b.pose);
+                let mut flags = 0;
+                if map_r.is_some_and(|r| d <= r) {
+                    flags |= LINK_MAP | LINK_POSITION;
+                } else if pos_r.is_some_and(|r| d <= r) {
+                    flags |= LINK_POSITION;
+                }
+                if flags == 0 {
+                    continue;
+                }
+                if self.cfg.los && !line_of_sight(&self.map.truth, a.pose, b.pose) {
+                    continue;
+                }
+                if self.cfg.dropout > 0.0
+                    && hash_unit(self.cfg.seed, Stream::Dropout, self.tick, i as u64, j as u64)
+                        < self.cfg.dropout
+                {
+                    continue;
+                }
+                let dist = d as f32;
+                self.links[i].push(Link {
+                    peer: j as u32,
+                    dist,
+                    flags,
+                });
+                self.links[j].push(Link {
+                    peer: i as u32,
+                    dist,
+                    flags,
+                });
+            }
+        }
+        for l in &mut self.links {
+            l.sort_by_key(|l| l.peer);
+        }
+    }
+
+    fn comm_due(&self) -> bool {
+        self.tick % u64::from(self.cfg.comm_period) == 0
+    }
+
+    fn should_wake(&mut self, i: usize) -> bool {
+        let comm = self.comm_due() && !self.links[i].is_empty();
+        let r = &mut self.robots[i];
+        if !r.alive {
+            return false;
+        }
+        if comm {
+            r.reasons |= REASON_COMM;
+        }
+        r.reasons != 0 || self.cfg.wake == WakeMode::EveryTick
+    }
+
+    /// One phase: wake `robots`, collect their answers, apply them.
+    fn phase(
+        &mut self,
+        transport: &mut dyn Transport,
+        robots: &[usize],
+        sub: u64,
+        kind: WakeKind,
+    ) -> anyhow::Result<()> {
+        let seq = 2 * self.tick + sub;
+        let comm_due = self.comm_due();
+        let mut headers = Vec::with_capacity(robots.len());
+        for &i in robots {
+            let w = &mut self.writers[i];
+            w.clear();
+            if kind == WakeKind::Start {
+                StartInfo {
+                    width: self.map.truth.width(),
+                    height: self.map.truth.height(),
+                    resolution: self.map.resolution as f32,
+                    n_robots: self.cfg.robots,
+                    episode: self.cfg.episode,
+                }
+                .write(&mut w.words);
+            }
+            let r = &mut self.robots[i];
+            w.words.extend_from_slice(&r.batch.words);
+            w.n_records = r.batch.n_records;
+            r.batch.clear();
+            for &l in &self.links[i] {
+                w.push_link(l);
+            }
+            let mut flags = 0;
+            if r.reasons & REASON_REJECTED != 0 {
+                flags |= WAKE_FLAG_REJECTED;
+            }
+            if comm_due {
+                flags |= WAKE_FLAG_COMM_DUE;
+            }
+            r.reasons = 0;
+            headers.push(WakeHeader {
+                seq,
+                tick: self.tick,
+                kind: kind as u32,
+                flags,
+                n_records: w.n_records,
+                n_links: w.n_links,
+            });
+        }
+        let wakes: Vec<Wake<'_>> = robots
+            .iter()
+            .zip(headers)
+            .map(|(&robot, header)| Wake {
+                robot,
+                header,
+                words: &self.writers[robot].words,
+            })
+            .collect();
+        let t0 = Instant::now();
+        self.answers.clear();
+        transport.exchange(&wakes, &mut self.answers)?;
+        self.rtt
+            .saturating_record(t0.elapsed().as_nanos().max(1) as u64);
+        self.phases += 1;
+        let answers = std::mem::take(&mut self.answers);
+        for (i, answer) in &answers {
+            match answer {
+                Answer::Reply(reply) => self.apply(*i, reply),
+                Answer::Failed => self.fail(*i),
+            }
+        }
+        self.answers = answers;
+        Ok(())
+    }
+
+    fn fail(&mut self, i: usize) {
+        let r = &mut self.robots[i];
+        if r.alive {
+            r.alive = false;
+            r.failed_at = Some(self.tick);
+            r.path.clear();
+            r.watch.clear();
+        }
+    }
+
+    fn apply(&mut self, i: usize, reply: &Reply) {
+        let h = reply.header;
+        let n_cells = self.map.truth.len();
+        {
+            let r = &mut self.robots[i];
+            r.last = h;
+            if IntentKind::from_u32(h.kind) != IntentKind::Commit {
+                return;
+            }
+            let n_path = h.n_path as usize;
+            let n_watch = h.n_watch as usize;
+            let words = &reply.words;
+            r.path.clear();
+            r.watch.clear();
+            let w = self.map.truth.width() as usize;
+            for &idx in words.iter().take(n_path) {
+                // Out-of-grid indices become an impossible jump, rejected when stepped on.
+                let idx = idx as usize;
+                let cell = if idx < n_cells {
+                    Cell::new((idx % w) as i32, (idx / w) as i32)
+                } else {
+                    Cell::new(-1, -1)
+                };
+                r.path.push_back(cell);
+            }
+            for &word in words.iter().skip(n_path).take(n_watch) {
+                let (idx, b) = unpack_cell(word);
+                r.watch.insert(idx, b);
+            }
+            r.idle = h.flags & INTENT_FLAG_IDLE != 0;
+            r.macro_done = h.flags & INTENT_FLAG_MACRO_DONE != 0;
+            if r.path.is_empty() && !r.idle && !r.macro_done {
+                // A commitment without a path that is neither idle nor done would never be
+                // woken again; call on the agent next tick.
+                r.reasons |= REASON_ARRIVED;
+            }
+        }
+        let mut mask = h.sent_mask;
+        while mask != 0 {
+            let j = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            if let Some(peer) = self.robots.get_mut(j) {
+                peer.reasons |= REASON_MESSAGE;
+            }
+        }
+    }
+
+    fn capture_frame(&mut self) {
+        if !self.cfg.gif || self.tick % self.gif_interval != 0 {
+            return;
+        }
+        self.frames.push(Frame {
+            tick: self.tick,
+            team: self.team.clone(),
+            poses: self.robots.iter().map(|r| r.pose).collect(),
+        });
+        if self.frames.len() > GIF_MAX_FRAMES {
+            let mut k = 0;
+            self.frames.retain(|_| {
+                k += 1;
+                k % 2 == 1
+            });
+            self.gif_interval *= 2;
+        }
+    }
+
+    fn finish(mut self, end: EndReason, wall: f64) -> EpisodeOutputs {
+        if self.cfg.gif {
+            self.gif_interval = 1;
+            self.capture_frame();
+        }
+        let res = self.map.resolution;
+        let per_robot: Vec<RobotResult> = self
+            .robots
+            .iter()
+            .enumerate()
+            .map(|(i, r)| RobotResult {
+                robot: i as u32,
+                start: [r.start.x, r.start.y],
+                distance_cells: r.distance,
+                decisions: u64::from(r.last.decisions),
+                bytes_map: r.last.bytes_map,
+                bytes_position: r.last.bytes_position,
+                sensed_free: self.coverage.robot_known_free(i),
+                rejected_steps: r.rejected,
+                msgs_lost: u64::from(r.last.msgs_lost),
+                failed: !r.alive,
+                failed_at_tick: r.failed_at,
+            })
+            .collect();
+        let distance_cells: f64 = per_robot.iter().map(|r| r.distance_cells).sum();
+        let bytes_map: u64 = per_robot.iter().map(|r| r.bytes_map).sum();
+        let bytes_position: u64 = per_robot.iter().map(|r| r.bytes_position).sum();
+        let rtt = percentiles(&self.rtt);
+        let explored = self.coverage.team_fraction();
+        let result = EpisodeResult {
+            explored_fraction: explored,
+            ticks: self.tick,
+            reached_95: explored >= self.cfg.coverage_target,
+            end_reason: end,
+            distance_cells,
+            distance_m: distance_cells * res,
+            per_robot_distance: per_robot.iter().map(|r| r.distance_cells).collect(),
+            bytes_map,
+            bytes_position,
+            bytes_total: bytes_map + bytes_position,
+            messages_map: self.robots.iter().map(|r| u64::from(r.last.msgs_map)).sum(),
+            messages_position: self
+                .robots
+                .iter()
+                .map(|r| u64::from(r.last.msgs_position))
+                .sum(),
+            overlap: self.coverage.overlap(),
+            decisions: per_robot.iter().map(|r| r.decisions).sum(),
+            rounds: self.round,
+            failed_robots: per_robot
+                .iter()
+                .filter(|r| r.failed)
+                .map(|r| r.robot)
+                .collect(),
+            rejected_intents: per_robot.iter().map(|r| r.rejected_steps).sum(),
+            wake_phases: self.phases,
+            map: MapInfo {
+                name: self.map.name.clone(),
+                width: self.map.truth.width(),
+                height: self.map.truth.height(),
+                resolution: res,
+                reachable_cells: self.map.n_reachable,
+            },
+            config: self.cfg.clone(),
+            timing: Timing {
+                wall_time_s: wall,
+                launcher_wall_time_s: 0.0,
+                rtt_us: rtt,
+                ticks_per_second: if wall > 0.0 {
+                    self.tick as f64 / wall
+                } else {
+                    0.0
+                },
+            },
+            pids: shared::metrics::Pids {
+                launcher: 0,
+                server: std::process::id(),
+                agents: self.robots.iter().map(|r| r.last.pid).collect(),
+                trainer: None,
+            },
+            per_robot,
+        };
+        EpisodeOutputs {
+            result,
+            trails: self.robots.into_iter().map(|r| r.trail).collect(),
+            coverage: self.coverage_log,
+            team: self.team,
+            frames: self.frames,
+        }
+    }
+
+    /// Records the pid an agent announced in its `Hello`.
+    pub fn set_pid(&mut self, robot: usize, pid: u32) {
+        if let Some(r) = self.robots.get_mut(robot) {
+            r.last.pid = pid;
+        }
+    }
+}
+
+fn percentiles(h: &Histogram<u64>) -> Percentiles {
+    if h.is_empty() {
+        return Percentiles::default();
+    }
+    let us = |ns: u64| ns as f64 / 1e3;
+    Percentiles {
+        count: h.len(),
+        p50: us(h.value_at_quantile(0.5)),
+        p99: us(h.value_at_quantile(0.99)),
+        p999: us(h.value_at_quantile(0.999)),
+        max: us(h.max()),
+        mean: h.mean() / 1e3,
+    }
+}
+
+/// Distinct start cells for the robots, drawn uniformly from the reachable free cells.
+fn start_poses(map: &WorldMap, cfg: &RunConfig) -> Vec<Cell> {
+    use rand::seq::index::sample;
+    let candidates: Vec<Cell> = map
+        .reachable
+        .iter()
+        .filter(|&(_, r)| r)
+        .map(|(c, _)| c)
+        .collect();
+    let mut rng = rng_for(cfg.seed, Stream::StartPoses, u64::from(cfg.episode));
+    sample(&mut rng, candidates.len(), cfg.robots as usize)
+        .into_iter()
+        .map(|k| candidates[k])
+        .collect()
+}
+
+/// True if the straight segment between the two cell centres crosses no occupied cell
+/// (every cell a supercover walk passes through is free).
+pub fn line_of_sight(truth: &Grid<Truth>, a: Cell, b: Cell) -> bool {
+    let steps = (a.x - b.x).abs().max((a.y - b.y).abs()) * 2;
+    if steps == 0 {
+        return true;
+    }
+    (0..=steps).all(|s| {
+        let t = f64::from(s) / f64::from(steps);
+        let x = f64::from(a.x) + t * f64::from(b.x - a.x);
+        let y = f64::from(a.y) + t * f64::from(b.y - a.y);
+        let c = Cell::new(x.round() as i32, y.round() as i32);
+        truth.get(c) == Some(Truth::Free)
+    })
+}

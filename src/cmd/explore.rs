@@ -1,0 +1,342 @@
+//! `dme explore`: one exploration episode, one OS process per robot plus the world server.
+
+use crate::launch::{self, Run, RunEnd};
+use anyhow::{Context, Result, bail};
+use shared::config::{
+    CommModel, DEFAULT_COMM_PERIOD, DEFAULT_D1, DEFAULT_D2, Fault, FaultSpec, MapEncoding,
+    PlanMode, PolicyKind, RunConfig, Schedule, WakeMode,
+};
+use shared::metrics::EpisodeResult;
+use shared::sensor::SensorConfig;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Options shared by every command that runs episodes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EpisodeArgs {
+    /// Map spec: `gen:FAMILY:seed=N[:size=WxH][:resolution=R]` or a ROS map `.yaml` or a
+    /// HouseExpo `.json` path (see `dme maps list`).
+    #[arg(long, default_value = shared::map::DEFAULT_MAP_SPEC)]
+    pub map: String,
+    /// Number of robots, one OS process each.
+    #[arg(long, default_value_t = 3)]
+    pub robots: u32,
+    /// Exploration policy.
+    #[arg(long, value_enum, default_value_t = PolicyKind::Nf)]
+    pub policy: PolicyKind,
+    /// Communication model: nc none, cc maps within D2, lc maps within D1 and positions
+    /// within D2.
+    #[arg(long, value_enum, default_value_t = CommModel::Lc)]
+    pub comm: CommModel,
+    /// D1, the map-exchange radius, in cells.
+    #[arg(long, default_value_t = DEFAULT_D1)]
+    pub d1: f64,
+    /// D2, the position radius (and CC's map radius), in cells.
+    #[arg(long, default_value_t = DEFAULT_D2)]
+    pub d2: f64,
+    /// Map message encoding: full (whole map, 1 byte per cell) or delta (changed cells only,
+    /// 2 bits per cell).
+    #[arg(long, value_enum, default_value_t = MapEncoding::Full)]
+    pub map_encoding: MapEncoding,
+    /// Decision schedule: async (each robot decides when its own macro-action ends) or
+    /// rounds (all robots decide together, the paper's Algorithm 1).
+    #[arg(long, value_enum, default_value_t = Schedule::Async)]
+    pub schedule: Schedule,
+    /// The run's seed; every random choice (start poses, noise, policies) derives from it.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Tick limit of the episode.
+    #[arg(long, default_value_t = 20_000)]
+    pub max_ticks: u64,
+    /// Round limit of the episode (rounds schedule).
+    #[arg(long, default_value_t = 100)]
+    pub max_rounds: u32,
+    /// Sensor range in cells.
+    #[arg(long, default_value_t = SensorConfig::default().range)]
+    pub sensor_range: u32,
+    /// Number of sensor beams.
+    #[arg(long, default_value_t = SensorConfig::default().beams)]
+    pub beams: u32,
+    /// Sensor field of view in degrees.
+    #[arg(long, default_value_t = SensorConfig::default().fov_deg)]
+    pub fov: f64,
+    /// Standard deviation of the Gaussian range noise, in cells (0 = noise-free).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// Radio links are blocked by walls (line of sight).
+    #[arg(long)]
+    pub los: bool,
+    /// Probability that a link is down at a given tick (seeded).
+    #[arg(long, default_value_t = 0.0)]
+    pub dropout: f64,
+    /// Ticks between periodic exchanges with peers in range (robots also send whenever they
+    /// decide).
+    #[arg(long, default_value_t = DEFAULT_COMM_PERIOD)]
+    pub comm_period: u32,
+    /// When the server calls on agents: event (only when something they watch happens) or
+    /// every-tick (plain lockstep; same results, slower).
+    #[arg(long, value_enum, default_value_t = WakeMode::Event)]
+    pub wake: WakeMode,
+    /// Planner traversal: known (only known-free cells) or optimistic (unknown too).
+    #[arg(long, value_enum, default_value_t = PlanMode::Known)]
+    pub plan: PlanMode,
+    /// Milliseconds the server waits for a robot before declaring it failed.
+    #[arg(long, default_value_t = 10_000)]
+    pub agent_timeout_ms: u64,
+    /// Actor checkpoint for learned policies (defaults to the shipped one).
+    #[arg(long)]
+    pub checkpoint: Option<String>,
+    /// Run id (selects the iceoryx2 prefix); defaults to a fresh unique id.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Inject a fault (tests): `ROBOT:jump`, `ROBOT:wall` or `ROBOT:crash@TICK`.
+    #[arg(long, hide = true, value_parser = parse_fault)]
+    pub fault: Option<FaultSpec>,
+}
+
+/// Arguments of `dme explore`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ExploreArgs {
+    /// Episode options.
+    #[command(flatten)]
+    pub episode: EpisodeArgs,
+    /// Output directory (default: `runs/explore__POLICY-COMM__SEED__UNIXTIME`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the result object as JSON on stdout and nothing else there.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write an animated GIF of the episode (`episode.gif`).
+    #[arg(long)]
+    pub gif: bool,
+}
+
+fn parse_fault(s: &str) -> Result<FaultSpec, String> {
+    let (robot, what) = s
+        .split_once(':')
+        .ok_or_else(|| format!("fault {s:?}: expected ROBOT:KIND"))?;
+    let robot = robot
+        .parse()
+        .map_err(|_| format!("fault {s:?}: bad robot index"))?;
+    let fault = match what {
+        "jump" => Fault::PathJump,
+        "wall" => Fault::PathWall,
+        other => match other.strip_prefix("crash@") {
+            Some(t) => Fault::Crash(t.parse().map_err(|_| format!("fault {s:?}: bad tick"))?),
+            None => return Err(format!("fault {s:?}: unknown kind {other:?}")),
+        },
+    };
+    Ok(FaultSpec { robot, fault })
+}
+
+impl EpisodeArgs {
+    /// The run configuration these arguments describe.
+    pub fn to_config(&self) -> RunConfig {
+        RunConfig {
+            map: self.map.clone(),
+            robots: self.robots,
+            policy: self.policy,
+            comm: self.comm,
+            d1: self.d1,
+            d2: self.d2,
+            map_encoding: self.map_encoding,
+            schedule: self.schedule,
+            seed: self.seed,
+            max_ticks: self.max_ticks,
+            max_rounds: self.max_rounds,
+            sensor: SensorConfig {
+                range: self.sensor_range,
+                beams: self.beams,
+                fov_deg: self.fov,
+                noise_std: self.noise,
+            },
+            los: self.los,
+            dropout: self.dropout,
+            comm_period: self.comm_period,
+            coverage_target: 0.95,
+            wake: self.wake,
+            plan: self.plan,
+            agent_timeout_ms: self.agent_timeout_ms,
+            checkpoint: self.checkpoint.clone(),
+            out_dir: None,
+            gif: false,
+            fault: self.fault,
+            episode: 0,
+        }
+    }
+}
+
+/// Checks a configuration against its map before any process starts: the map loads, it can
+/// hold the robots, the policy is available.
+pub fn preflight(cfg: &RunConfig) -> Result<shared::map::WorldMap> {
+    cfg.validate()?;
+    let map = shared::map::load(&cfg.map)?;
+    if map.n_reachable < cfg.robots as usize {
+        bail!(
+            "--robots {}: the map {} has only {} reachable free cells, too few to place {} robots",
+            cfg.robots,
+            map.name,
+            map.n_reachable,
+            cfg.robots
+        );
+    }
+    if map.truth.len() > shared::msg::MAX_CELLS {
+        bail!("the map {} has {} cells, more than the {} the wire format addresses", map.name, map.truth.len(), shared::msg::MAX_CELLS);
+    }
+    if cfg.policy.is_learned() {
+        bail!(
+            "--policy {} needs a trained checkpoint (learned policies are not available in this build yet)",
+            cfg.policy.name()
+        );
+    }
+    Ok(map)
+}
+
+/// Runs one episode through real processes and returns its result, with pids and the
+/// launcher's wall time filled in. Outputs go to `out_dir`.
+pub fn run_episode(cfg: &RunConfig, out_dir: &Path, run_id: Option<&str>) -> Result<EpisodeResult> {
+    let t0 = Instant::now();
+    let run_id = match run_id {
+        Some(id) => {
+            launch::check_run_id(id)?;
+            id.to_string()
+        }
+        None => launch::new_run_id(),
+    };
+    let mut cfg = cfg.clone();
+    cfg.out_dir = Some(out_dir.to_string_lossy().into_owned());
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let result_path = out_dir.join(sim_server::output::RESULT_FILE);
+    let _ = std::fs::remove_file(&result_path);
+    launch::install_interrupt_handler()?;
+    let mut run = Run::start(&run_id, &cfg, false)?;
+    let end = run.supervise();
+    let (server_pid, agent_pids, _) = run.pids();
+    run.cleanup();
+    match end? {
+        RunEnd::Interrupted => bail!("interrupted; all processes of run {run_id} were stopped and its shared memory removed"),
+        RunEnd::Finished => {}
+    }
+    let text = std::fs::read_to_string(&result_path)
+        .with_context(|| format!("reading {}", result_path.display()))?;
+    let mut result: EpisodeResult = serde_json::from_str(&text)
+        .with_context(|| format!("parsing {}", result_path.display()))?;
+    result.pids.launcher = std::process::id();
+    result.pids.server = server_pid;
+    result.pids.agents = agent_pids;
+    result.timing.launcher_wall_time_s = t0.elapsed().as_secs_f64();
+    std::fs::write(&result_path, serde_json::to_string_pretty(&result)?)
+        .with_context(|| format!("writing {}", result_path.display()))?;
+    Ok(result)
+}
+
+fn default_out(cfg: &RunConfig) -> PathBuf {
+    let unix = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    PathBuf::from(format!(
+        "runs/explore__{}-{}__{}__{unix}",
+        cfg.policy.name(),
+        cfg.comm.name(),
+        cfg.seed
+    ))
+}
+
+/// `dme explore`.
+pub fn run(args: &ExploreArgs) -> Result<()> {
+    let mut cfg = args.episode.to_config();
+    cfg.gif = args.gif;
+    let map = preflight(&cfg)?;
+    let out = args.out.clone().unwrap_or_else(|| default_out(&cfg));
+    if !args.json {
+        eprintln!(
+            "dme explore: {} ({}x{} cells at {} m), {} robots, policy {}, comm {}; starting {} processes",
+            map.name,
+            map.truth.width(),
+            map.truth.height(),
+            map.resolution,
+            cfg.robots,
+            cfg.policy.name(),
+            cfg.comm.name(),
+            cfg.robots + 1
+        );
+    }
+    drop(map);
+    let result = run_episode(&cfg, &out, args.episode.run_id.as_deref())?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&result)?);
+    } else {
+        print_summary(&result, &out, args.gif);
+    }
+    Ok(())
+}
+
+/// Prints the one-screen summary of an episode.
+pub fn print_summary(r: &EpisodeResult, out: &Path, gif: bool) {
+    let c = &r.config;
+    let mb = |b: u64| b as f64 / 1e6;
+    let per_robot: Vec<String> = r
+        .per_robot_distance
+        .iter()
+        .enumerate()
+        .map(|(i, d)| format!("r{i} {d:.1}"))
+        .collect();
+    let failed = if r.failed_robots.is_empty() {
+        "none".to_string()
+    } else {
+        format!("{:?}", r.failed_robots)
+    };
+    println!(
+        "dme explore: {} ({}x{} cells, {} m/cell), {} robots, policy {}, comm {} (D1 {}, D2 {}), {} maps, {} schedule, seed {}",
+        r.map.name, r.map.width, r.map.height, r.map.resolution, c.robots, c.policy.name(), c.comm.name(),
+        c.d1, c.d2, match c.map_encoding { MapEncoding::Full => "full", MapEncoding::Delta => "delta" },
+        match c.schedule { Schedule::Async => "async", Schedule::Rounds => "rounds" }, c.seed
+    );
+    println!(
+        "  coverage       {:.1} % of {} reachable cells after {} ticks ({}; reached 95 %: {})",
+        100.0 * r.explored_fraction,
+        r.map.reachable_cells,
+        r.ticks,
+        serde_json::to_value(r.end_reason).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default(),
+        if r.reached_95 { "yes" } else { "no" }
+    );
+    println!(
+        "  distance       {:.1} cells = {:.2} m  ({})",
+        r.distance_cells,
+        r.distance_m,
+        per_robot.join(", ")
+    );
+    println!(
+        "  decisions      {}   overlap {:.3}   rounds {}",
+        r.decisions, r.overlap, r.rounds
+    );
+    println!(
+        "  sent           {:.3} MB  (maps {:.3} MB in {} msgs, positions {:.3} MB in {} msgs)",
+        mb(r.bytes_total),
+        mb(r.bytes_map),
+        r.messages_map,
+        mb(r.bytes_position),
+        r.messages_position
+    );
+    println!(
+        "  failed robots  {failed}   rejected steps {}",
+        r.rejected_intents
+    );
+    let t = &r.timing;
+    println!(
+        "  wall time      {:.2} s total, episode {:.3} s ({:.0} ticks/s); round trip p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us over {} phases",
+        t.launcher_wall_time_s, t.wall_time_s, t.ticks_per_second, t.rtt_us.p50, t.rtt_us.p99, t.rtt_us.p999, t.rtt_us.max, t.rtt_us.count
+    );
+    let agents: Vec<String> = r.pids.agents.iter().map(u32::to_string).collect();
+    println!(
+        "  processes      launcher {}, server {}, robots {}",
+        r.pids.launcher,
+        r.pids.server,
+        agents.join(" ")
+    );
+    println!(
+        "  output         {}/ (result.json, trajectory.csv, final.png{})",
+        out.display(),
+        if gif { ", episode.gif" } else { "" }
+    );
+}

@@ -1,0 +1,341 @@
+//! Starting, supervising and cleaning up the processes of a run.
+//!
+//! A run is one world server plus one robot process per robot (plus a trainer when
+//! training), all started by re-executing this binary with a hidden role argument. Every
+//! run has a run id; its iceoryx2 prefix, services, config file and directory derive from
+//! it, so parallel runs never interfere, and teardown removes exactly what the run created:
+//! the run's `/dev/shm/dme<run>_*` objects (including the node counter iceoryx2 0.10 always
+//! leaves behind) and its directory under `/tmp/dme-iox2/`. Runs whose launcher died
+//! without cleaning up are found by their `owner.pid` file and removed at the next start.
+
+use anyhow::{Context, Result, bail};
+use shared::config::{RunConfig, config_path};
+use shared::msg::{RUNS_ROOT, iox_prefix, run_dir};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+/// Where iceoryx2 keeps its shared-memory objects.
+const SHM_DIR: &str = "/dev/shm";
+/// Name of the file holding the launcher's pid in a run directory.
+const OWNER_FILE: &str = "owner.pid";
+/// How long children get after SIGTERM before SIGKILL.
+const TERM_GRACE: Duration = Duration::from_secs(2);
+/// How long robots get to exit after the server finished.
+const EXIT_GRACE: Duration = Duration::from_secs(10);
+/// Supervision poll period.
+const POLL: Duration = Duration::from_millis(5);
+/// A run directory without owner file older than this is considered abandoned.
+const ABANDONED_AFTER: Duration = Duration::from_secs(60);
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+static RUN_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// Installs the Ctrl-C / SIGTERM handler once; supervision loops poll [`interrupted`].
+pub fn install_interrupt_handler() -> Result<()> {
+    static INSTALLED: std::sync::Once = std::sync::Once::new();
+    let mut result = Ok(());
+    INSTALLED.call_once(|| {
+        result = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::SeqCst))
+            .context("installing the Ctrl-C handler");
+    });
+    result
+}
+
+/// True once Ctrl-C (or SIGTERM) was received.
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(Ordering::SeqCst)
+}
+
+/// A fresh run id, unique across processes and within this one; short, because it ends up
+/// in unix socket paths.
+pub fn new_run_id() -> String {
+    let n = RUN_COUNTER.fetch_add(1, Ordering::Relaxed);
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_micros());
+    format!("r{}x{n}t{t}", std::process::id())
+}
+
+/// Checks a user-supplied run id: short, and only letters, digits, `-` and `_`.
+pub fn check_run_id(id: &str) -> Result<()> {
+    if id.is_empty()
+        || id.len() > 24
+        || !id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
+        bail!("run id {id:?} must be 1 to 24 letters, digits, '-' or '_'");
+    }
+    Ok(())
+}
+
+fn pid_alive(pid: i32) -> bool {
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), None).is_ok()
+}
+
+/// Removes everything run `run_id` left in `/dev/shm` and its run directory.
+pub fn cleanup_run(run_id: &str) {
+    // Let iceoryx2 release what dead nodes of the run still hold.
+    if let Ok(node) = shared::iox::node(run_id, "cleanup") {
+        let _ = node.try_cleanup_dead_nodes();
+    }
+    let prefix = iox_prefix(run_id);
+    if let Ok(entries) = std::fs::read_dir(SHM_DIR) {
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(run_dir(run_id));
+}
+
+/// The `/dev/shm` objects of run `run_id` that still exist.
+pub fn leftovers(run_id: &str) -> Vec<String> {
+    let prefix = iox_prefix(run_id);
+    std::fs::read_dir(SHM_DIR)
+        .map(|entries| {
+            entries
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Removes runs whose launcher is gone (crashed or killed before it could clean up).
+/// Returns the ids removed.
+pub fn clean_stale_runs() -> Vec<String> {
+    let mut removed = Vec::new();
+    let Ok(entries) = std::fs::read_dir(RUNS_ROOT) else {
+        return removed;
+    };
+    for e in entries.flatten() {
+        let id = e.file_name().to_string_lossy().into_owned();
+        let owner = std::fs::read_to_string(e.path().join(OWNER_FILE))
+            .ok()
+            .and_then(|s| s.trim().parse::<i32>().ok());
+        let stale = match owner {
+            Some(pid) => !pid_alive(pid),
+            None => e
+                .metadata()
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|age| age > ABANDONED_AFTER),
+        };
+        if stale {
+            cleanup_run(&id);
+            removed.push(id);
+        }
+    }
+    removed
+}
+
+/// A child process of the run and its role.
+#[derive(Debug)]
+pub struct RoleProcess {
+    /// `server`, `robot 2`, `trainer`.
+    pub role: String,
+    /// The process.
+    pub child: Child,
+    /// Exit status once it exited.
+    pub status: Option<ExitStatus>,
+}
+
+/// The processes of a running run; dropping it kills what is left and cleans up.
+#[derive(Debug)]
+pub struct Run {
+    /// The run id.
+    pub run_id: String,
+    /// The world server.
+    pub server: RoleProcess,
+    /// One process per robot.
+    pub agents: Vec<RoleProcess>,
+    /// The trainer, when training.
+    pub trainer: Option<RoleProcess>,
+    cleaned: bool,
+}
+
+/// How a supervised run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunEnd {
+    /// The server finished its work and exited successfully.
+    Finished,
+    /// Ctrl-C or SIGTERM arrived; everything was stopped.
+    Interrupted,
+}
+
+fn role_command(exe: &Path, role: &str, run_id: &str) -> Command {
+    let mut cmd = Command::new(exe);
+    cmd.arg(role).arg("--run-id").arg(run_id);
+    // One compute thread per role (design section 8).
+    cmd.env("RAYON_NUM_THREADS", "1");
+    if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
+        cmd.env("IOX2_LOG_LEVEL", "Error");
+    }
+    cmd.stdin(Stdio::null()).stdout(Stdio::null());
+    cmd
+}
+
+impl Run {
+    /// Prepares the run directory, writes `cfg`, and starts the server and the robots.
+    pub fn start(run_id: &str, cfg: &RunConfig, with_trainer: bool) -> Result<Self> {
+        clean_stale_runs();
+        let dir = PathBuf::from(run_dir(run_id));
+        if dir.exists() {
+            bail!(
+                "run id {run_id} is in use ({} exists); pick another --run-id",
+                dir.display()
+            );
+        }
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::write(dir.join(OWNER_FILE), std::process::id().to_string())
+            .with_context(|| format!("writing {}", dir.join(OWNER_FILE).display()))?;
+        let started = (|| -> Result<Self> {
+            cfg.write(&config_path(run_id))?;
+            let exe = std::env::current_exe().context("locating the dme executable")?;
+            let server = role_command(&exe, "__server", run_id)
+                .spawn()
+                .context("starting the world server")?;
+            let server_pid = server.id();
+            let mut run = Self {
+                run_id: run_id.to_string(),
+                server: RoleProcess {
+                    role: "server".into(),
+                    child: server,
+                    status: None,
+                },
+                agents: Vec::new(),
+                trainer: None,
+                cleaned: false,
+            };
+            for i in 0..cfg.robots {
+                let child = role_command(&exe, "__agent", run_id)
+                    .arg("--robot")
+                    .arg(i.to_string())
+                    .arg("--server-pid")
+                    .arg(server_pid.to_string())
+                    .spawn()
+                    .with_context(|| format!("starting robot {i}"))?;
+                run.agents.push(RoleProcess {
+                    role: format!("robot {i}"),
+                    child,
+                    status: None,
+                });
+            }
+            if with_trainer {
+                let child = role_command(&exe, "__trainer", run_id)
+                    .spawn()
+                    .context("starting the trainer")?;
+                run.trainer = Some(RoleProcess {
+                    role: "trainer".into(),
+                    child,
+                    status: None,
+                });
+            }
+            Ok(run)
+        })();
+        if started.is_err() {
+            cleanup_run(run_id);
+        }
+        started
+    }
+
+    /// Process ids: server, robots, trainer.
+    pub fn pids(&self) -> (u32, Vec<u32>, Option<u32>) {
+        (
+            self.server.child.id(),
+            self.agents.iter().map(|a| a.child.id()).collect(),
+            self.trainer.as_ref().map(|t| t.child.id()),
+        )
+    }
+
+    fn all_mut(&mut self) -> impl Iterator<Item = &mut RoleProcess> {
+        std::iter::once(&mut self.server)
+            .chain(self.agents.iter_mut())
+            .chain(self.trainer.iter_mut())
+    }
+
+    fn reap(&mut self) {
+        for p in self.all_mut() {
+            if p.status.is_none()
+                && let Ok(Some(s)) = p.child.try_wait()
+            {
+                p.status = Some(s);
+            }
+        }
+    }
+
+    /// Waits until the server exits (reaping robots that exit or crash meanwhile) or the
+    /// user interrupts. On success the robots get a grace period to exit.
+    pub fn supervise(&mut self) -> Result<RunEnd> {
+        loop {
+            self.reap();
+            if interrupted() {
+                self.stop();
+                return Ok(RunEnd::Interrupted);
+            }
+            if let Some(status) = self.server.status {
+                if !status.success() {
+                    self.stop();
+                    bail!("the world server failed ({status}); see its message above");
+                }
+                let t0 = Instant::now();
+                while t0.elapsed() < EXIT_GRACE
+                    && self.all_mut().any(|p| p.status.is_none())
+                {
+                    self.reap();
+                    if interrupted() {
+                        break;
+                    }
+                    std::thread::sleep(POLL);
+                }
+                self.stop();
+                return Ok(RunEnd::Finished);
+            }
+            std::thread::sleep(POLL);
+        }
+    }
+
+    /// SIGTERM to every live child, then SIGKILL after a grace period, then reap.
+    pub fn stop(&mut self) {
+        for p in self.all_mut() {
+            if p.status.is_none() {
+                let _ = nix::sys::signal::kill(
+                    nix::unistd::Pid::from_raw(p.child.id() as i32),
+                    nix::sys::signal::SIGTERM,
+                );
+            }
+        }
+        let t0 = Instant::now();
+        while t0.elapsed() < TERM_GRACE && self.all_mut().any(|p| p.status.is_none()) {
+            self.reap();
+            std::thread::sleep(POLL);
+        }
+        for p in self.all_mut() {
+            if p.status.is_none() {
+                let _ = p.child.kill();
+                p.status = p.child.wait().ok();
+            }
+        }
+    }
+
+    /// Stops everything and removes the run's shared memory and directory.
+    pub fn cleanup(&mut self) {
+        if !self.cleaned {
+            self.stop();
+            cleanup_run(&self.run_id);
+            self.cleaned = true;
+        }
+    }
+}
+
+impl Drop for Run {
+    fn drop(&mut self) {
+        self.cleanup();
+    }
+}

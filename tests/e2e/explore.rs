@@ -1,0 +1,114 @@
+//! Exploration through real processes: coverage, policies, maps, determinism.
+
+use crate::util::{TestRun, repo_map};
+use dme::loopback::comparable;
+
+/// A small generated map so the many runs below stay quick.
+const SMALL: &str = "gen:office:seed=3:size=120x120";
+
+#[test]
+fn three_nf_robots_reach_95_percent_on_the_default_map() {
+    let run = TestRun::new("nf3");
+    let r = run.explore_ok(&["--robots", "3", "--policy", "nf"]);
+    assert!(r.reached_95, "coverage {}", r.explored_fraction);
+    assert!(r.explored_fraction >= 0.95);
+    assert!(r.distance_cells > 0.0);
+    assert_eq!(r.per_robot.len(), 3);
+    // One OS process per robot plus the server, all distinct from the launcher.
+    let mut pids = r.pids.agents.clone();
+    pids.push(r.pids.server);
+    pids.push(r.pids.launcher);
+    pids.sort_unstable();
+    pids.dedup();
+    assert_eq!(pids.len(), 5, "pids {:?}", r.pids);
+    assert!(run.out.join("final.png").exists());
+    assert!(run.out.join("trajectory.csv").exists());
+    assert!(run.out.join("result.json").exists());
+}
+
+#[test]
+fn every_policy_and_comm_model_completes() {
+    for policy in ["rf", "nf", "nf-sector", "utility"] {
+        for comm in ["nc", "cc", "lc"] {
+            let run = TestRun::new("pc");
+            let r = run.explore_ok(&["--map", SMALL, "--policy", policy, "--comm", comm]);
+            assert!(r.reached_95, "{policy}/{comm}: coverage {}", r.explored_fraction);
+            assert!(r.failed_robots.is_empty(), "{policy}/{comm}");
+        }
+    }
+}
+
+#[test]
+fn rounds_schedule_completes() {
+    let run = TestRun::new("rounds");
+    let r = run.explore_ok(&["--map", SMALL, "--schedule", "rounds", "--max-rounds", "400"]);
+    assert!(r.reached_95, "coverage {}", r.explored_fraction);
+    assert!(r.rounds > 0);
+}
+
+#[test]
+fn same_command_twice_gives_identical_results() {
+    let args = ["--map", SMALL, "--policy", "rf", "--seed", "11", "--comm", "lc"];
+    let a = TestRun::new("detA").explore_ok(&args);
+    let b = TestRun::new("detB").explore_ok(&args);
+    assert_eq!(comparable(&a), comparable(&b));
+    assert_ne!(a.pids.server, b.pids.server);
+}
+
+#[test]
+fn waking_on_events_gives_the_same_result_as_every_tick_lockstep() {
+    for policy in ["nf", "utility", "rf"] {
+        let base = ["--map", SMALL, "--policy", policy, "--seed", "5", "--map-encoding", "delta"];
+        let ev = TestRun::new("ev").explore_ok(&[&base[..], &["--wake", "event"]].concat());
+        let et = TestRun::new("et").explore_ok(&[&base[..], &["--wake", "every-tick"]].concat());
+        let mut a = comparable(&ev);
+        let mut b = comparable(&et);
+        for v in [&mut a, &mut b] {
+            let o = v.as_object_mut().expect("object");
+            o.remove("wake_phases");
+            o["config"].as_object_mut().expect("config").remove("wake");
+        }
+        assert_eq!(a, b, "{policy}");
+        assert!(ev.wake_phases < et.wake_phases, "{policy}: event mode should need fewer round trips");
+    }
+}
+
+#[test]
+fn multi_process_run_matches_the_in_process_oracle() {
+    let run = TestRun::new("oracle");
+    let r = run.explore_ok(&["--map", SMALL, "--policy", "utility", "--seed", "9"]);
+    let (out, _) = dme::loopback::run_in_process(&r.config).expect("in-process run");
+    let mut a = comparable(&r);
+    let mut b = comparable(&out.result);
+    for v in [&mut a, &mut b] {
+        v.as_object_mut().expect("object").remove("config");
+    }
+    assert_eq!(a, b);
+}
+
+#[test]
+fn each_repository_map_explores() {
+    // Large real maps run to a tick limit; small ones to 95 %.
+    let maps = [
+        ("ros/turtlebot3_world.yaml", None),
+        ("ros/aws_small_house.yaml", Some("600")),
+        ("ros/intel_lab.yaml", Some("300")),
+        ("ros/willow_garage_gazebo.yaml", Some("300")),
+        ("houseexpo/0004d52d1aeeb8ae6de39d6bd993e992.json", None),
+        ("houseexpo/0a1b29dba355df2ab02630133187bfab.json", None),
+    ];
+    for (rel, limit) in maps {
+        let run = TestRun::new("map");
+        let spec = repo_map(rel);
+        let mut args = vec!["--map", spec.as_str(), "--robots", "2"];
+        if let Some(l) = limit {
+            args.extend(["--max-ticks", l]);
+        }
+        let r = run.explore_ok(&args);
+        assert!(r.failed_robots.is_empty(), "{rel}");
+        assert!(r.explored_fraction > 0.05, "{rel}: coverage {}", r.explored_fraction);
+        if limit.is_none() {
+            assert!(r.reached_95, "{rel}: coverage {}", r.explored_fraction);
+        }
+    }
+}

@@ -1,0 +1,82 @@
+//! Helpers for the end-to-end tests: find the `dme` binary, give every test its own run id
+//! and output directory, and check that nothing is left in `/dev/shm` afterwards.
+
+use dme::launch::leftovers;
+use shared::metrics::EpisodeResult;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// A test's private run: unique id (unique across test threads and concurrent cargo runs),
+/// output directory, and a leak check on drop.
+pub struct TestRun {
+    pub id: String,
+    pub out: PathBuf,
+}
+
+impl TestRun {
+    pub fn new(tag: &str) -> Self {
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let id = format!("t{}x{n}{tag}", std::process::id());
+        let id: String = id.chars().take(24).collect();
+        let out = std::env::temp_dir().join("dme-e2e").join(&id);
+        let _ = std::fs::remove_dir_all(&out);
+        Self { id, out }
+    }
+
+    /// `dme explore` for this run with `args`, JSON on stdout.
+    pub fn explore(&self, args: &[&str]) -> Output {
+        let mut cmd = dme();
+        cmd.arg("explore")
+            .arg("--json")
+            .arg("--run-id")
+            .arg(&self.id)
+            .arg("--out")
+            .arg(&self.out)
+            .args(args);
+        cmd.output().expect("dme runs")
+    }
+
+    /// Runs `dme explore` and parses the result, failing the test on error.
+    pub fn explore_ok(&self, args: &[&str]) -> EpisodeResult {
+        let out = self.explore(args);
+        assert!(
+            out.status.success(),
+            "dme explore {args:?} failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+            panic!(
+                "stdout is not one result object ({e}): {}",
+                String::from_utf8_lossy(&out.stdout)
+            )
+        })
+    }
+}
+
+impl Drop for TestRun {
+    fn drop(&mut self) {
+        let left = leftovers(&self.id);
+        let dir_left = std::path::Path::new(&shared::msg::run_dir(&self.id)).exists();
+        dme::launch::cleanup_run(&self.id);
+        let _ = std::fs::remove_dir_all(&self.out);
+        if !std::thread::panicking() {
+            assert!(left.is_empty(), "run {} leaked shared memory: {left:?}", self.id);
+            assert!(!dir_left, "run {} left its run directory", self.id);
+        }
+    }
+}
+
+/// The `dme` binary under test.
+pub fn dme() -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_dme"));
+    cmd.env_remove("IOX2_LOG_LEVEL");
+    cmd
+}
+
+/// Path of a map shipped in the repository.
+pub fn repo_map(rel: &str) -> String {
+    format!("{}/maps/{rel}", env!("CARGO_MANIFEST_DIR"))
+}
