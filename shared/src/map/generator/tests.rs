@@ -1,0 +1,271 @@
+//! Generator invariants: reachability, wall thickness, border, determinism, room kinds.
+
+use super::*;
+use crate::grid::Cell;
+use crate::map::{MapSpec, border_is_occupied, load};
+use proptest::prelude::*;
+
+fn generated(spec: &str) -> WorldMap {
+    load(spec).unwrap_or_else(|e| panic!("{spec}: {e}"))
+}
+
+/// Occupied cells with free cells on two opposite sides: walls only one cell thick.
+fn thin_wall_cells(truth: &TruthGrid) -> Vec<Cell> {
+    let free = |c: Cell| truth.get(c) == Some(Truth::Free);
+    truth
+        .iter()
+        .filter(|&(c, t)| {
+            t == Truth::Occupied
+                && ((free(c.offset(-1, 0)) && free(c.offset(1, 0)))
+                    || (free(c.offset(0, -1)) && free(c.offset(0, 1))))
+        })
+        .map(|(c, _)| c)
+        .collect()
+}
+
+/// Free cells that lie in no fully free 3x3 window: passages (doors) narrower than
+/// [`plan::MIN_DOOR_CELLS`] cells.
+fn narrow_passage_cells(truth: &TruthGrid) -> Vec<Cell> {
+    let side = plan::MIN_DOOR_CELLS;
+    let free = |c: Cell| truth.get(c) == Some(Truth::Free);
+    let window_free =
+        |corner: Cell| (0..side).all(|dy| (0..side).all(|dx| free(corner.offset(dx, dy))));
+    truth
+        .iter()
+        .filter(|&(c, t)| {
+            t == Truth::Free
+                && !(0..side).any(|dy| (0..side).any(|dx| window_free(c.offset(-dx, -dy))))
+        })
+        .map(|(c, _)| c)
+        .collect()
+}
+
+/// Checks every invariant the generator promises.
+#[track_caller]
+fn check_invariants(map: &WorldMap) {
+    let name = &map.name;
+    assert!(
+        border_is_occupied(&map.truth),
+        "{name}: border has a free cell"
+    );
+    assert_eq!(
+        map.n_reachable,
+        map.n_free(),
+        "{name}: unreachable free cells"
+    );
+    let thin = thin_wall_cells(&map.truth);
+    assert!(
+        thin.is_empty(),
+        "{name}: 1-cell walls at {:?}",
+        &thin[..thin.len().min(5)]
+    );
+    let narrow = narrow_passage_cells(&map.truth);
+    assert!(
+        narrow.is_empty(),
+        "{name}: narrow passages at {:?}",
+        &narrow[..narrow.len().min(5)]
+    );
+    assert!(!map.rooms.is_empty(), "{name}: no rooms");
+    for room in &map.rooms {
+        for y in room.min.y..=room.max.y {
+            for x in room.min.x..=room.max.x {
+                assert!(
+                    map.is_reachable(Cell::new(x, y)),
+                    "{name}: room {room:?} not free"
+                );
+            }
+        }
+    }
+}
+
+fn kinds(map: &WorldMap) -> Vec<&str> {
+    let mut kinds: Vec<&str> = map.rooms.iter().map(|r| r.name.as_str()).collect();
+    kinds.sort_unstable();
+    kinds.dedup();
+    kinds
+}
+
+/// FNV-1a over the grid, for snapshotting maps compactly.
+fn fingerprint(map: &WorldMap) -> String {
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    for &t in map.truth.cells() {
+        hash ^= t as u64;
+        hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!(
+        "{}x{} free={} rooms={} hash={hash:016x}",
+        map.width(),
+        map.height(),
+        map.n_free(),
+        map.rooms.len()
+    )
+}
+
+#[test]
+fn invariant_checks_catch_thin_walls_and_narrow_doors() {
+    // A one-cell wall stub, with room to pass under it.
+    let map = WorldMap::from_ascii(
+        "
+##########
+#...#....#
+#...#....#
+#........#
+#........#
+#........#
+##########",
+        0.05,
+    )
+    .expect("free cells");
+    assert_eq!(
+        thin_wall_cells(&map.truth),
+        vec![Cell::new(4, 1), Cell::new(4, 2)]
+    );
+    assert_eq!(narrow_passage_cells(&map.truth), Vec::<Cell>::new());
+    // A one-cell-wide door in a three-cell wall.
+    let door = WorldMap::from_ascii(
+        "
+#########
+#...###.#
+#.......#
+#...###.#
+#########",
+        0.05,
+    )
+    .expect("free cells");
+    assert_eq!(
+        narrow_passage_cells(&door.truth),
+        vec![
+            Cell::new(7, 1),
+            Cell::new(4, 2),
+            Cell::new(5, 2),
+            Cell::new(6, 2),
+            Cell::new(7, 2),
+            Cell::new(7, 3)
+        ]
+    );
+}
+
+#[test]
+fn default_map_is_an_office_of_the_paper_scale() {
+    let map = generated(crate::map::DEFAULT_MAP_SPEC);
+    assert_eq!((map.width(), map.height()), (200, 200));
+    assert_eq!(map.resolution, 0.05);
+    assert_eq!(map.name, "gen:office:seed=1:size=200x200:resolution=0.05");
+    check_invariants(&map);
+    let k = kinds(&map);
+    assert!(k.contains(&"corridor") && k.contains(&"office"), "{k:?}");
+    assert!(map.rooms.len() >= 5, "{} rooms", map.rooms.len());
+}
+
+#[test]
+fn default_maps_do_not_change_by_accident() {
+    let all: Vec<String> = families()
+        .iter()
+        .map(|f| fingerprint(&generated(&f.example_spec())))
+        .collect();
+    expect_test::expect![[r#"
+        200x200 free=35836 rooms=6 hash=c858105ecb454beb
+        200x200 free=35850 rooms=8 hash=9b81c8990fcaa039
+        480x200 free=88300 rooms=10 hash=16ed2424a92f7515"#]]
+    .assert_eq(&all.join("\n"));
+}
+
+#[test]
+fn every_family_has_its_room_kinds() {
+    let office = generated("gen:office:seed=2:size=400x400");
+    check_invariants(&office);
+    let k = kinds(&office);
+    assert!(
+        k.contains(&"corridor") && k.contains(&"office"),
+        "office: {k:?}"
+    );
+
+    let house = generated("gen:house:seed=2");
+    check_invariants(&house);
+    let k = kinds(&house);
+    for kind in ["living_room", "kitchen", "bathroom"] {
+        assert!(k.contains(&kind), "house lacks {kind}: {k:?}");
+    }
+    assert!(house.rooms.len() >= 4, "house: {} rooms", house.rooms.len());
+
+    let hospital = generated("gen:hospital:seed=2");
+    check_invariants(&hospital);
+    let k = kinds(&hospital);
+    for kind in ["corridor", "patient_room", "hall", "lobby"] {
+        assert!(k.contains(&kind), "hospital lacks {kind}: {k:?}");
+    }
+}
+
+#[test]
+fn largest_maps_keep_the_invariants() {
+    for family in families() {
+        let map = generated(&format!("gen:{}:seed=5:size=1000x1000", family.name));
+        check_invariants(&map);
+        assert!(
+            map.rooms.len() > 30,
+            "{}: {} rooms",
+            map.name,
+            map.rooms.len()
+        );
+    }
+}
+
+#[test]
+fn seeds_change_the_plan() {
+    let a = generated("gen:office:seed=1");
+    let b = generated("gen:office:seed=2");
+    assert_ne!(a.truth, b.truth);
+}
+
+#[test]
+fn rooms_keep_their_metric_size_across_resolutions() {
+    // At 0.1 m/cell the same 200x200 cells hold a 20 m floor: more rooms than at 0.05.
+    let fine = generated("gen:office:seed=3:size=200x200:resolution=0.05");
+    let coarse = generated("gen:office:seed=3:size=200x200:resolution=0.1");
+    check_invariants(&coarse);
+    assert!(coarse.rooms.len() > fine.rooms.len());
+}
+
+#[test]
+fn family_names_round_trip() {
+    for info in families() {
+        assert_eq!(Family::from_name(info.name), Some(info.family));
+        assert_eq!(info.family.name(), info.name);
+        let spec = MapSpec::parse(&info.example_spec()).expect("example parses");
+        assert!(matches!(spec, MapSpec::Generated(g) if g.family == info.family));
+    }
+    assert_eq!(Family::from_name("castle"), None);
+}
+
+fn any_spec() -> impl Strategy<Value = GenSpec> {
+    let family = prop::sample::select(vec![Family::Office, Family::House, Family::Hospital]);
+    let resolution = prop::sample::select(vec![0.02, 0.05, 0.1, 0.2]);
+    (family, any::<u64>(), 100u32..=400, 100u32..=400, resolution).prop_map(
+        |(family, seed, width, height, resolution)| GenSpec {
+            family,
+            seed,
+            width,
+            height,
+            resolution,
+        },
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    #[test]
+    fn generated_maps_keep_every_invariant(spec in any_spec()) {
+        let map = generate(&spec).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        check_invariants(&map);
+        prop_assert_eq!((map.width(), map.height()), (spec.width, spec.height));
+    }
+
+    #[test]
+    fn generation_is_deterministic(spec in any_spec()) {
+        let a = generate(&spec).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let b = generate(&spec).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert_eq!(a.truth, b.truth);
+        prop_assert_eq!(a.rooms, b.rooms);
+    }
+}
