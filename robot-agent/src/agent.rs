@@ -269,6 +269,7 @@ impl Agent {
         let rejected = header.flags & WAKE_FLAG_REJECTED != 0;
         if rejected {
             self.path.clear();
+            self.fault_pending = false;
         }
         self.consume_messages(seq, inbox);
 
@@ -562,7 +563,8 @@ impl Agent {
         }
     }
 
-    /// Test hook: corrupt the first real commitment as the configured fault says.
+    /// Test hook: corrupt commitments as the configured fault says, until the server
+    /// rejects one.
     fn inject_fault(&mut self, c: &mut Commit) {
         if !self.fault_pending || c.header.n_path == 0 {
             return;
@@ -570,24 +572,58 @@ impl Agent {
         let Some(spec) = self.cfg.fault else {
             return;
         };
-        let w = self.belief.width() as i32;
-        let bad = match spec.fault {
+        let n_path = c.header.n_path as usize;
+        let width = self.belief.width() as i32;
+        let index = move |p: Cell| (p.y * width + p.x) as u32;
+        match spec.fault {
             Fault::PathJump => {
                 // Two cells away from the robot: a jump the server must refuse.
-                let c2 = self.pose.offset(2, 0);
-                self.belief.contains(c2).then_some(c2)
+                let far = self.pose.offset(2, 0);
+                if self.belief.contains(far) {
+                    c.words[0] = index(far);
+                    self.fault_pending = false;
+                }
             }
-            Fault::PathWall => self
-                .pose
-                .neighbors8()
-                .into_iter()
-                .find(|&n| self.belief.get(n) == Some(Belief::Occupied)),
-            Fault::Crash(_) => None,
-        };
-        if let Some(bad) = bad {
-            c.words[0] = (bad.y * w + bad.x) as u32;
-            self.fault_pending = false;
+            Fault::PathWall => {
+                // Walk to a free cell next to a known wall, then step into the wall.
+                if let Some(path) = self.path_into_wall() {
+                    let watch: Vec<u32> = c.words[n_path..].to_vec();
+                    c.words.clear();
+                    c.words.extend(path.iter().map(|&p| index(p)));
+                    c.header.n_path = path.len() as u32;
+                    c.words.extend(watch);
+                    // Stays pending (the path is re-sent from wherever the robot is) until
+                    // the server rejects the step into the wall.
+                }
+            }
+            Fault::Crash(_) => {}
         }
+    }
+
+    /// A path to a known-free cell next to the nearest known wall, then into the wall.
+    fn path_into_wall(&mut self) -> Option<Vec<Cell>> {
+        let mut walls: Vec<Cell> = self
+            .belief
+            .iter()
+            .filter(|&(_, b)| b == Belief::Occupied)
+            .map(|(c, _)| c)
+            .collect();
+        walls.sort_by_key(|w| w.dist_sq(self.pose));
+        let traversal = self.traversal();
+        for wall in walls {
+            for (dx, dy) in shared::grid::N4 {
+                let free = wall.offset(dx, dy);
+                if self.belief.get(free) != Some(Belief::Free) {
+                    continue;
+                }
+                if let Some(p) = self.planner.astar(&self.belief, self.pose, free, traversal) {
+                    let mut cells = p.cells;
+                    cells.push(wall);
+                    return Some(cells);
+                }
+            }
+        }
+        None
     }
 
     /// True if this robot should crash itself now (fault injection).
