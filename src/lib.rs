@@ -27,12 +27,19 @@ pub enum Command {
     /// List, render and describe maps.
     #[command(subcommand)]
     Maps(cmd::maps::MapsCommand),
+    /// Benchmarks (IPC latency and bandwidth, simulator throughput, trainer updates), each
+    /// against a baseline measured in the same run.
+    #[command(subcommand)]
+    Bench(cmd::bench::BenchCommand),
     /// Role: the world server of a run (started by the launcher).
     #[command(name = "__server", hide = true)]
     Server(sim_server::ServerArgs),
     /// Role: one robot of a run (started by the launcher).
     #[command(name = "__agent", hide = true)]
     Agent(robot_agent::AgentArgs),
+    /// Role: a peer process of `dme bench ipc`.
+    #[command(name = "__bench-peer", hide = true)]
+    BenchPeer(cmd::bench::ipc::BenchPeerArgs),
 }
 
 /// Runs a parsed command line.
@@ -40,6 +47,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Explore(args) => cmd::explore::run(&args),
         Command::Maps(cmd) => cmd::maps::run(cmd),
+        Command::Bench(cmd) => cmd::bench::run(cmd),
+        Command::BenchPeer(args) => cmd::bench::ipc::peer(&args),
         Command::Server(args) => sim_server::run(&args),
         Command::Agent(args) => robot_agent::run(&args),
     }

@@ -1,4 +1,5 @@
 //! The subcommands of `dme`, one module each.
 
+pub mod bench;
 pub mod explore;
 pub mod maps;
