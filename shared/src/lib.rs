@@ -5,4 +5,15 @@
 
 pub mod grid;
 pub mod map;
+pub mod sensor;
+pub mod belief;
+pub mod frontier;
+pub mod plan;
+pub mod coverage;
+pub mod mapcodec;
+pub mod msg;
+pub mod rng;
+pub mod iox;
 pub mod render;
+pub mod config;
+pub mod metrics;

@@ -1,0 +1,848 @@
+//! Grid path planning: A* between two cells, nearest-goal search, and Dijkstra distance fields.
+//!
+//! All searches share one model:
+//! - 8-connected moves, orthogonal steps cost 1 and diagonal steps sqrt(2);
+//! - no corner cutting: a diagonal step needs both orthogonal cells it passes between to be
+//!   passable (the rule of [`crate::grid::step_allowed`]);
+//! - passability is an arbitrary predicate on row-major indices, with a [`Traversal`]
+//!   convenience for belief maps; the start cell itself need not be passable (the robot is
+//!   standing on it), every other cell of a path is;
+//! - a [`Path`] excludes the start and includes the goal; start == goal gives an empty path
+//!   of cost 0 (the reference implementation failed there).
+//!
+//! Costs are kept exactly while searching: a node stores its numbers of orthogonal and
+//! diagonal steps, and the search orders nodes by the fixed-point key `orthogonal * 2^32 +
+//! diagonal * round(sqrt(2) * 2^32)`, an integer that is independent of summation order. This
+//! makes the results bit-for-bit deterministic, makes equal-cost ties genuinely equal, and
+//! lets ties be broken by rule: smallest `f`, then largest whole-cell part of `g` (deeper
+//! first, which keeps A* from flooding plateaus of equal `f`), then smallest row-major index.
+//! The octile heuristic in the same integer metric is consistent, so A* never reopens a node
+//! and returns an optimal path. (The rounding of `sqrt(2) * 2^32` can only matter between two
+//! paths whose true lengths differ by less than about `1e-10` cells per diagonal step.)
+//! Reported costs are `orthogonal + diagonal * sqrt(2)` in `f64`.
+//!
+//! [`Planner`] and [`DistanceField`] keep their scratch (per-cell state and the binary heap)
+//! between queries and reset it with generation stamps, so steady-state queries allocate only
+//! the returned path.
+
+use crate::grid::{Belief, BeliefGrid, Cell, Grid, N8};
+use std::collections::BinaryHeap;
+use std::f64::consts::SQRT_2;
+
+/// Fixed-point cost of an orthogonal step (`2^32`).
+const ORTH: u64 = 1 << 32;
+/// Fixed-point cost of a diagonal step, `round(sqrt(2) * 2^32)`.
+const DIAG: u64 = 6_074_001_000;
+/// Slack when comparing an `f64` cost with a user-given cutoff.
+const COST_EPS: f64 = 1e-9;
+
+/// Which belief-map cells a search may enter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Traversal {
+    /// Only cells known to be free (the default: plan on what has been seen).
+    #[default]
+    KnownFree,
+    /// Free and unknown cells (optimistic planning through unexplored space).
+    Optimistic,
+}
+
+impl Traversal {
+    /// True if a cell believed to be `state` may be entered.
+    pub fn passable(self, state: Belief) -> bool {
+        match self {
+            Traversal::KnownFree => state == Belief::Free,
+            Traversal::Optimistic => state != Belief::Occupied,
+        }
+    }
+}
+
+/// A planned path.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Path {
+    /// The cells to walk through in order: excludes the start, includes the goal; empty when
+    /// the start is the goal.
+    pub cells: Vec<Cell>,
+    /// Length in cells: orthogonal steps count 1, diagonal steps sqrt(2).
+    pub cost: f64,
+}
+
+/// The `f64` cost of a path with these step counts.
+fn cost_of(orth: u32, diag: u32) -> f64 {
+    f64::from(orth) + f64::from(diag) * SQRT_2
+}
+
+/// The fixed-point search key of a path with these step counts.
+fn key_of(orth: u32, diag: u32) -> u64 {
+    u64::from(orth) * ORTH + u64::from(diag) * DIAG
+}
+
+/// The fixed-point octile distance between two cells (the A* heuristic).
+fn octile_key(ax: i32, ay: i32, bx: i32, by: i32) -> u64 {
+    let dx = u64::from(ax.abs_diff(bx));
+    let dy = u64::from(ay.abs_diff(by));
+    let (lo, hi) = if dx < dy { (dx, dy) } else { (dy, dx) };
+    (hi - lo) * ORTH + lo * DIAG
+}
+
+/// Per-cell search state; valid only when `stamp` is this search's open or closed stamp.
+#[derive(Debug, Clone, Copy, Default)]
+struct NodeState {
+    orth: u32,
+    diag: u32,
+    parent: u32,
+    stamp: u32,
+}
+
+/// A heap entry packed into one integer so that heap comparisons are a single `u128`
+/// compare: the max-heap holds the bitwise complement of `f << 64 | (u32::MAX - g_cells) << 32
+/// | idx`, so it pops the smallest `f`, then the largest `g` (whole cells, `g >> 32`), then the
+/// smallest index.
+fn open_entry(f: u64, g: u64, idx: u32) -> u128 {
+    let deeper_first = u32::MAX - (g >> 32) as u32;
+    !((u128::from(f) << 64) | (u128::from(deeper_first) << 32) | u128::from(idx))
+}
+
+/// The cell index of a heap entry made by [`open_entry`].
+fn entry_index(entry: u128) -> usize {
+    (!entry) as u32 as usize
+}
+
+/// The best-first search engine behind [`Planner`] and [`DistanceField`].
+#[derive(Debug, Clone, Default)]
+struct Search {
+    width: u32,
+    height: u32,
+    nodes: Vec<NodeState>,
+    heap: BinaryHeap<u128>,
+    /// This search's open stamp; its closed stamp is `open + 1`.
+    open: u32,
+    start: Option<u32>,
+}
+
+impl Search {
+    /// Sizes the scratch for a `width` x `height` grid and starts a new generation.
+    fn begin(&mut self, width: u32, height: u32) {
+        let n_cells = width as usize * height as usize;
+        debug_assert!(
+            n_cells < u32::MAX as usize,
+            "grid too large for u32 indices"
+        );
+        self.width = width;
+        self.height = height;
+        if self.nodes.len() != n_cells {
+            // Stale stamps are all below the next generation's, so they read as unseen.
+            self.nodes.resize(n_cells, NodeState::default());
+        }
+        if self.open >= u32::MAX - 4 {
+            self.nodes.fill(NodeState::default());
+            self.open = 0;
+        }
+        self.open += 2;
+        self.heap.clear();
+        self.start = None;
+    }
+
+    fn closed(&self) -> u32 {
+        self.open + 1
+    }
+
+    fn index(&self, c: Cell) -> Option<usize> {
+        let inside =
+            c.x >= 0 && c.y >= 0 && (c.x as u32) < self.width && (c.y as u32) < self.height;
+        inside.then(|| c.y as usize * self.width as usize + c.x as usize)
+    }
+
+    fn cell(&self, idx: usize) -> Cell {
+        let w = self.width as usize;
+        Cell::new((idx % w) as i32, (idx / w) as i32)
+    }
+
+    /// True if `idx` was settled (closed) by the current search.
+    fn settled(&self, idx: usize) -> bool {
+        self.nodes
+            .get(idx)
+            .is_some_and(|n| n.stamp == self.closed())
+    }
+
+    /// Runs a best-first search from `start` (which must be inside the grid) and returns the
+    /// first settled cell that satisfies `is_goal`, or `None` once the frontier is exhausted
+    /// or the next cell would cost more than `max_cost`. `heuristic` must be consistent in
+    /// the fixed-point metric (0 gives Dijkstra).
+    fn run(
+        &mut self,
+        passable: impl Fn(usize) -> bool,
+        start: usize,
+        heuristic: impl Fn(i32, i32) -> u64,
+        is_goal: impl Fn(usize) -> bool,
+        max_cost: f64,
+    ) -> Option<usize> {
+        let (open, closed) = (self.open, self.closed());
+        let (w, h) = (self.width as i32, self.height as i32);
+        self.start = Some(start as u32);
+        let s = self.cell(start);
+        self.nodes[start] = NodeState {
+            orth: 0,
+            diag: 0,
+            parent: start as u32,
+            stamp: open,
+        };
+        self.heap
+            .push(open_entry(heuristic(s.x, s.y), 0, start as u32));
+        while let Some(entry) = self.heap.pop() {
+            let idx = entry_index(entry);
+            let node = self.nodes[idx];
+            if node.stamp == closed {
+                // A stale entry: with a consistent heuristic a node's first pop carries its
+                // best cost, so later entries of a closed node are outdated.
+                continue;
+            }
+            if cost_of(node.orth, node.diag) > max_cost + COST_EPS {
+                return None;
+            }
+            self.nodes[idx].stamp = closed;
+            if is_goal(idx) {
+                return Some(idx);
+            }
+            let (x, y) = ((idx % w as usize) as i32, (idx / w as usize) as i32);
+            // Orthogonal neighbours first (N8 order); their passability gates the diagonals.
+            let mut ortho_ok = [false; 4];
+            for (k, &(dx, dy)) in N8.iter().enumerate() {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= w || ny >= h {
+                    continue;
+                }
+                let diagonal = k >= 4;
+                if diagonal {
+                    // Corner rule: both orthogonal cells passed between must be passable.
+                    let horizontal = if dx > 0 { 0 } else { 2 };
+                    let vertical = if dy > 0 { 1 } else { 3 };
+                    if !(ortho_ok[horizontal] && ortho_ok[vertical]) {
+                        continue;
+                    }
+                }
+                let n_idx = ny as usize * w as usize + nx as usize;
+                if !passable(n_idx) {
+                    continue;
+                }
+                if !diagonal {
+                    ortho_ok[k] = true;
+                }
+                let state = &mut self.nodes[n_idx];
+                if state.stamp == closed {
+                    continue;
+                }
+                let (orth, diag) = if diagonal {
+                    (node.orth, node.diag + 1)
+                } else {
+                    (node.orth + 1, node.diag)
+                };
+                let n_g = key_of(orth, diag);
+                if state.stamp != open || n_g < key_of(state.orth, state.diag) {
+                    *state = NodeState {
+                        orth,
+                        diag,
+                        parent: idx as u32,
+                        stamp: open,
+                    };
+                    self.heap
+                        .push(open_entry(n_g + heuristic(nx, ny), n_g, n_idx as u32));
+                }
+            }
+        }
+        None
+    }
+
+    /// The path from the search's start to the settled cell `goal`.
+    fn path_to(&self, goal: usize) -> Option<Path> {
+        let start = self.start? as usize;
+        if !self.settled(goal) {
+            return None;
+        }
+        let node = self.nodes[goal];
+        let n_steps = (node.orth + node.diag) as usize;
+        let mut cells = Vec::with_capacity(n_steps);
+        let mut idx = goal;
+        while idx != start {
+            cells.push(self.cell(idx));
+            idx = self.nodes[idx].parent as usize;
+        }
+        cells.reverse();
+        debug_assert_eq!(cells.len(), n_steps);
+        Some(Path {
+            cells,
+            cost: cost_of(node.orth, node.diag),
+        })
+    }
+}
+
+/// A reusable A* planner; keep one per robot and query it as often as needed.
+#[derive(Debug, Clone, Default)]
+pub struct Planner {
+    search: Search,
+    /// Goal marks for [`Planner::nearest`]: a cell is a goal when its mark equals `goal_epoch`.
+    goal_mark: Vec<u32>,
+    goal_epoch: u32,
+}
+
+impl Planner {
+    /// A planner with empty scratch; it grows to the first grid it plans on.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The shortest path on `belief` from `start` to `goal` through cells passable under
+    /// `traversal`; `None` if the goal is outside the grid, not passable, or unreachable.
+    pub fn astar(
+        &mut self,
+        belief: &BeliefGrid,
+        start: Cell,
+        goal: Cell,
+        traversal: Traversal,
+    ) -> Option<Path> {
+        let cells = belief.cells();
+        self.astar_by(
+            belief.width(),
+            belief.height(),
+            |i| traversal.passable(cells[i]),
+            start,
+            goal,
+        )
+    }
+
+    /// The shortest path on a `width` x `height` grid whose passable cells are those where
+    /// `passable(row-major index)` holds. Start == goal gives an empty path; `None` if either
+    /// end is outside the grid, or the goal is not passable or unreachable.
+    pub fn astar_by(
+        &mut self,
+        width: u32,
+        height: u32,
+        passable: impl Fn(usize) -> bool,
+        start: Cell,
+        goal: Cell,
+    ) -> Option<Path> {
+        self.search.begin(width, height);
+        let start_idx = self.search.index(start)?;
+        let goal_idx = self.search.index(goal)?;
+        if start_idx == goal_idx {
+            return Some(Path::default());
+        }
+        if !passable(goal_idx) {
+            return None;
+        }
+        let (gx, gy) = (goal.x, goal.y);
+        let reached = self.search.run(
+            passable,
+            start_idx,
+            |x, y| octile_key(x, y, gx, gy),
+            |i| i == goal_idx,
+            f64::INFINITY,
+        )?;
+        self.search.path_to(reached)
+    }
+
+    /// The cheapest path from `start` to any cell of `candidates` (for example the frontier
+    /// cells) on `belief` under `traversal`. Ties in cost go to the candidate with the
+    /// smallest row-major index; `start` itself counts if it is a candidate (empty path).
+    /// Candidates outside the grid are ignored. Stops as soon as the nearest is found.
+    pub fn nearest(
+        &mut self,
+        belief: &BeliefGrid,
+        start: Cell,
+        traversal: Traversal,
+        candidates: &[Cell],
+    ) -> Option<Path> {
+        let n_cells = belief.len();
+        if self.goal_mark.len() != n_cells {
+            self.goal_mark.resize(n_cells, 0);
+        }
+        self.goal_epoch = self.goal_epoch.wrapping_add(1);
+        if self.goal_epoch == 0 {
+            self.goal_mark.fill(0);
+            self.goal_epoch = 1;
+        }
+        for &c in candidates {
+            if belief.contains(c) {
+                self.goal_mark[belief.index_of(c)] = self.goal_epoch;
+            }
+        }
+        let cells = belief.cells();
+        let (marks, epoch) = (&self.goal_mark, self.goal_epoch);
+        Self::nearest_in(
+            &mut self.search,
+            belief.width(),
+            belief.height(),
+            |i| traversal.passable(cells[i]),
+            start,
+            |i| marks[i] == epoch,
+        )
+    }
+
+    /// The cheapest path from `start` to any cell where `is_goal(row-major index)` holds, on
+    /// a `width` x `height` grid with passability `passable`; ties go to the smallest
+    /// row-major index. Goal cells other than `start` must also be passable to be reached.
+    pub fn nearest_by(
+        &mut self,
+        width: u32,
+        height: u32,
+        passable: impl Fn(usize) -> bool,
+        start: Cell,
+        is_goal: impl Fn(usize) -> bool,
+    ) -> Option<Path> {
+        Self::nearest_in(&mut self.search, width, height, passable, start, is_goal)
+    }
+
+    fn nearest_in(
+        search: &mut Search,
+        width: u32,
+        height: u32,
+        passable: impl Fn(usize) -> bool,
+        start: Cell,
+        is_goal: impl Fn(usize) -> bool,
+    ) -> Option<Path> {
+        search.begin(width, height);
+        let start_idx = search.index(start)?;
+        let reached = search.run(passable, start_idx, |_, _| 0, is_goal, f64::INFINITY)?;
+        search.path_to(reached)
+    }
+}
+
+/// Shortest-path costs from one start to every reachable cell (Dijkstra), reusable across
+/// computations.
+#[derive(Debug, Clone, Default)]
+pub struct DistanceField {
+    search: Search,
+}
+
+impl DistanceField {
+    /// An empty field (every query answers `None` until [`DistanceField::compute`] runs).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Computes the costs from `start` over `belief` cells passable under `traversal`.
+    pub fn compute(&mut self, belief: &BeliefGrid, start: Cell, traversal: Traversal) {
+        let cells = belief.cells();
+        self.compute_by(
+            belief.width(),
+            belief.height(),
+            |i| traversal.passable(cells[i]),
+            start,
+            f64::INFINITY,
+        );
+    }
+
+    /// Computes the costs from `start` on a `width` x `height` grid with passability
+    /// `passable`, settling only cells whose cost is at most `max_cost` (use
+    /// `f64::INFINITY` for no cutoff). A start outside the grid leaves the field empty.
+    pub fn compute_by(
+        &mut self,
+        width: u32,
+        height: u32,
+        passable: impl Fn(usize) -> bool,
+        start: Cell,
+        max_cost: f64,
+    ) {
+        self.search.begin(width, height);
+        if let Some(start_idx) = self.search.index(start) {
+            self.search
+                .run(passable, start_idx, |_, _| 0, |_| false, max_cost);
+        }
+    }
+
+    /// The start of the last computation, if any.
+    pub fn start(&self) -> Option<Cell> {
+        self.search.start.map(|s| self.search.cell(s as usize))
+    }
+
+    /// The shortest-path cost from the start to `c`, or `None` if `c` is outside the grid,
+    /// unreachable, or beyond the cutoff.
+    pub fn dist(&self, c: Cell) -> Option<f64> {
+        let idx = self.search.index(c)?;
+        self.search.settled(idx).then(|| {
+            let node = self.search.nodes[idx];
+            cost_of(node.orth, node.diag)
+        })
+    }
+
+    /// A shortest path from the start to `c` (same cost as [`DistanceField::dist`]).
+    pub fn path_to(&self, c: Cell) -> Option<Path> {
+        self.search.path_to(self.search.index(c)?)
+    }
+
+    /// The reachable candidate with the smallest cost, with that cost; ties go to the
+    /// smallest row-major index. `None` if no candidate is reachable.
+    pub fn nearest_of(&self, candidates: &[Cell]) -> Option<(Cell, f64)> {
+        let mut best: Option<(u64, usize)> = None;
+        for &c in candidates {
+            let Some(idx) = self.search.index(c) else {
+                continue;
+            };
+            if !self.search.settled(idx) {
+                continue;
+            }
+            let node = self.search.nodes[idx];
+            let key = (key_of(node.orth, node.diag), idx);
+            if best.is_none_or(|b| key < b) {
+                best = Some(key);
+            }
+        }
+        best.map(|(_, idx)| {
+            let node = self.search.nodes[idx];
+            (self.search.cell(idx), cost_of(node.orth, node.diag))
+        })
+    }
+
+    /// The costs as a grid (`None` where unreachable), for rendering and debugging.
+    pub fn to_grid(&self) -> Grid<Option<f64>> {
+        let mut grid = Grid::new(self.search.width, self.search.height, None);
+        for idx in 0..grid.len() {
+            if self.search.settled(idx) {
+                let node = self.search.nodes[idx];
+                grid[idx] = Some(cost_of(node.orth, node.diag));
+            }
+        }
+        grid
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::belief::{belief_from_ascii, belief_to_ascii};
+    use crate::grid::step_allowed;
+    use expect_test::{Expect, expect};
+    use proptest::prelude::*;
+
+    #[test]
+    fn diagonal_cost_constant_is_rounded_sqrt2_in_fixed_point() {
+        assert_eq!(DIAG, (SQRT_2 * ORTH as f64).round() as u64);
+    }
+
+    /// Draws `path` on the map: `S` start, `*` path cells, `G` goal.
+    fn draw(belief: &BeliefGrid, start: Cell, path: &Path) -> String {
+        let mut rows: Vec<Vec<char>> = belief_to_ascii(belief)
+            .lines()
+            .map(|l| l.chars().collect())
+            .collect();
+        for c in &path.cells {
+            rows[c.y as usize][c.x as usize] = '*';
+        }
+        if let Some(g) = path.cells.last() {
+            rows[g.y as usize][g.x as usize] = 'G';
+        }
+        rows[start.y as usize][start.x as usize] = 'S';
+        let mut text: String = rows
+            .into_iter()
+            .map(|r| r.into_iter().collect::<String>() + "\n")
+            .collect();
+        text.push_str(&format!("cost {:.4}\n", path.cost));
+        text
+    }
+
+    #[track_caller]
+    fn check_path(map: &str, start: Cell, goal: Cell, traversal: Traversal, expect: Expect) {
+        let belief = belief_from_ascii(map);
+        let path = Planner::new().astar(&belief, start, goal, traversal);
+        match path {
+            Some(p) => expect.assert_eq(&draw(&belief, start, &p)),
+            None => expect.assert_eq("none\n"),
+        }
+    }
+
+    #[test]
+    fn astar_goes_around_walls_without_cutting_corners() {
+        check_path(
+            "
+            .......
+            .####..
+            ....#..
+            .#..#..
+            .#.....
+            ",
+            Cell::new(0, 4),
+            Cell::new(6, 0),
+            Traversal::KnownFree,
+            expect![[r#"
+                ******G
+                *####..
+                *...#..
+                *#..#..
+                S#.....
+                cost 10.0000
+            "#]],
+        );
+    }
+
+    #[test]
+    fn astar_refuses_a_diagonal_squeeze_between_two_obstacles() {
+        check_path(
+            "
+            .#
+            #.
+            ",
+            Cell::new(0, 0),
+            Cell::new(1, 1),
+            Traversal::KnownFree,
+            expect![[r#"
+                none
+            "#]],
+        );
+    }
+
+    #[test]
+    fn known_free_planning_avoids_unknown_but_optimistic_crosses_it() {
+        let map = "
+            ..???..
+            ..???..
+            .......
+            ";
+        check_path(
+            map,
+            Cell::new(0, 0),
+            Cell::new(6, 0),
+            Traversal::KnownFree,
+            expect![[r#"
+                S.???.G
+                .*???*.
+                .*****.
+                cost 8.8284
+            "#]],
+        );
+        check_path(
+            map,
+            Cell::new(0, 0),
+            Cell::new(6, 0),
+            Traversal::Optimistic,
+            expect![[r#"
+                S*****G
+                ..???..
+                .......
+                cost 6.0000
+            "#]],
+        );
+    }
+
+    #[test]
+    fn start_equal_to_goal_is_an_empty_path_and_blocked_goals_are_none() {
+        let belief = belief_from_ascii(
+            "
+            ..#
+            ###
+            ..?
+            ",
+        );
+        let mut planner = Planner::new();
+        let here = Cell::new(0, 0);
+        assert_eq!(
+            planner.astar(&belief, here, here, Traversal::KnownFree),
+            Some(Path::default())
+        );
+        // Occupied goal, unknown goal, unreachable goal, goal outside the grid.
+        for goal in [
+            Cell::new(2, 0),
+            Cell::new(2, 2),
+            Cell::new(0, 2),
+            Cell::new(5, 0),
+        ] {
+            assert_eq!(
+                planner.astar(&belief, here, goal, Traversal::KnownFree),
+                None
+            );
+        }
+        assert!(
+            planner
+                .astar(&belief, here, Cell::new(1, 0), Traversal::KnownFree)
+                .is_some()
+        );
+    }
+
+    #[test]
+    fn nearest_prefers_lower_cost_then_lower_row_major_index() {
+        let belief = belief_from_ascii(
+            "
+            .....
+            .....
+            .....
+            ",
+        );
+        let start = Cell::new(2, 1);
+        let mut planner = Planner::new();
+        // (2, 0) and (2, 2) cost 1 each: the smaller row-major index wins.
+        let candidates = [Cell::new(2, 2), Cell::new(0, 0), Cell::new(2, 0)];
+        let path = planner
+            .nearest(&belief, start, Traversal::KnownFree, &candidates)
+            .expect("reachable");
+        assert_eq!(path.cells, vec![Cell::new(2, 0)]);
+        let mut field = DistanceField::new();
+        field.compute(&belief, start, Traversal::KnownFree);
+        assert_eq!(field.nearest_of(&candidates), Some((Cell::new(2, 0), 1.0)));
+        assert_eq!(
+            planner.nearest(&belief, start, Traversal::KnownFree, &[]),
+            None
+        );
+    }
+
+    #[test]
+    fn distance_field_cutoff_settles_only_nearby_cells() {
+        let belief = belief_from_ascii(".........");
+        let mut field = DistanceField::new();
+        let cells = belief.cells();
+        field.compute_by(9, 1, |i| cells[i] == Belief::Free, Cell::new(0, 0), 3.0);
+        assert_eq!(field.dist(Cell::new(3, 0)), Some(3.0));
+        assert_eq!(field.dist(Cell::new(4, 0)), None);
+        assert_eq!(field.start(), Some(Cell::new(0, 0)));
+        let diagonal = belief_from_ascii(
+            "
+            ...
+            ...
+            ...
+            ",
+        );
+        let cells = diagonal.cells();
+        field.compute_by(
+            3,
+            3,
+            |i| cells[i] == Belief::Free,
+            Cell::new(0, 0),
+            2.0 * SQRT_2,
+        );
+        assert_eq!(field.dist(Cell::new(2, 2)), Some(2.0 * SQRT_2));
+    }
+
+    /// A random grid of passable flags with a start and a goal.
+    fn arb_grid(max: u32) -> impl Strategy<Value = (Grid<bool>, Cell, Cell)> {
+        (1u32..max, 1u32..max, 0u32..60).prop_flat_map(|(w, h, density)| {
+            (
+                proptest::collection::vec(0u32..100, (w * h) as usize),
+                0..w as i32,
+                0..h as i32,
+                0..w as i32,
+                0..h as i32,
+            )
+                .prop_map(move |(rolls, sx, sy, gx, gy)| {
+                    let cells = rolls.into_iter().map(|r| r >= density).collect();
+                    let grid = Grid::from_vec(w, h, cells).expect("sized");
+                    (grid, Cell::new(sx, sy), Cell::new(gx, gy))
+                })
+        })
+    }
+
+    /// Independent reference: Bellman-Ford relaxation of every allowed step until nothing
+    /// changes, in plain `f64`.
+    fn bellman_ford(grid: &Grid<bool>, start: Cell) -> Grid<f64> {
+        let mut dist = Grid::new(grid.width(), grid.height(), f64::INFINITY);
+        dist[start] = 0.0;
+        let passable = |c: Cell| grid.get(c) == Some(true);
+        loop {
+            let mut changed = false;
+            for (c, _) in grid.iter() {
+                if dist[c].is_infinite() {
+                    continue;
+                }
+                for n in c.neighbors8() {
+                    if step_allowed(c, n, passable) {
+                        let d = dist[c] + c.step_length(n);
+                        if d < dist[n] - 1e-12 {
+                            dist[n] = d;
+                            changed = true;
+                        }
+                    }
+                }
+            }
+            if !changed {
+                return dist;
+            }
+        }
+    }
+
+    /// Checks that `path` is a valid walk from `start` on `grid` and returns its length.
+    fn walk_length(grid: &Grid<bool>, start: Cell, path: &Path) -> Result<f64, TestCaseError> {
+        let passable = |c: Cell| grid.get(c) == Some(true);
+        let mut at = start;
+        let mut length = 0.0;
+        for &next in &path.cells {
+            prop_assert!(step_allowed(at, next, passable), "step {} -> {}", at, next);
+            prop_assert_ne!(at, next);
+            length += at.step_length(next);
+            at = next;
+        }
+        Ok(length)
+    }
+
+    proptest! {
+        #[test]
+        fn astar_matches_dijkstra_and_returns_valid_paths((grid, start, goal) in arb_grid(24)) {
+            let cells = grid.cells();
+            let passable = |i: usize| cells[i];
+            let (w, h) = (grid.width(), grid.height());
+            let path = Planner::new().astar_by(w, h, passable, start, goal);
+            let mut field = DistanceField::new();
+            field.compute_by(w, h, passable, start, f64::INFINITY);
+            let expected = if start == goal { Some(0.0) } else if grid[goal] {
+                field.dist(goal)
+            } else {
+                None
+            };
+            prop_assert_eq!(path.as_ref().map(|p| p.cost), expected);
+            if let Some(path) = &path {
+                let length = walk_length(&grid, start, path)?;
+                prop_assert!((length - path.cost).abs() < 1e-9);
+                prop_assert_eq!(path.cells.last().copied().unwrap_or(start), goal);
+                let via_field = field.path_to(goal).expect("reachable in the field");
+                prop_assert_eq!(via_field.cost, path.cost);
+                prop_assert!((walk_length(&grid, start, &via_field)? - path.cost).abs() < 1e-9);
+            }
+        }
+
+        #[test]
+        fn distance_field_matches_bellman_ford((grid, start, _goal) in arb_grid(9)) {
+            let cells = grid.cells();
+            let mut field = DistanceField::new();
+            field.compute_by(grid.width(), grid.height(), |i| cells[i], start, f64::INFINITY);
+            let reference = bellman_ford(&grid, start);
+            for (c, _) in grid.iter() {
+                match field.dist(c) {
+                    Some(d) => prop_assert!((d - reference[c]).abs() < 1e-9, "{}: {} vs {}", c, d, reference[c]),
+                    None => prop_assert!(reference[c].is_infinite(), "{} unreachable", c),
+                }
+            }
+        }
+
+        #[test]
+        fn nearest_search_agrees_with_the_distance_field(
+            (grid, start, _goal) in arb_grid(20),
+            picks in proptest::collection::vec(any::<proptest::sample::Index>(), 0..12),
+        ) {
+            let belief = grid.map(|free| if free { Belief::Free } else { Belief::Occupied });
+            let candidates: Vec<Cell> = picks.iter().map(|p| belief.cell_of(p.index(belief.len()))).collect();
+            let mut field = DistanceField::new();
+            field.compute(&belief, start, Traversal::KnownFree);
+            // Brute force over the candidates: minimum (cost, row-major index).
+            let brute = candidates.iter()
+                .filter_map(|&c| field.dist(c).map(|d| (d, belief.index_of(c), c)))
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+                .map(|(d, _, c)| (c, d));
+            prop_assert_eq!(field.nearest_of(&candidates), brute);
+            let found = Planner::new().nearest(&belief, start, Traversal::KnownFree, &candidates);
+            prop_assert_eq!(
+                found.map(|p| (p.cells.last().copied().unwrap_or(start), p.cost)),
+                brute
+            );
+        }
+
+        #[test]
+        fn reused_planner_gives_identical_answers(
+            (grid_a, start_a, goal_a) in arb_grid(16),
+            (grid_b, start_b, goal_b) in arb_grid(16),
+        ) {
+            let (cells_a, cells_b) = (grid_a.cells(), grid_b.cells());
+            let mut planner = Planner::new();
+            let first = planner.astar_by(grid_a.width(), grid_a.height(), |i| cells_a[i], start_a, goal_a);
+            let other = planner.astar_by(grid_b.width(), grid_b.height(), |i| cells_b[i], start_b, goal_b);
+            let again = planner.astar_by(grid_a.width(), grid_a.height(), |i| cells_a[i], start_a, goal_a);
+            prop_assert_eq!(&first, &again);
+            let fresh = Planner::new().astar_by(grid_b.width(), grid_b.height(), |i| cells_b[i], start_b, goal_b);
+            prop_assert_eq!(other, fresh);
+        }
+    }
+}
