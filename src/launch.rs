@@ -285,9 +285,7 @@ impl Run {
                     bail!("the world server failed ({status}); see its message above");
                 }
                 let t0 = Instant::now();
-                while t0.elapsed() < EXIT_GRACE
-                    && self.all_mut().any(|p| p.status.is_none())
-                {
+                while t0.elapsed() < EXIT_GRACE && self.all_mut().any(|p| p.status.is_none()) {
                     self.reap();
                     if interrupted() {
                         break;

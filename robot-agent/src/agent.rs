@@ -469,10 +469,7 @@ impl Agent {
         };
         let state = &mut self.peers[peer];
         let period = u64::from(self.cfg.comm_period);
-        if state
-            .last_sent_tick
-            .is_some_and(|t| self.tick < t + period)
-        {
+        if state.last_sent_tick.is_some_and(|t| self.tick < t + period) {
             // At most one message per peer per communication period.
             return None;
         }
@@ -530,7 +527,9 @@ impl Agent {
         if kind == IntentKind::Commit {
             words.extend(self.path.iter().map(|&c| self.belief.index_of(c) as u32));
             if let Some(t) = self.target.filter(|_| !self.idle && !self.macro_done) {
-                for c in std::iter::once(t).chain(t.neighbors4()).chain(self.path.iter().copied())
+                for c in std::iter::once(t)
+                    .chain(t.neighbors4())
+                    .chain(self.path.iter().copied())
                 {
                     if let Some(b) = self.belief.get(c) {
                         words.push(pack_cell(self.belief.index_of(c) as u32, b));

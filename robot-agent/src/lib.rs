@@ -3,8 +3,10 @@
 //! wake-ups. The pure logic is in [`agent`] and [`policy`]; [`ipc`] is the only module that
 //! touches iceoryx2.
 
+pub mod actor;
 pub mod agent;
 pub mod ipc;
+pub mod obs;
 pub mod policy;
 
 use agent::{Agent, PeerMsg, classic_policy};
@@ -43,9 +45,8 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     if args.robot >= n {
         bail!("robot index {} out of range for a team of {n}", args.robot);
     }
-    let policy = classic_policy(cfg.policy).with_context(|| {
-        format!("policy {} needs a trained checkpoint", cfg.policy.name())
-    })?;
+    let policy = classic_policy(cfg.policy)
+        .with_context(|| format!("policy {} needs a trained checkpoint", cfg.policy.name()))?;
     let mut agent = Agent::new(args.robot, cfg, policy);
     let ports = ipc::AgentPorts::open(&args.run_id, args.robot, n)?;
     ports.send_commit(&agent::Commit {

@@ -232,7 +232,9 @@ pub enum ConfigError {
     #[error("--robots {0} is out of range: a run holds 1 to {max} robots", max = crate::msg::MAX_ROBOTS)]
     Robots(u32),
     /// D1 larger than D2.
-    #[error("--d1 {d1} is larger than --d2 {d2}: maps are exchanged within D1 and positions within D2, so D1 <= D2")]
+    #[error(
+        "--d1 {d1} is larger than --d2 {d2}: maps are exchanged within D1 and positions within D2, so D1 <= D2"
+    )]
     RadiiOrder {
         /// D1 in cells.
         d1: f64,
@@ -388,7 +390,10 @@ mod tests {
             d1: 70.0,
             ..RunConfig::default()
         };
-        assert!(matches!(cfg.validate(), Err(ConfigError::RadiiOrder { .. })));
+        assert!(matches!(
+            cfg.validate(),
+            Err(ConfigError::RadiiOrder { .. })
+        ));
     }
 
     #[test]
@@ -406,9 +411,15 @@ mod tests {
     fn radii_follow_the_comm_model() {
         let mut cfg = RunConfig::default();
         cfg.comm = CommModel::Lc;
-        assert_eq!((cfg.map_radius(), cfg.position_radius()), (Some(20.0), Some(60.0)));
+        assert_eq!(
+            (cfg.map_radius(), cfg.position_radius()),
+            (Some(20.0), Some(60.0))
+        );
         cfg.comm = CommModel::Cc;
-        assert_eq!((cfg.map_radius(), cfg.position_radius()), (Some(60.0), None));
+        assert_eq!(
+            (cfg.map_radius(), cfg.position_radius()),
+            (Some(60.0), None)
+        );
         cfg.comm = CommModel::Nc;
         assert_eq!((cfg.map_radius(), cfg.position_radius()), (None, None));
     }

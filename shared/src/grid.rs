@@ -208,7 +208,12 @@ impl<T: Copy> Grid<T> {
 
     /// Row-major index of `c`, which must lie inside the grid.
     pub fn index_of(&self, c: Cell) -> usize {
-        debug_assert!(self.contains(c), "cell {c} outside {}x{}", self.width, self.height);
+        debug_assert!(
+            self.contains(c),
+            "cell {c} outside {}x{}",
+            self.width,
+            self.height
+        );
         c.y as usize * self.width as usize + c.x as usize
     }
 
@@ -323,7 +328,10 @@ pub fn cell_to_metres(c: Cell, resolution: f64) -> (f64, f64) {
 
 /// The cell containing the metric point `(x, y)` at `resolution` metres per cell.
 pub fn metres_to_cell(x: f64, y: f64, resolution: f64) -> Cell {
-    Cell::new((x / resolution).floor() as i32, (y / resolution).floor() as i32)
+    Cell::new(
+        (x / resolution).floor() as i32,
+        (y / resolution).floor() as i32,
+    )
 }
 
 /// True if a robot may step from `from` to `to` on `passable` cells: `to` is one of the

@@ -3,17 +3,17 @@
 //!
 //! Everything here is pure: no process I/O except reading map files and writing images.
 
-pub mod grid;
-pub mod map;
-pub mod sensor;
 pub mod belief;
-pub mod frontier;
-pub mod plan;
-pub mod coverage;
-pub mod mapcodec;
-pub mod msg;
-pub mod rng;
-pub mod iox;
-pub mod render;
 pub mod config;
+pub mod coverage;
+pub mod frontier;
+pub mod grid;
+pub mod iox;
+pub mod map;
+pub mod mapcodec;
 pub mod metrics;
+pub mod msg;
+pub mod plan;
+pub mod render;
+pub mod rng;
+pub mod sensor;

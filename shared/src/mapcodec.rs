@@ -52,7 +52,11 @@ pub fn encode_full(belief: &BeliefGrid, out: &mut Vec<u8>) {
 
 /// Appends a delta message holding exactly the cells for which `include(index)` is true.
 /// Returns the number of cells encoded.
-pub fn encode_delta(belief: &BeliefGrid, include: impl Fn(usize) -> bool, out: &mut Vec<u8>) -> usize {
+pub fn encode_delta(
+    belief: &BeliefGrid,
+    include: impl Fn(usize) -> bool,
+    out: &mut Vec<u8>,
+) -> usize {
     let cells = belief.cells();
     // First pass: the runs.
     let mut runs: Vec<(u64, u64)> = Vec::new();

@@ -19,7 +19,6 @@
 //! | `weights`          | pub/sub `[f32]` + [`WeightsHeader`]| trainer -> agents |
 //! | `train-evt`        | event                | both ways (trainer)  |
 
-
 use crate::grid::{Belief, Cell};
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -237,12 +236,8 @@ impl WakeWriter {
     /// Appends one tick record. Records must all come before the links.
     pub fn push_record(&mut self, tick: u32, pose: Cell, cells: &[u32]) {
         debug_assert_eq!(self.n_links, 0, "records after links");
-        self.words.extend_from_slice(&[
-            tick,
-            pose.x as u32,
-            pose.y as u32,
-            cells.len() as u32,
-        ]);
+        self.words
+            .extend_from_slice(&[tick, pose.x as u32, pose.y as u32, cells.len() as u32]);
         self.words.extend_from_slice(cells);
         self.n_records += 1;
     }
@@ -288,9 +283,7 @@ impl<'a> WakeView<'a> {
         };
         let mut records = Vec::with_capacity(header.n_records as usize);
         for _ in 0..header.n_records {
-            let head = words
-                .get(pos..pos + 4)
-                .ok_or(WakeDecodeError::Truncated)?;
+            let head = words.get(pos..pos + 4).ok_or(WakeDecodeError::Truncated)?;
             let n = head[3] as usize;
             let cells = words
                 .get(pos + 4..pos + 4 + n)
@@ -304,9 +297,7 @@ impl<'a> WakeView<'a> {
         }
         let mut links = Vec::with_capacity(header.n_links as usize);
         for _ in 0..header.n_links {
-            let l = words
-                .get(pos..pos + 3)
-                .ok_or(WakeDecodeError::Truncated)?;
+            let l = words.get(pos..pos + 3).ok_or(WakeDecodeError::Truncated)?;
             links.push(Link {
                 peer: l[0],
                 dist: f32::from_bits(l[1]),
@@ -554,7 +545,11 @@ mod tests {
 
     #[test]
     fn packed_cells_round_trip() {
-        for (i, b) in [(0, Belief::Unknown), (999_999, Belief::Occupied), (7, Belief::Free)] {
+        for (i, b) in [
+            (0, Belief::Unknown),
+            (999_999, Belief::Occupied),
+            (7, Belief::Free),
+        ] {
             assert_eq!(unpack_cell(pack_cell(i, b)), (i, b));
         }
     }

@@ -181,7 +181,12 @@ pub fn preflight(cfg: &RunConfig) -> Result<shared::map::WorldMap> {
         );
     }
     if map.truth.len() > shared::msg::MAX_CELLS {
-        bail!("the map {} has {} cells, more than the {} the wire format addresses", map.name, map.truth.len(), shared::msg::MAX_CELLS);
+        bail!(
+            "the map {} has {} cells, more than the {} the wire format addresses",
+            map.name,
+            map.truth.len(),
+            shared::msg::MAX_CELLS
+        );
     }
     if cfg.policy.is_learned() {
         bail!(
@@ -214,7 +219,9 @@ pub fn run_episode(cfg: &RunConfig, out_dir: &Path, run_id: Option<&str>) -> Res
     let (server_pid, agent_pids, _) = run.pids();
     run.cleanup();
     match end? {
-        RunEnd::Interrupted => bail!("interrupted; all processes of run {run_id} were stopped and its shared memory removed"),
+        RunEnd::Interrupted => bail!(
+            "interrupted; all processes of run {run_id} were stopped and its shared memory removed"
+        ),
         RunEnd::Finished => {}
     }
     let text = std::fs::read_to_string(&result_path)
@@ -288,16 +295,34 @@ pub fn print_summary(r: &EpisodeResult, out: &Path, gif: bool) {
     };
     println!(
         "dme explore: {} ({}x{} cells, {} m/cell), {} robots, policy {}, comm {} (D1 {}, D2 {}), {} maps, {} schedule, seed {}",
-        r.map.name, r.map.width, r.map.height, r.map.resolution, c.robots, c.policy.name(), c.comm.name(),
-        c.d1, c.d2, match c.map_encoding { MapEncoding::Full => "full", MapEncoding::Delta => "delta" },
-        match c.schedule { Schedule::Async => "async", Schedule::Rounds => "rounds" }, c.seed
+        r.map.name,
+        r.map.width,
+        r.map.height,
+        r.map.resolution,
+        c.robots,
+        c.policy.name(),
+        c.comm.name(),
+        c.d1,
+        c.d2,
+        match c.map_encoding {
+            MapEncoding::Full => "full",
+            MapEncoding::Delta => "delta",
+        },
+        match c.schedule {
+            Schedule::Async => "async",
+            Schedule::Rounds => "rounds",
+        },
+        c.seed
     );
     println!(
         "  coverage       {:.1} % of {} reachable cells after {} ticks ({}; reached 95 %: {})",
         100.0 * r.explored_fraction,
         r.map.reachable_cells,
         r.ticks,
-        serde_json::to_value(r.end_reason).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default(),
+        serde_json::to_value(r.end_reason)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default(),
         if r.reached_95 { "yes" } else { "no" }
     );
     println!(
@@ -325,7 +350,14 @@ pub fn print_summary(r: &EpisodeResult, out: &Path, gif: bool) {
     let t = &r.timing;
     println!(
         "  wall time      {:.2} s total, episode {:.3} s ({:.0} ticks/s); round trip p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us over {} phases",
-        t.launcher_wall_time_s, t.wall_time_s, t.ticks_per_second, t.rtt_us.p50, t.rtt_us.p99, t.rtt_us.p999, t.rtt_us.max, t.rtt_us.count
+        t.launcher_wall_time_s,
+        t.wall_time_s,
+        t.ticks_per_second,
+        t.rtt_us.p50,
+        t.rtt_us.p99,
+        t.rtt_us.p999,
+        t.rtt_us.max,
+        t.rtt_us.count
     );
     let agents: Vec<String> = r.pids.agents.iter().map(u32::to_string).collect();
     println!(

@@ -59,7 +59,10 @@ pub struct DecisionCtx<'a> {
 
 impl<'a> DecisionCtx<'a> {
     /// A context over the given state and scratch buffers.
-    #[expect(clippy::too_many_arguments, reason = "a plain bundle of borrowed state")]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "a plain bundle of borrowed state"
+    )]
     pub fn new(
         robot: usize,
         belief: &'a BeliefGrid,
@@ -98,8 +101,12 @@ impl<'a> DecisionCtx<'a> {
             self.field.compute(self.belief, self.pose, self.traversal);
             self.reachable.clear();
             let field = &*self.field;
-            self.reachable
-                .extend(self.frontiers.iter().copied().filter(|&c| field.dist(c).is_some()));
+            self.reachable.extend(
+                self.frontiers
+                    .iter()
+                    .copied()
+                    .filter(|&c| field.dist(c).is_some()),
+            );
             self.field_ready = true;
         }
         self.field
@@ -152,4 +159,3 @@ pub trait Policy {
     /// Picks a target among `ctx.candidates`; `None` when there is none.
     fn choose(&mut self, ctx: &mut DecisionCtx<'_>) -> Option<Choice>;
 }
-

@@ -1,0 +1,445 @@
+//! The actor networks of the learned policies (candle), shared by the robot process (which
+//! acts with them) and the trainer (which trains them), so the two cannot drift apart.
+//!
+//! - [`LearnedKind::DmeDrl`]: per-frame CNN -> GRU over the last `K` frames (zero initial
+//!   state) -> MLP with the aux vector -> 8 sector logits.
+//! - [`LearnedKind::Maddpg`]: the raw-MADDPG baseline, an MLP over the raw vector
+//!   (aux + laser ranges): no map, no history.
+//!
+//! The CNN is built from "patchify" convolutions whose stride equals their kernel, so each
+//! is a reshape plus a matmul: on this CPU candle's conv backward is about 10x slower than
+//! PyTorch's while its matmul is competitive (design section 6).
+//!
+//! Shapes: frames `(B, K, C, S, S)`, aux `(B, AUX_DIM)` or raw `(B, RAW_DIM)`, mask `(B, 8)`
+//! with 1 for sectors holding a reachable frontier; logits `(B, 8)`, masked sectors set to
+//! [`MASKED_LOGIT`].
+//!
+//! candle's CPU RNG cannot be seeded, so every network is re-initialised from a seeded
+//! ChaCha RNG after construction ([`reseed`]).
+
+use crate::obs::{AUX_DIM, CHANNELS, ObsSpec, RAW_DIM};
+use candle_core::{D, DType, Device, Module, Result, Tensor};
+use candle_nn::{GRU, GRUConfig, Linear, RNN, VarBuilder, VarMap, linear};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use shared::frontier::N_SECTORS;
+
+/// Logit given to masked (empty) sectors.
+pub const MASKED_LOGIT: f64 = -1e9;
+/// Patch side of the first patchify layer.
+const PATCH1: usize = 4;
+/// Patch side of the second patchify layer.
+const PATCH2: usize = 2;
+
+/// Which learned policy a network belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LearnedKind {
+    /// Map frames + history (CNN + GRU).
+    DmeDrl,
+    /// Raw distances only (MLP).
+    Maddpg,
+}
+
+/// Network sizes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NetConfig {
+    /// Which policy.
+    pub kind: LearnedKind,
+    /// Observation shape (frames and history length).
+    pub obs: ObsSpec,
+    /// Channels after the first patchify layer.
+    pub enc1: usize,
+    /// Channels after the second patchify layer.
+    pub enc2: usize,
+    /// Frame embedding width.
+    pub embed: usize,
+    /// Hidden width of the GRU and the MLP heads.
+    pub hidden: usize,
+}
+
+impl NetConfig {
+    /// The default sizes for `kind`.
+    pub fn new(kind: LearnedKind) -> Self {
+        Self {
+            kind,
+            obs: ObsSpec::default(),
+            enc1: 16,
+            enc2: 32,
+            embed: 128,
+            hidden: 128,
+        }
+    }
+
+    /// Length of the scalar input vector (aux or raw).
+    pub fn vector_len(&self) -> usize {
+        match self.kind {
+            LearnedKind::DmeDrl => AUX_DIM,
+            LearnedKind::Maddpg => RAW_DIM,
+        }
+    }
+
+    /// True if the policy reads map frames.
+    pub fn uses_frames(&self) -> bool {
+        self.kind == LearnedKind::DmeDrl
+    }
+}
+
+/// Per-frame encoder: two patchify convolutions and a linear layer.
+#[derive(Debug, Clone)]
+pub struct FrameEncoder {
+    p1: Linear,
+    p2: Linear,
+    fc: Linear,
+    size: usize,
+    enc1: usize,
+}
+
+impl FrameEncoder {
+    /// Builds the encoder for frames of `cfg.obs`.
+    pub fn new(cfg: &NetConfig, vb: VarBuilder) -> Result<Self> {
+        let s = cfg.obs.size;
+        if s % (PATCH1 * PATCH2) != 0 {
+            candle_core::bail!(
+                "observation size {s} must be a multiple of {}",
+                PATCH1 * PATCH2
+            );
+        }
+        let cells2 = (s / (PATCH1 * PATCH2)).pow(2);
+        Ok(Self {
+            p1: linear(CHANNELS * PATCH1 * PATCH1, cfg.enc1, vb.pp("p1"))?,
+            p2: linear(cfg.enc1 * PATCH2 * PATCH2, cfg.enc2, vb.pp("p2"))?,
+            fc: linear(cells2 * cfg.enc2, cfg.embed, vb.pp("fc"))?,
+            size: s,
+            enc1: cfg.enc1,
+        })
+    }
+
+    /// `(B, C, S, S)` -> `(B, embed)`.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let b = x.dim(0)?;
+        let (s, g1, g2) = (self.size, self.size / PATCH1, self.size / (PATCH1 * PATCH2));
+        // (B, C, g1, P1, g1, P1) -> (B, g1, g1, C, P1, P1) -> (B, g1*g1, C*P1*P1)
+        let h = x
+            .reshape(vec![b, CHANNELS, g1, PATCH1, g1, PATCH1])?
+            .permute((0, 2, 4, 1, 3, 5))?
+            .contiguous()?
+            .reshape((b, g1 * g1, CHANNELS * PATCH1 * PATCH1))?;
+        debug_assert_eq!(g1 * PATCH1, s);
+        let h = self.p1.forward(&h)?.relu()?;
+        // (B, g1, g1, E1) = (B, g2, P2, g2, P2, E1) -> (B, g2, g2, P2, P2, E1)
+        let h = h
+            .reshape(vec![b, g2, PATCH2, g2, PATCH2, self.enc1])?
+            .permute((0, 1, 3, 2, 4, 5))?
+            .contiguous()?
+            .reshape((b, g2 * g2, PATCH2 * PATCH2 * self.enc1))?;
+        let h = self.p2.forward(&h)?.relu()?;
+        self.fc.forward(&h.flatten_from(1)?)?.relu()
+    }
+}
+
+/// A batch of actor inputs.
+#[derive(Debug, Clone)]
+pub struct ActorInput {
+    /// `(B, K, C, S, S)` frames, oldest first (DME-DRL only).
+    pub frames: Option<Tensor>,
+    /// `(B, vector_len)` aux or raw vector.
+    pub vector: Tensor,
+    /// `(B, 8)`: 1 where the sector holds a reachable frontier, else 0.
+    pub mask: Tensor,
+}
+
+/// An actor network (either kind).
+#[derive(Debug, Clone)]
+pub struct Actor {
+    cfg: NetConfig,
+    enc: Option<FrameEncoder>,
+    gru: Option<GRU>,
+    h1: Linear,
+    h2: Linear,
+    out: Linear,
+}
+
+impl Actor {
+    /// Builds an actor with names under `vb`.
+    pub fn new(cfg: &NetConfig, vb: VarBuilder) -> Result<Self> {
+        let (enc, gru, head_in) = if cfg.uses_frames() {
+            (
+                Some(FrameEncoder::new(cfg, vb.pp("enc"))?),
+                Some(candle_nn::gru(
+                    cfg.embed,
+                    cfg.hidden,
+                    GRUConfig::default(),
+                    vb.pp("gru"),
+                )?),
+                cfg.hidden + cfg.vector_len(),
+            )
+        } else {
+            (None, None, cfg.vector_len())
+        };
+        Ok(Self {
+            cfg: *cfg,
+            enc,
+            gru,
+            h1: linear(head_in, cfg.hidden, vb.pp("h1"))?,
+            h2: linear(cfg.hidden, cfg.hidden, vb.pp("h2"))?,
+            out: linear(cfg.hidden, N_SECTORS, vb.pp("out"))?,
+        })
+    }
+
+    /// The network's configuration.
+    pub fn config(&self) -> &NetConfig {
+        &self.cfg
+    }
+
+    /// Masked logits `(B, 8)`.
+    pub fn forward(&self, input: &ActorInput) -> Result<Tensor> {
+        let x = match (&self.enc, &self.gru, &input.frames) {
+            (Some(enc), Some(gru), Some(frames)) => {
+                let (b, k) = (frames.dim(0)?, frames.dim(1)?);
+                let s = self.cfg.obs.size;
+                let e = enc
+                    .forward(&frames.reshape((b * k, CHANNELS, s, s))?)?
+                    .reshape((b, k, self.cfg.embed))?;
+                // Zero initial state (the reference drew it at random on every pass).
+                let mut state = gru.zero_state(b)?;
+                for t in 0..k {
+                    state = gru.step(&e.narrow(1, t, 1)?.squeeze(1)?, &state)?;
+                }
+                Tensor::cat(&[state.h(), &input.vector], D::Minus1)?
+            }
+            (None, None, _) => input.vector.clone(),
+            _ => candle_core::bail!("DME-DRL actor needs frames"),
+        };
+        let h = self.h1.forward(&x)?.relu()?;
+        let h = self.h2.forward(&h)?.relu()?;
+        let logits = self.out.forward(&h)?;
+        mask_logits(&logits, &input.mask)
+    }
+}
+
+/// Sets logits of masked sectors (mask 0) to [`MASKED_LOGIT`]; gradients flow only through
+/// unmasked ones.
+pub fn mask_logits(logits: &Tensor, mask: &Tensor) -> Result<Tensor> {
+    let neg = ((mask.ones_like()? - mask)? * MASKED_LOGIT)?;
+    (logits * mask)? + neg
+}
+
+/// Re-initialises every variable of `vm` from a ChaCha RNG seeded with `seed`, in sorted
+/// name order: weights uniform in `+-1/sqrt(fan_in)` (PyTorch's default for linear layers),
+/// biases likewise with the fan-in of their weight. Makes initialisation reproducible
+/// (candle's CPU RNG cannot be seeded).
+pub fn reseed(vm: &VarMap, seed: u64) -> Result<()> {
+    let data = vm
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?;
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    let mut rng = shared::rng::rng_for(seed, shared::rng::Stream::NetInit, 0);
+    for name in names {
+        let var = &data[name];
+        let weight_name = name
+            .replace("bias_ih", "weight_ih")
+            .replace("bias_hh", "weight_hh")
+            .replace("bias", "weight");
+        let dims = data
+            .get(&weight_name)
+            .map_or_else(|| var.dims().to_vec(), |w| w.dims().to_vec());
+        let fan_in: usize = if dims.len() > 1 {
+            dims[1..].iter().product()
+        } else {
+            dims[0]
+        };
+        let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
+        let values: Vec<f32> = (0..var.elem_count())
+            .map(|_| rng.random_range(-bound..bound))
+            .collect();
+        var.set(&Tensor::from_vec(values, var.shape(), var.device())?)?;
+    }
+    Ok(())
+}
+
+/// A stable hash of the variables' names and shapes, to refuse weights of another layout.
+pub fn layout_hash(vm: &VarMap) -> Result<u64> {
+    let data = vm
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?;
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    let mut h = 0x9E37_79B9_7F4A_7C15u64;
+    for n in names {
+        for b in n.bytes() {
+            h = shared::rng::splitmix64(h ^ u64::from(b));
+        }
+        for &d in data[n].dims() {
+            h = shared::rng::splitmix64(h ^ d as u64);
+        }
+    }
+    Ok(h)
+}
+
+/// Every parameter flattened in sorted-name order (for publishing weights over iceoryx2).
+pub fn flat_params(vm: &VarMap) -> Result<Vec<f32>> {
+    let data = vm
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?;
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    let mut out = Vec::new();
+    for n in names {
+        out.extend(data[n].as_tensor().flatten_all()?.to_vec1::<f32>()?);
+    }
+    Ok(out)
+}
+
+/// Loads parameters written by [`flat_params`].
+pub fn load_flat(vm: &VarMap, flat: &[f32]) -> Result<()> {
+    let data = vm
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?;
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    let total: usize = names.iter().map(|n| data[*n].elem_count()).sum();
+    if total != flat.len() {
+        candle_core::bail!(
+            "weights hold {} values, the actor needs {total}",
+            flat.len()
+        );
+    }
+    let mut off = 0;
+    for n in names {
+        let v = &data[n];
+        let k = v.elem_count();
+        v.set(&Tensor::from_slice(
+            &flat[off..off + k],
+            v.shape(),
+            v.device(),
+        )?)?;
+        off += k;
+    }
+    Ok(())
+}
+
+/// An actor with its own variables on the CPU, for acting in a robot process.
+pub struct ActorRuntime {
+    vm: VarMap,
+    actor: Actor,
+    layout: u64,
+}
+
+impl ActorRuntime {
+    /// A freshly initialised actor (seeded).
+    pub fn new(cfg: &NetConfig, seed: u64) -> Result<Self> {
+        let vm = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let actor = Actor::new(cfg, vb.pp("actor"))?;
+        reseed(&vm, seed)?;
+        let layout = layout_hash(&vm)?;
+        Ok(Self { vm, actor, layout })
+    }
+
+    /// Loads weights from a safetensors file into a new actor of shape `cfg`.
+    pub fn load(cfg: &NetConfig, path: &std::path::Path) -> Result<Self> {
+        let mut rt = Self::new(cfg, 0)?;
+        rt.vm.load(path)?;
+        Ok(rt)
+    }
+
+    /// The variables.
+    pub fn var_map(&self) -> &VarMap {
+        &self.vm
+    }
+
+    /// The layout hash of the variables.
+    pub fn layout_hash(&self) -> u64 {
+        self.layout
+    }
+
+    /// The network.
+    pub fn actor(&self) -> &Actor {
+        &self.actor
+    }
+
+    /// Masked logits for one observation: `frames` holds `K` frames (oldest first,
+    /// `K * frame_len` values) for DME-DRL and is ignored otherwise.
+    pub fn logits(
+        &self,
+        frames: &[f32],
+        vector: &[f32],
+        mask: &[bool; N_SECTORS],
+    ) -> Result<Vec<f32>> {
+        let cfg = self.actor.config();
+        let dev = Device::Cpu;
+        let frames = if cfg.uses_frames() {
+            let s = cfg.obs.size;
+            Some(Tensor::from_slice(
+                frames,
+                (1, cfg.obs.frames, CHANNELS, s, s),
+                &dev,
+            )?)
+        } else {
+            None
+        };
+        let mask: Vec<f32> = mask.iter().map(|&m| if m { 1.0 } else { 0.0 }).collect();
+        let input = ActorInput {
+            frames,
+            vector: Tensor::from_slice(vector, (1, vector.len()), &dev)?,
+            mask: Tensor::from_vec(mask, (1, N_SECTORS), &dev)?,
+        };
+        self.actor.forward(&input)?.squeeze(0)?.to_vec1::<f32>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reseeding_makes_two_actors_identical() {
+        let cfg = NetConfig::new(LearnedKind::DmeDrl);
+        let a = ActorRuntime::new(&cfg, 7).expect("actor");
+        let b = ActorRuntime::new(&cfg, 7).expect("actor");
+        let c = ActorRuntime::new(&cfg, 8).expect("actor");
+        let fa = flat_params(a.var_map()).expect("flat");
+        assert_eq!(fa, flat_params(b.var_map()).expect("flat"));
+        assert_ne!(fa, flat_params(c.var_map()).expect("flat"));
+    }
+
+    #[test]
+    fn masked_sectors_get_the_masked_logit_and_others_are_finite() {
+        for kind in [LearnedKind::DmeDrl, LearnedKind::Maddpg] {
+            let cfg = NetConfig::new(kind);
+            let rt = ActorRuntime::new(&cfg, 1).expect("actor");
+            let frames = vec![0.5; cfg.obs.frames * cfg.obs.frame_len()];
+            let vector = vec![0.1; cfg.vector_len()];
+            let mut mask = [false; N_SECTORS];
+            mask[2] = true;
+            mask[5] = true;
+            let l = rt.logits(&frames, &vector, &mask).expect("logits");
+            for (k, v) in l.iter().enumerate() {
+                if mask[k] {
+                    assert!(v.is_finite() && v.abs() < 1e3, "{kind:?} sector {k}: {v}");
+                } else {
+                    assert_eq!(*v as f64, MASKED_LOGIT as f32 as f64);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn flat_params_round_trip() {
+        let cfg = NetConfig::new(LearnedKind::Maddpg);
+        let a = ActorRuntime::new(&cfg, 3).expect("actor");
+        let b = ActorRuntime::new(&cfg, 4).expect("actor");
+        load_flat(b.var_map(), &flat_params(a.var_map()).expect("flat")).expect("load");
+        assert_eq!(
+            flat_params(a.var_map()).expect("flat"),
+            flat_params(b.var_map()).expect("flat")
+        );
+        assert!(load_flat(b.var_map(), &[1.0, 2.0]).is_err());
+    }
+}
