@@ -20,8 +20,8 @@
 //! phase, in (phase, sender) order, which keeps runs deterministic.
 
 use crate::policy::{
-    Choice, CostUtility, DecisionCtx, NearestFrontier, Policy, RandomFrontier, SectorGreedy,
-    Teammate,
+    Choice, CostUtility, DecisionCtx, EpisodeStart, NearestFrontier, Policy, RandomFrontier,
+    SectorGreedy, StepOut, Teammate,
 };
 use rand_chacha::ChaCha8Rng;
 use shared::config::{Fault, MapEncoding, PlanMode, PolicyKind, RunConfig, Schedule};
@@ -29,9 +29,10 @@ use shared::frontier::{frontier_cells, is_frontier};
 use shared::grid::{Belief, BeliefGrid, Cell, Grid};
 use shared::mapcodec::{MapDecodeError, decode_delta, decode_full, encode_delta, encode_full};
 use shared::msg::{
-    INTENT_FLAG_DECIDED, INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader, IntentKind,
-    LINK_MAP, LINK_POSITION, MapCoding, PeerHeader, PeerKind, WAKE_FLAG_COMM_DUE,
-    WAKE_FLAG_REJECTED, WakeHeader, WakeKind, WakeView, pack_cell,
+    EpisodeMode, INTENT_FLAG_DECIDED, INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader,
+    IntentKind, LINK_MAP, LINK_POSITION, MapCoding, PeerHeader, PeerKind, StartInfo,
+    WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED, WAKE_FLAG_TERMINAL, WakeHeader, WakeKind, WakeView,
+    pack_cell,
 };
 use shared::plan::{DistanceField, Planner, Traversal};
 use shared::rng::{Stream, rng_for};
@@ -124,6 +125,35 @@ pub struct Agent {
     tick: u64,
     pid: u32,
     last_decision: Option<DecisionRecord>,
+    mode: EpisodeMode,
+    episode: u32,
+    weights_version: u32,
+    /// Cells this robot's own scans revealed since its last decision.
+    new_cells: u64,
+    /// Cells walked since the last decision.
+    walked: f64,
+    /// Decisions taken in this episode (the round index in the rounds schedule).
+    round: u32,
+    traj: Option<TrajStep>,
+}
+
+/// One trajectory segment for the trainer: what the robot saw and did at a decision, and
+/// the reward its previous action earned.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrajStep {
+    /// Episode index.
+    pub episode: u32,
+    /// Decision index within the episode (the round in the rounds schedule).
+    pub round: u32,
+    /// The observation and action.
+    pub step: StepOut,
+    /// Reward earned by the previous action (w1 * new cells + w2 * cells walked).
+    pub reward_prev: f32,
+    /// 0: an ordinary step; 1: final observation, the episode reached its coverage target
+    /// (terminal); 2: final observation, the episode was cut short (truncated).
+    pub done: u32,
+    /// Weights version that acted.
+    pub weights_version: u32,
 }
 
 /// The classic policy for `kind`; `None` for the learned ones, which the caller supplies.
@@ -166,6 +196,13 @@ impl Agent {
             tick: 0,
             pid: std::process::id(),
             last_decision: None,
+            mode: EpisodeMode::Explore,
+            episode: 0,
+            weights_version: 0,
+            new_cells: 0,
+            walked: 0.0,
+            round: 0,
+            traj: None,
             cfg,
         }
     }
@@ -200,9 +237,19 @@ impl Agent {
         self.path.iter()
     }
 
-    /// Replaces the decision policy (learned policies get new weights between episodes).
+    /// Replaces the decision policy.
     pub fn set_policy(&mut self, policy: Box<dyn Policy>) {
         self.policy = policy;
+    }
+
+    /// The policy (learned policies get new weights between episodes).
+    pub fn policy_mut(&mut self) -> &mut dyn Policy {
+        self.policy.as_mut()
+    }
+
+    /// The weights version the current episode must act with (0: whatever is loaded).
+    pub fn weights_version(&self) -> u32 {
+        self.weights_version
     }
 
     /// The run configuration.
@@ -210,7 +257,22 @@ impl Agent {
         &self.cfg
     }
 
-    fn reset(&mut self, width: u32, height: u32, episode: u32) {
+    fn reset(&mut self, start: &StartInfo) {
+        let (width, height, episode) = (start.width, start.height, start.episode);
+        self.mode = EpisodeMode::from_u32(start.mode);
+        self.episode = episode;
+        self.weights_version = start.weights_version;
+        self.new_cells = 0;
+        self.walked = 0.0;
+        self.round = 0;
+        self.traj = None;
+        self.policy.start_episode(&EpisodeStart {
+            episode,
+            mode: self.mode,
+            robot: self.robot,
+            seed: self.cfg.seed,
+            epsilon: self.cfg.epsilon,
+        });
         self.belief = Grid::new(width, height, Belief::Unknown);
         self.stamp = vec![0; self.belief.len()];
         self.path.clear();
@@ -245,26 +307,40 @@ impl Agent {
         self.tick = header.tick;
         self.last_decision = None;
         if let Some(start) = view.start {
-            self.reset(start.width, start.height, start.episode);
-        }
-        if kind == WakeKind::End {
-            return self.commit(header.seq, IntentKind::Bye, 0, 0);
+            self.reset(&start);
         }
         let seq = header.seq;
-        for rec in &view.records {
+        for (k, rec) in view.records.iter().enumerate() {
             if self.path.front() == Some(&rec.pose) {
                 self.path.pop_front();
+            }
+            if k > 0 || view.start.is_none() {
+                self.walked += self.pose.step_length(rec.pose);
             }
             self.pose = rec.pose;
             for &word in rec.cells {
                 let (idx, b) = shared::msg::unpack_cell(word);
                 let idx = idx as usize;
                 if idx < self.belief.len() && self.belief[idx] != b {
+                    if self.belief[idx] == Belief::Unknown {
+                        self.new_cells += 1;
+                    }
                     self.belief[idx] = b;
                     self.stamp[idx] = seq;
                     self.dirty = true;
                 }
             }
+        }
+        if matches!(kind, WakeKind::End | WakeKind::Shutdown) {
+            if kind == WakeKind::End && self.mode == EpisodeMode::Train {
+                let done = if header.flags & WAKE_FLAG_TERMINAL != 0 {
+                    1
+                } else {
+                    2
+                };
+                self.record_final(done);
+            }
+            return self.commit(header.seq, IntentKind::Bye, 0, 0);
         }
         let rejected = header.flags & WAKE_FLAG_REJECTED != 0;
         if rejected {
@@ -341,30 +417,92 @@ impl Agent {
         }
     }
 
-    fn decide(&mut self) {
-        self.stats.decisions += 1;
-        self.dirty = false;
-        self.macro_done = false;
+    /// The reward earned since the last decision; resets the counters.
+    fn take_reward(&mut self) -> f32 {
+        let r =
+            self.cfg.reward_area * self.new_cells as f64 + self.cfg.reward_distance * self.walked;
+        self.new_cells = 0;
+        self.walked = 0.0;
+        r as f32
+    }
+
+    /// Runs `f` with the policy and a decision context over the current belief.
+    fn with_policy<R>(&mut self, f: impl FnOnce(&mut dyn Policy, &mut DecisionCtx<'_>) -> R) -> R {
         frontier_cells(&self.belief, &mut self.frontiers);
         let pose = self.pose;
         self.frontiers.retain(|&c| c != pose);
         let traversal = self.traversal();
+        let Self {
+            robot,
+            belief,
+            frontiers,
+            teammates,
+            cfg,
+            tick,
+            rng,
+            planner,
+            field,
+            candidates,
+            policy,
+            ..
+        } = self;
         let mut ctx = DecisionCtx::new(
-            self.robot,
-            &self.belief,
+            *robot,
+            belief,
             pose,
-            &self.frontiers,
-            &self.teammates,
-            self.cfg.sensor.range,
-            self.tick,
-            &mut self.rng,
+            frontiers,
+            teammates,
+            cfg.sensor.range,
+            *tick,
+            rng,
             traversal,
-            &mut self.planner,
-            &mut self.field,
-            &mut self.candidates,
+            planner,
+            field,
+            candidates,
         );
-        let choice = self.policy.choose(&mut ctx);
-        let planned = choice.and_then(|c| ctx.path_to(c.target).map(|p| (c, p)));
+        f(policy.as_mut(), &mut ctx)
+    }
+
+    fn record_final(&mut self, done: u32) {
+        let reward_prev = self.take_reward();
+        if let Some(step) = self.with_policy(|p, ctx| p.final_observation(ctx)) {
+            self.traj = Some(TrajStep {
+                episode: self.episode,
+                round: self.round,
+                step,
+                reward_prev,
+                done,
+                weights_version: self.weights_version,
+            });
+        }
+    }
+
+    /// The trajectory segment produced by the last wake-up, if any (training episodes).
+    pub fn take_traj(&mut self) -> Option<TrajStep> {
+        self.traj.take()
+    }
+
+    fn decide(&mut self) {
+        self.stats.decisions += 1;
+        self.dirty = false;
+        self.macro_done = false;
+        let reward_prev = self.take_reward();
+        let (choice, planned, record) = self.with_policy(|policy, ctx| {
+            let choice = policy.choose(ctx);
+            let planned = choice.and_then(|c| ctx.path_to(c.target).map(|p| (c, p)));
+            (choice, planned, policy.take_record())
+        });
+        if let Some(step) = record.filter(|_| self.mode == EpisodeMode::Train) {
+            self.traj = Some(TrajStep {
+                episode: self.episode,
+                round: self.round,
+                step,
+                reward_prev,
+                done: 0,
+                weights_version: self.weights_version,
+            });
+        }
+        self.round += 1;
         self.path.clear();
         self.target = None;
         match planned {

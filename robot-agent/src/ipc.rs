@@ -13,7 +13,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use shared::iox::{node, svc};
-use shared::msg::{IntentHeader, PeerHeader, WakeHeader, services};
+use shared::msg::{IntentHeader, PeerHeader, TrajHeader, WakeHeader, WeightsHeader, services};
 use std::time::{Duration, Instant};
 
 /// How long to keep retrying to open the services the server creates.
@@ -212,5 +212,82 @@ impl AgentPorts {
             .context("sending an intent")?;
         self.reply.notify().context("notifying the server")?;
         Ok(())
+    }
+}
+
+/// The training ports of a robot process: trajectory segments out, actor weights in.
+pub struct TrainPorts {
+    traj: Publisher<ipc::Service, [f32], TrajHeader>,
+    weights: Subscriber<ipc::Service, [f32], WeightsHeader>,
+    notify: Notifier<ipc::Service>,
+}
+
+impl TrainPorts {
+    /// Opens the trainer services of run `run_id` (created by the world server).
+    pub fn open(ports: &AgentPorts, run_id: &str) -> Result<Self> {
+        let node = &ports.node;
+        let traj_name = svc(run_id, services::TRAJ)?;
+        let traj_svc = open_with_retry(&traj_name.to_string(), || {
+            node.service_builder(&traj_name)
+                .publish_subscribe::<[f32]>()
+                .user_header::<TrajHeader>()
+                .open()
+        })?;
+        let traj = traj_svc
+            .publisher_builder()
+            .initial_max_slice_len(8 * 1024)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .context("creating trajectory publisher")?;
+        let w_name = svc(run_id, services::WEIGHTS)?;
+        let w_svc = open_with_retry(&w_name.to_string(), || {
+            node.service_builder(&w_name)
+                .publish_subscribe::<[f32]>()
+                .user_header::<WeightsHeader>()
+                .open()
+        })?;
+        let weights = w_svc
+            .subscriber_builder()
+            .create()
+            .context("creating weights subscriber")?;
+        let e_name = svc(run_id, services::TRAIN_EVENT)?;
+        let e_svc = open_with_retry(&e_name.to_string(), || {
+            node.service_builder(&e_name).event().open()
+        })?;
+        let notify = e_svc
+            .notifier_builder()
+            .create()
+            .context("creating trainer notifier")?;
+        Ok(Self {
+            traj,
+            weights,
+            notify,
+        })
+    }
+
+    /// Publishes one trajectory segment and wakes the trainer.
+    pub fn send_traj(&self, header: &TrajHeader, data: &[f32]) -> Result<()> {
+        let mut s = self
+            .traj
+            .loan_slice_uninit(data.len())
+            .context("loaning a trajectory segment")?;
+        *s.user_header_mut() = *header;
+        s.write_from_slice(data)
+            .send()
+            .context("sending a trajectory segment")?;
+        self.notify.notify().context("notifying the trainer")?;
+        Ok(())
+    }
+
+    /// The newest weights received since the last call, if any.
+    pub fn receive_weights(&self) -> Result<Option<(WeightsHeader, Vec<f32>)>> {
+        let mut newest: Option<(WeightsHeader, Vec<f32>)> = None;
+        while let Some(s) = self.weights.receive().context("receiving weights")? {
+            let h = *s.user_header();
+            if newest.as_ref().is_none_or(|(n, _)| h.version > n.version) {
+                newest = Some((h, s.payload().to_vec()));
+            }
+        }
+        Ok(newest)
     }
 }

@@ -5,6 +5,7 @@
 
 pub mod actor;
 pub mod agent;
+pub mod checkpoint;
 pub mod ipc;
 pub mod obs;
 pub mod policy;
@@ -12,7 +13,7 @@ pub mod policy;
 use agent::{Agent, PeerMsg, classic_policy};
 use anyhow::{Context, Result, bail};
 use shared::config::RunConfig;
-use shared::msg::{IntentHeader, IntentKind, WakeKind, WakeView};
+use shared::msg::{IntentHeader, IntentKind, TrajHeader, WakeKind, WakeView};
 use std::time::{Duration, Instant};
 
 /// Command-line arguments of a robot process.
@@ -38,17 +39,83 @@ fn process_alive(pid: u32) -> bool {
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), None).is_ok()
 }
 
-/// Runs a robot process until the server ends the episode(s) or goes away.
+/// File, in the run directory of a training run, holding the actor's `NetConfig`.
+pub const NET_FILE: &str = "net.json";
+
+/// How long a robot waits for the weights version an episode asks for.
+const WEIGHTS_TIMEOUT: Duration = Duration::from_secs(300);
+
+/// Builds the policy of this robot: a classic one, or a learned one loaded from the
+/// configured checkpoint (or, in a training run, initialised for weights from the trainer).
+pub fn make_policy(cfg: &RunConfig, run_id: &str) -> Result<Box<dyn policy::Policy>> {
+    if let Some(p) = classic_policy(cfg.policy) {
+        return Ok(p);
+    }
+    let actor = if cfg.mode == shared::config::RunMode::Train {
+        let path = format!("{}{NET_FILE}", shared::msg::run_dir(run_id));
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {path}"))?;
+        let net: actor::NetConfig =
+            serde_json::from_str(&text).with_context(|| format!("parsing {path}"))?;
+        actor::ActorRuntime::new(&net, cfg.seed)?
+    } else {
+        let path = cfg.checkpoint.as_deref().with_context(|| {
+            format!(
+                "policy {} needs a checkpoint (--checkpoint DIR)",
+                cfg.policy.name()
+            )
+        })?;
+        checkpoint::load_actor(std::path::Path::new(path))?
+    };
+    Ok(Box::new(policy::LearnedPolicy::new(actor)))
+}
+
+/// Loads the weights version `want` from the trainer into the agent's actor, waiting for
+/// it if it has not arrived yet.
+fn ensure_weights(
+    agent: &mut Agent,
+    train: &ipc::TrainPorts,
+    loaded: &mut u32,
+    want: u32,
+) -> Result<()> {
+    let t0 = Instant::now();
+    while *loaded < want {
+        if let Some((h, flat)) = train.receive_weights()? {
+            if let Some(actor) = agent.policy_mut().actor_mut() {
+                if h.layout_hash != actor.layout_hash() {
+                    bail!(
+                        "weights version {} do not fit this actor (layout differs)",
+                        h.version
+                    );
+                }
+                actor::load_flat(actor.var_map(), &flat)?;
+            }
+            *loaded = h.version;
+            continue;
+        }
+        if t0.elapsed() > WEIGHTS_TIMEOUT {
+            bail!("weights version {want} did not arrive within {WEIGHTS_TIMEOUT:?}");
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    Ok(())
+}
+
+/// Runs a robot process until the server shuts the run down or goes away.
 pub fn run(args: &AgentArgs) -> Result<()> {
     let cfg = RunConfig::read(&shared::config::config_path(&args.run_id))?;
     let n = cfg.robots as usize;
     if args.robot >= n {
         bail!("robot index {} out of range for a team of {n}", args.robot);
     }
-    let policy = classic_policy(cfg.policy)
-        .with_context(|| format!("policy {} needs a trained checkpoint", cfg.policy.name()))?;
+    let policy = make_policy(&cfg, &args.run_id)?;
+    let training = cfg.mode == shared::config::RunMode::Train;
     let mut agent = Agent::new(args.robot, cfg, policy);
     let ports = ipc::AgentPorts::open(&args.run_id, args.robot, n)?;
+    let train = if training {
+        Some(ipc::TrainPorts::open(&ports, &args.run_id)?)
+    } else {
+        None
+    };
     ports.send_commit(&agent::Commit {
         header: IntentHeader {
             robot: args.robot as u32,
@@ -64,21 +131,51 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     let mut out: Vec<PeerMsg> = Vec::new();
     let mut last_wake = Instant::now();
     let mut started = false;
+    let mut loaded_version = 0u32;
+    let mut traj_buf: Vec<f32> = Vec::new();
     loop {
-        let mut ended = false;
+        let mut shutdown = false;
         let woken = ports.wait_wake(POLL, |header, words| {
             if agent.crash_due(header.tick) {
                 // Fault injection for the failure tests: a real SIGKILL of this process.
                 let _ = nix::sys::signal::kill(nix::unistd::Pid::this(), nix::sys::signal::SIGKILL);
             }
             let view = WakeView::decode(header, words).context("decoding a wake-up")?;
+            if let (Some(start), Some(train)) = (view.start, train.as_ref()) {
+                ensure_weights(
+                    &mut agent,
+                    train,
+                    &mut loaded_version,
+                    start.weights_version,
+                )?;
+            }
             ports.drain_inbox(&mut inbox)?;
             out.clear();
             let commit = agent.handle_wake(header, &view, &mut inbox, &mut out);
             ports.send_peers(&out)?;
+            if let (Some(step), Some(train)) = (agent.take_traj(), train.as_ref()) {
+                traj_buf.clear();
+                traj_buf.extend_from_slice(&step.step.frame);
+                traj_buf.extend_from_slice(&step.step.vector);
+                let h = TrajHeader {
+                    episode: step.episode,
+                    round: step.round,
+                    robot: args.robot as u32,
+                    n_robots: n as u32,
+                    action: u32::from(step.step.action),
+                    action_mask: u32::from(step.step.mask),
+                    reward: step.reward_prev,
+                    done: step.done,
+                    weights_version: step.weights_version,
+                    len: traj_buf.len() as u32,
+                    frame_len: step.step.frame.len() as u32,
+                    reserved: 0,
+                };
+                train.send_traj(&h, &traj_buf)?;
+            }
             ports.send_commit(&commit)?;
-            if WakeKind::from_u32(header.kind) == WakeKind::End {
-                ended = true;
+            if WakeKind::from_u32(header.kind) == WakeKind::Shutdown {
+                shutdown = true;
             }
             Ok(())
         })?;
@@ -86,7 +183,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             last_wake = Instant::now();
             started = true;
         }
-        if ended {
+        if shutdown {
             return Ok(());
         }
         if let Some(pid) = args.server_pid

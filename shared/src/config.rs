@@ -112,6 +112,34 @@ pub enum PlanMode {
     Optimistic,
 }
 
+/// What an episode is for (mirrors `msg::EpisodeMode` on the wire).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunMode {
+    /// Plain exploration: learned policies act greedily; nothing is recorded.
+    Explore,
+    /// Training: learned policies add exploration noise and publish trajectory segments.
+    Train,
+    /// Evaluation inside a training run: greedy, nothing recorded.
+    Eval,
+}
+
+impl RunMode {
+    /// The wire code (`msg::EpisodeMode`).
+    pub fn code(self) -> u32 {
+        match self {
+            RunMode::Explore => crate::msg::EpisodeMode::Explore as u32,
+            RunMode::Train => crate::msg::EpisodeMode::Train as u32,
+            RunMode::Eval => crate::msg::EpisodeMode::Eval as u32,
+        }
+    }
+}
+
+/// Reward weight per newly sensed cell, w1 (paper Table I; the reference code used 2e-5).
+pub const DEFAULT_REWARD_AREA: f64 = 2e-4;
+/// Reward weight per cell walked, w2 (paper Table I).
+pub const DEFAULT_REWARD_DISTANCE: f64 = -1e-3;
+
 /// A fault to inject, for tests of the failure handling.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -184,6 +212,16 @@ pub struct RunConfig {
     pub fault: Option<FaultSpec>,
     /// Episode index (training and evaluation run many episodes).
     pub episode: u32,
+    /// What the episode is for.
+    pub mode: RunMode,
+    /// Learned policies: actor weights version to act with (0: the checkpoint file).
+    pub weights_version: u32,
+    /// Reward weight w1 per cell newly sensed by the robot itself.
+    pub reward_area: f64,
+    /// Reward weight w2 per cell walked (negative).
+    pub reward_distance: f64,
+    /// Training: probability of acting with a uniformly random valid sector.
+    pub epsilon: f64,
 }
 
 /// Default map radius D1 (cells), as the reference.
@@ -220,6 +258,11 @@ impl Default for RunConfig {
             gif: false,
             fault: None,
             episode: 0,
+            mode: RunMode::Explore,
+            weights_version: 0,
+            reward_area: DEFAULT_REWARD_AREA,
+            reward_distance: DEFAULT_REWARD_DISTANCE,
+            epsilon: 0.0,
         }
     }
 }

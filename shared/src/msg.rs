@@ -52,8 +52,12 @@ pub mod services {
     pub const WEIGHTS: &str = "weights";
     /// Event that wakes the trainer (a segment arrived) or the agents (weights arrived).
     pub const TRAIN_EVENT: &str = "train-evt";
-    /// Event the trainer uses to tell the server a new weights version is live.
-    pub const TRAIN_ACK_EVENT: &str = "train-ack-evt";
+    /// Trainer -> server: a weights version is published (see `TrainReady`).
+    pub const TRAIN_READY: &str = "train-ready";
+    /// Event that wakes the server when the trainer is ready.
+    pub const TRAIN_READY_EVENT: &str = "train-ready-evt";
+    /// Server -> trainer: one summary per finished episode (see `EpisodeSummary`).
+    pub const SUMMARY: &str = "summary";
 }
 
 /// The iceoryx2 file prefix of a run: only the prefix separates runs in `/dev/shm`.
@@ -84,8 +88,10 @@ pub enum WakeKind {
     Step = 1,
     /// Rounds schedule: every robot decides now.
     RoundStart = 2,
-    /// The episode is over: reply with a final intent and exit.
+    /// The episode is over: reply with a final intent and wait for the next `Start`.
     End = 3,
+    /// The run is over: exit.
+    Shutdown = 4,
 }
 
 impl WakeKind {
@@ -95,6 +101,7 @@ impl WakeKind {
             0 => WakeKind::Start,
             2 => WakeKind::RoundStart,
             3 => WakeKind::End,
+            4 => WakeKind::Shutdown,
             _ => WakeKind::Step,
         }
     }
@@ -105,6 +112,8 @@ impl WakeKind {
 pub const WAKE_FLAG_REJECTED: u32 = 1;
 /// Wake flag: this tick is a communication tick (`tick % comm_period == 0`).
 pub const WAKE_FLAG_COMM_DUE: u32 = 2;
+/// Wake flag (on `End`): the episode reached its coverage target (a terminal state).
+pub const WAKE_FLAG_TERMINAL: u32 = 4;
 
 /// Header of a server -> agent wake-up.
 ///
@@ -114,7 +123,7 @@ pub const WAKE_FLAG_COMM_DUE: u32 = 2;
 /// what its own earlier scans reported); then `n_links` link records `[peer, dist_bits,
 /// link_flags]` for the links at `tick` (see [`LINK_MAP`], [`LINK_POSITION`]).
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[type_name("dme::WakeHeader.v1")]
+#[type_name("dme::WakeHeader.v2")]
 #[repr(C)]
 pub struct WakeHeader {
     /// Phase sequence number, strictly increasing over the episode (`2 * tick + phase`).
@@ -149,11 +158,38 @@ pub struct StartInfo {
     pub n_robots: u32,
     /// Episode index (training runs many).
     pub episode: u32,
+    /// What the episode is for (see [`EpisodeMode`]).
+    pub mode: u32,
+    /// Learned policies: the actor weights version to act with (0: the checkpoint).
+    pub weights_version: u32,
+}
+
+/// What an episode is for; learned policies act differently in each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum EpisodeMode {
+    /// Plain exploration: greedy actions, no trajectory segments.
+    Explore = 0,
+    /// Training: exploration noise, trajectory segments to the trainer.
+    Train = 1,
+    /// Evaluation during training: greedy actions, no trajectory segments.
+    Eval = 2,
+}
+
+impl EpisodeMode {
+    /// Decodes the `mode` word; unknown values are read as `Explore`.
+    pub fn from_u32(v: u32) -> Self {
+        match v {
+            1 => EpisodeMode::Train,
+            2 => EpisodeMode::Eval,
+            _ => EpisodeMode::Explore,
+        }
+    }
 }
 
 impl StartInfo {
     /// Number of `u32` words this occupies in a slice.
-    pub const WORDS: usize = 5;
+    pub const WORDS: usize = 7;
 
     /// Appends the words.
     pub fn write(&self, out: &mut Vec<u32>) {
@@ -163,6 +199,8 @@ impl StartInfo {
             self.resolution.to_bits(),
             self.n_robots,
             self.episode,
+            self.mode,
+            self.weights_version,
         ]);
     }
 
@@ -175,6 +213,8 @@ impl StartInfo {
             resolution: f32::from_bits(w[2]),
             n_robots: w[3],
             episode: w[4],
+            mode: w[5],
+            weights_version: w[6],
         })
     }
 }
@@ -443,10 +483,11 @@ pub struct PeerHeader {
     pub reserved: u32,
 }
 
-/// Header of a trajectory segment (agent -> trainer); the `[f32]` slice holds the encoded
-/// observation (see the robot-agent's observation module for its layout).
+/// Header of a trajectory segment (agent -> trainer); the `[f32]` slice holds the newest
+/// frame (`frame_len` values, possibly 0) followed by the aux or raw vector (see the
+/// robot-agent's observation module for both layouts).
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[type_name("dme::TrajHeader.v1")]
+#[type_name("dme::TrajHeader.v2")]
 #[repr(C)]
 pub struct TrajHeader {
     /// Episode index.
@@ -463,12 +504,17 @@ pub struct TrajHeader {
     pub action_mask: u32,
     /// Reward earned by the previous action (reported with this observation).
     pub reward: f32,
-    /// 1 if this observation is terminal (episode over), else 0.
+    /// 0: an ordinary step; 1: final observation of an episode that reached its coverage
+    /// target (terminal); 2: final observation of an episode cut short (truncated).
     pub done: u32,
     /// Version of the actor weights that chose the action.
     pub weights_version: u32,
     /// Number of `f32` in the slice.
     pub len: u32,
+    /// Number of leading `f32` that are the frame.
+    pub frame_len: u32,
+    /// Padding.
+    pub reserved: u32,
 }
 
 /// Header of a weights broadcast (trainer -> agents); the `[f32]` slice holds the actor's
@@ -485,10 +531,58 @@ pub struct WeightsHeader {
     pub layout_hash: u64,
 }
 
+/// Trainer -> server: weights `version` are published for episodes from `episode` on.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dme::TrainReady.v1")]
+#[repr(C)]
+pub struct TrainReady {
+    /// Weights version now published.
+    pub version: u32,
+    /// First episode that may use it.
+    pub episode: u32,
+    /// 1 if the trainer is stopping (error or end).
+    pub stopping: u32,
+    /// Padding.
+    pub reserved: u32,
+}
+
+/// Server -> trainer: what happened in one episode.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("dme::EpisodeSummary.v1")]
+#[repr(C)]
+pub struct EpisodeSummary {
+    /// Episode index (training) or evaluation index.
+    pub episode: u32,
+    /// An `EpisodeMode` as `u32`.
+    pub mode: u32,
+    /// Evaluation map index (eval episodes).
+    pub eval_map: u32,
+    /// Rounds played.
+    pub rounds: u32,
+    /// Ticks played.
+    pub ticks: u64,
+    /// Team coverage at the end.
+    pub explored: f64,
+    /// Total cells walked.
+    pub distance_cells: f64,
+    /// Total bytes sent peer to peer.
+    pub bytes_total: u64,
+    /// 1 if the coverage target was reached.
+    pub reached: u32,
+    /// Robots that failed.
+    pub failed: u32,
+    /// Weights version that acted.
+    pub weights_version: u32,
+    /// Seed of the map generator (training maps) or the eval map index.
+    pub map_seed: u32,
+}
+
 const _: () = assert!(std::mem::size_of::<WakeHeader>() == 32);
+const _: () = assert!(std::mem::size_of::<TrainReady>() == 16);
+const _: () = assert!(std::mem::size_of::<EpisodeSummary>() == 64);
 const _: () = assert!(std::mem::size_of::<IntentHeader>() == 80);
 const _: () = assert!(std::mem::size_of::<PeerHeader>() == 56);
-const _: () = assert!(std::mem::size_of::<TrajHeader>() == 40);
+const _: () = assert!(std::mem::size_of::<TrajHeader>() == 48);
 const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 16);
 
 #[cfg(test)]
@@ -504,6 +598,8 @@ mod tests {
             resolution: 0.05,
             n_robots: 3,
             episode: 7,
+            mode: EpisodeMode::Train as u32,
+            weights_version: 2,
         };
         start.write(&mut w.words);
         w.push_record(1, Cell::new(5, 6), &[pack_cell(10, Belief::Free)]);

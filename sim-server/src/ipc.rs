@@ -21,7 +21,6 @@ use shared::iox::{node, svc};
 use shared::msg::{IntentHeader, IntentKind, PeerHeader, WakeHeader, services};
 use std::time::{Duration, Instant};
 
-
 /// How long the server waits for every agent's `Hello`.
 pub const HELLO_TIMEOUT: Duration = Duration::from_secs(60);
 /// How often, while waiting for answers, the server checks that agent processes live.
@@ -176,6 +175,32 @@ impl ServerPorts {
             }
         }
         Ok(self.pids.clone())
+    }
+}
+
+/// How long robots get to acknowledge the shutdown.
+const SHUTDOWN_TIMEOUT: Duration = Duration::from_secs(2);
+
+impl ServerPorts {
+    /// Tells the robots in `live` that the run is over and waits briefly for their goodbye.
+    pub fn shutdown(&mut self, live: &[usize], seq: u64) -> Result<()> {
+        let wakes: Vec<Wake<'_>> = live
+            .iter()
+            .map(|&robot| Wake {
+                robot,
+                header: WakeHeader {
+                    seq,
+                    kind: shared::msg::WakeKind::Shutdown as u32,
+                    ..WakeHeader::default()
+                },
+                words: &[],
+            })
+            .collect();
+        let timeout = std::mem::replace(&mut self.timeout, SHUTDOWN_TIMEOUT);
+        let mut answers = Vec::new();
+        let r = self.exchange(&wakes, &mut answers);
+        self.timeout = timeout;
+        r
     }
 }
 

@@ -22,9 +22,10 @@ pub struct ServerArgs {
 
 /// The directory outputs go to: the configured `out_dir`, else the run directory.
 pub fn output_dir(cfg: &RunConfig, run_id: &str) -> PathBuf {
-    cfg.out_dir
-        .as_ref()
-        .map_or_else(|| PathBuf::from(shared::msg::run_dir(run_id)), PathBuf::from)
+    cfg.out_dir.as_ref().map_or_else(
+        || PathBuf::from(shared::msg::run_dir(run_id)),
+        PathBuf::from,
+    )
 }
 
 /// Runs one episode as the world server of run `args.run_id`.
@@ -40,5 +41,9 @@ pub fn run(args: &ServerArgs) -> Result<()> {
         world.set_pid(i, pid);
     }
     let outputs = world.run(&mut ports)?;
+    let live: Vec<usize> = (0..n)
+        .filter(|&i| !outputs.result.per_robot[i].failed)
+        .collect();
+    ports.shutdown(&live, u64::MAX)?;
     output::write_all(&output_dir(&cfg, &args.run_id), &outputs)
 }

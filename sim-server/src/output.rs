@@ -39,7 +39,8 @@ pub fn write_all(dir: &Path, out: &EpisodeOutputs) -> Result<()> {
 }
 
 fn write_trajectory(path: &Path, out: &EpisodeOutputs) -> Result<()> {
-    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(w, "tick,robot,x,y,distance_cells,team_coverage")?;
     for (robot, trail) in out.trails.iter().enumerate() {
@@ -52,7 +53,8 @@ fn write_trajectory(path: &Path, out: &EpisodeOutputs) -> Result<()> {
             writeln!(w, "{tick},{robot},{},{},{dist:.3},{cov:.5}", c.x, c.y)?;
         }
     }
-    w.flush().with_context(|| format!("writing {}", path.display()))
+    w.flush()
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// The explored map with each robot's path up to `upto` ticks and a marker at its position.
@@ -71,7 +73,8 @@ pub fn picture(team: &BeliefGrid, trails: &[Vec<Cell>], upto: usize) -> RgbImage
 }
 
 fn write_gif(path: &Path, out: &EpisodeOutputs) -> Result<()> {
-    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut enc = GifEncoder::new_with_speed(std::io::BufWriter::new(file), 10);
     enc.set_repeat(Repeat::Infinite)
         .context("configuring the GIF encoder")?;

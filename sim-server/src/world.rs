@@ -22,8 +22,8 @@ use shared::grid::{Belief, BeliefGrid, Cell, Grid, Truth, step_allowed};
 use shared::map::WorldMap;
 use shared::metrics::{EndReason, EpisodeResult, MapInfo, Percentiles, RobotResult, Timing};
 use shared::msg::{
-    INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader, IntentKind,
-    LINK_MAP, LINK_POSITION, Link, StartInfo, WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED, WakeHeader,
+    INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader, IntentKind, LINK_MAP, LINK_POSITION,
+    Link, StartInfo, WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED, WAKE_FLAG_TERMINAL, WakeHeader,
     WakeKind, WakeWriter, pack_cell, unpack_cell,
 };
 use shared::rng::{Stream, hash_unit, rng_for};
@@ -417,8 +417,13 @@ impl World {
                     continue;
                 }
                 if self.cfg.dropout > 0.0
-                    && hash_unit(self.cfg.seed, Stream::Dropout, self.tick, i as u64, j as u64)
-                        < self.cfg.dropout
+                    && hash_unit(
+                        self.cfg.seed,
+                        Stream::Dropout,
+                        self.tick,
+                        i as u64,
+                        j as u64,
+                    ) < self.cfg.dropout
                 {
                     continue;
                 }
@@ -477,6 +482,8 @@ impl World {
                     resolution: self.map.resolution as f32,
                     n_robots: self.cfg.robots,
                     episode: self.cfg.episode,
+                    mode: self.cfg.mode.code(),
+                    weights_version: self.cfg.weights_version,
                 }
                 .write(&mut w.words);
             }
@@ -493,6 +500,9 @@ impl World {
             }
             if comm_due {
                 flags |= WAKE_FLAG_COMM_DUE;
+            }
+            if kind == WakeKind::End && self.coverage.team_fraction() >= self.cfg.coverage_target {
+                flags |= WAKE_FLAG_TERMINAL;
             }
             r.reasons = 0;
             headers.push(WakeHeader {

@@ -161,7 +161,7 @@ impl EpisodeArgs {
             out_dir: None,
             gif: false,
             fault: self.fault,
-            episode: 0,
+            ..RunConfig::default()
         }
     }
 }

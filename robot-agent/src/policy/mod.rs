@@ -7,9 +7,11 @@
 //! frontiers are ever chosen.
 
 mod classic;
+mod learned;
 mod utility;
 
 pub use classic::{NearestFrontier, RandomFrontier, SectorGreedy};
+pub use learned::LearnedPolicy;
 pub use utility::CostUtility;
 
 use rand_chacha::ChaCha8Rng;
@@ -154,8 +156,54 @@ pub struct Choice {
     pub action: Option<usize>,
 }
 
+/// Facts about a starting episode that a policy may need.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeStart {
+    /// Episode index.
+    pub episode: u32,
+    /// What the episode is for.
+    pub mode: shared::msg::EpisodeMode,
+    /// This robot's index.
+    pub robot: usize,
+    /// The run seed.
+    pub seed: u64,
+    /// Probability of a random valid action in training episodes.
+    pub epsilon: f64,
+}
+
+/// What a learned policy saw and did at one decision, for the trainer.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StepOut {
+    /// The newest frame (`CHANNELS * S * S`; empty for policies without frames).
+    pub frame: Vec<f32>,
+    /// The aux (or raw) vector.
+    pub vector: Vec<f32>,
+    /// Bit k: sector k held a reachable frontier.
+    pub mask: u8,
+    /// The sector chosen (0..8; 0 when no sector was valid; 255 in a final observation).
+    pub action: u8,
+}
+
 /// An exploration policy.
 pub trait Policy {
-    /// Picks a target among `ctx.candidates`; `None` when there is none.
+    /// Picks a target among the reachable frontier cells; `None` when there is none.
     fn choose(&mut self, ctx: &mut DecisionCtx<'_>) -> Option<Choice>;
+
+    /// Called when an episode starts.
+    fn start_episode(&mut self, _start: &EpisodeStart) {}
+
+    /// The observation at the end of an episode (learned policies, for the trainer).
+    fn final_observation(&mut self, _ctx: &mut DecisionCtx<'_>) -> Option<StepOut> {
+        None
+    }
+
+    /// What the last [`Policy::choose`] saw and did (learned policies only).
+    fn take_record(&mut self) -> Option<StepOut> {
+        None
+    }
+
+    /// The actor, for policies that have one (to load new weights).
+    fn actor_mut(&mut self) -> Option<&mut crate::actor::ActorRuntime> {
+        None
+    }
 }

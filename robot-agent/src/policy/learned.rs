@@ -1,0 +1,176 @@
+//! The learned policies, `dme-drl` and `maddpg`: the actor picks one of the 8 sectors and
+//! the robot goes to the nearest (by path cost) reachable frontier cell in it.
+//!
+//! The policy keeps the last `K` frames (one per decision) for the recurrent layer. In
+//! training episodes it explores (with probability `epsilon` a uniformly random valid
+//! sector, otherwise the argmax of the logits plus Gumbel noise, all from a seeded RNG) and
+//! records what it saw and did, for the trainer; otherwise it acts greedily.
+
+use super::{Choice, DecisionCtx, EpisodeStart, Policy, StepOut};
+use crate::actor::{ActorRuntime, NetConfig};
+use crate::obs::{AUX_DIM, LASER_BEAMS, SectorFeatures, encode_aux, encode_frame, encode_laser};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use shared::frontier::N_SECTORS;
+use shared::msg::EpisodeMode;
+use shared::rng::{Stream, rng_for};
+use std::collections::VecDeque;
+
+/// A learned sector policy around an actor network.
+pub struct LearnedPolicy {
+    actor: ActorRuntime,
+    net: NetConfig,
+    history: VecDeque<Vec<f32>>,
+    mode: EpisodeMode,
+    epsilon: f64,
+    rng: ChaCha8Rng,
+    record: Option<StepOut>,
+}
+
+impl LearnedPolicy {
+    /// A policy acting with `actor`.
+    pub fn new(actor: ActorRuntime) -> Self {
+        let net = *actor.actor().config();
+        Self {
+            actor,
+            net,
+            history: VecDeque::new(),
+            mode: EpisodeMode::Explore,
+            epsilon: 0.0,
+            rng: rng_for(0, Stream::Exploration, 0),
+            record: None,
+        }
+    }
+
+    /// The actor (its weights can be replaced between episodes).
+    pub fn actor(&self) -> &ActorRuntime {
+        &self.actor
+    }
+
+    /// Encodes the current observation; returns `(frames, vector, sectors)`.
+    fn observe(&mut self, ctx: &mut DecisionCtx<'_>) -> (Vec<f32>, Vec<f32>, SectorFeatures) {
+        let sectors = SectorFeatures::compute(ctx);
+        let mut vector = vec![0.0; self.net.vector_len()];
+        encode_aux(ctx.belief, ctx.pose, &sectors, &mut vector[..AUX_DIM]);
+        if !self.net.uses_frames() {
+            encode_laser(
+                ctx.belief,
+                ctx.pose,
+                ctx.sensor_range,
+                &mut vector[AUX_DIM..AUX_DIM + LASER_BEAMS],
+            );
+            return (Vec::new(), vector, sectors);
+        }
+        let len = self.net.obs.frame_len();
+        let mut frame = vec![0.0; len];
+        encode_frame(
+            ctx.belief,
+            ctx.pose,
+            ctx.teammates,
+            ctx.robot,
+            self.net.obs.size,
+            &mut frame,
+        );
+        self.history.push_back(frame);
+        while self.history.len() > self.net.obs.frames {
+            self.history.pop_front();
+        }
+        // Oldest first; frames before the episode's first decision are all-zero.
+        let k = self.net.obs.frames;
+        let mut frames = vec![0.0; k * len];
+        let missing = k - self.history.len();
+        for (i, f) in self.history.iter().enumerate() {
+            frames[(missing + i) * len..(missing + i + 1) * len].copy_from_slice(f);
+        }
+        (frames, vector, sectors)
+    }
+
+    fn pick(&mut self, logits: &[f32], mask: &[bool; N_SECTORS]) -> Option<usize> {
+        let valid: Vec<usize> = (0..N_SECTORS).filter(|&k| mask[k]).collect();
+        if valid.is_empty() {
+            return None;
+        }
+        let explore = self.mode == EpisodeMode::Train;
+        if explore && self.epsilon > 0.0 && self.rng.random::<f64>() < self.epsilon {
+            return Some(valid[self.rng.random_range(0..valid.len())]);
+        }
+        let mut best: Option<(f64, usize)> = None;
+        for &k in &valid {
+            let mut v = f64::from(logits[k]);
+            if explore {
+                // Gumbel(0, 1) noise: sampling from the softmax of the logits.
+                let u: f64 = self.rng.random_range(1e-12..1.0);
+                v -= (-u.ln()).ln();
+            }
+            if best.is_none_or(|(b, _)| v > b) {
+                best = Some((v, k));
+            }
+        }
+        best.map(|(_, k)| k)
+    }
+}
+
+impl Policy for LearnedPolicy {
+    fn start_episode(&mut self, start: &EpisodeStart) {
+        self.history.clear();
+        self.record = None;
+        self.mode = start.mode;
+        self.epsilon = start.epsilon;
+        self.rng = rng_for(
+            start.seed,
+            Stream::Exploration,
+            start.robot as u64 | u64::from(start.episode) << 32,
+        );
+    }
+
+    fn choose(&mut self, ctx: &mut DecisionCtx<'_>) -> Option<Choice> {
+        let (frames, vector, sectors) = self.observe(ctx);
+        let action = match self.actor.logits(&frames, &vector, &sectors.mask) {
+            Ok(logits) => self.pick(&logits, &sectors.mask),
+            // An actor that cannot run (it should not happen with a validated checkpoint)
+            // falls back to the nearest sector, so the robot keeps exploring.
+            Err(_) => (0..N_SECTORS)
+                .filter(|&k| sectors.mask[k])
+                .min_by(|&a, &b| sectors.cost[a].total_cmp(&sectors.cost[b])),
+        };
+        let frame = if self.net.uses_frames() {
+            self.history.back().cloned().unwrap_or_default()
+        } else {
+            Vec::new()
+        };
+        self.record = Some(StepOut {
+            frame,
+            vector,
+            mask: sectors.mask_bits() as u8,
+            action: action.map_or(0, |a| a as u8),
+        });
+        let k = action?;
+        Some(Choice {
+            target: sectors.nearest[k]?,
+            action: Some(k),
+        })
+    }
+
+    fn final_observation(&mut self, ctx: &mut DecisionCtx<'_>) -> Option<StepOut> {
+        let (_, vector, sectors) = self.observe(ctx);
+        let frame = if self.net.uses_frames() {
+            self.history.back().cloned().unwrap_or_default()
+        } else {
+            Vec::new()
+        };
+        Some(StepOut {
+            frame,
+            vector,
+            mask: sectors.mask_bits() as u8,
+            action: u8::MAX,
+        })
+    }
+
+    fn take_record(&mut self) -> Option<StepOut> {
+        self.record.take()
+    }
+
+    fn actor_mut(&mut self) -> Option<&mut ActorRuntime> {
+        Some(&mut self.actor)
+    }
+}
