@@ -184,6 +184,17 @@ fn role_command(exe: &Path, role: &str, run_id: &str) -> Command {
 impl Run {
     /// Prepares the run directory, writes `cfg`, and starts the server and the robots.
     pub fn start(run_id: &str, cfg: &RunConfig, with_trainer: bool) -> Result<Self> {
+        Self::start_with(run_id, cfg, with_trainer, |_| Ok(()))
+    }
+
+    /// Like [`Run::start`], with `extra_files(run_dir)` writing more files into the run
+    /// directory before any process starts.
+    pub fn start_with(
+        run_id: &str,
+        cfg: &RunConfig,
+        with_trainer: bool,
+        extra_files: impl FnOnce(&Path) -> Result<()>,
+    ) -> Result<Self> {
         clean_stale_runs();
         let dir = PathBuf::from(run_dir(run_id));
         if dir.exists() {
@@ -197,6 +208,7 @@ impl Run {
             .with_context(|| format!("writing {}", dir.join(OWNER_FILE).display()))?;
         let started = (|| -> Result<Self> {
             cfg.write(&config_path(run_id))?;
+            extra_files(&dir)?;
             let exe = std::env::current_exe().context("locating the dme executable")?;
             let server = role_command(&exe, "__server", run_id)
                 .spawn()
@@ -273,8 +285,22 @@ impl Run {
     /// Waits until the server exits (reaping robots that exit or crash meanwhile) or the
     /// user interrupts. On success the robots get a grace period to exit.
     pub fn supervise(&mut self) -> Result<RunEnd> {
+        self.supervise_with(|| {})
+    }
+
+    /// [`Run::supervise`], calling `tick` on every poll (for progress output). A trainer
+    /// that fails ends the run as a server failure does.
+    pub fn supervise_with(&mut self, mut tick: impl FnMut()) -> Result<RunEnd> {
         loop {
             self.reap();
+            tick();
+            if let Some(t) = &self.trainer
+                && let Some(status) = t.status
+                && !status.success()
+            {
+                self.stop();
+                bail!("the trainer failed ({status}); see its message above");
+            }
             if interrupted() {
                 self.stop();
                 return Ok(RunEnd::Interrupted);

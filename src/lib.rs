@@ -24,6 +24,9 @@ pub enum Command {
     /// Run one exploration episode (world server + one process per robot) and print a
     /// summary; writes result.json, trajectory.csv and final.png.
     Explore(cmd::explore::ExploreArgs),
+    /// Train DME-DRL or the raw-MADDPG baseline: world server, robot processes and the
+    /// trainer process; writes metrics.csv, eval.csv and checkpoints.
+    Train(cmd::train::TrainArgs),
     /// List, render and describe maps.
     #[command(subcommand)]
     Maps(cmd::maps::MapsCommand),
@@ -37,6 +40,9 @@ pub enum Command {
     /// Role: one robot of a run (started by the launcher).
     #[command(name = "__agent", hide = true)]
     Agent(robot_agent::AgentArgs),
+    /// Role: the trainer of a training run (started by the launcher).
+    #[command(name = "__trainer", hide = true)]
+    Trainer(trainer::TrainerArgs),
     /// Role: a peer process of `dme bench ipc`.
     #[command(name = "__bench-peer", hide = true)]
     BenchPeer(cmd::bench::ipc::BenchPeerArgs),
@@ -46,6 +52,8 @@ pub enum Command {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Explore(args) => cmd::explore::run(&args),
+        Command::Train(args) => cmd::train::run(&args),
+        Command::Trainer(args) => trainer::run(&args),
         Command::Maps(cmd) => cmd::maps::run(cmd),
         Command::Bench(cmd) => cmd::bench::run(cmd),
         Command::BenchPeer(args) => cmd::bench::ipc::peer(&args),

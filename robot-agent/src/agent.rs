@@ -9,8 +9,8 @@
 //! the robot decides at the episode start, at a round start (rounds schedule), after a
 //! rejected step, and, in the async schedule, when its target is reached, stops being a
 //! frontier, or its path becomes blocked, and when it is idle and its map changed. In the
-//! rounds schedule those last events end the macro-action instead, and the robot waits for
-//! the next round. Each commitment carries a watch list (the target, its 4-neighbours and
+//! rounds schedule the macro-action ends when the path is walked or blocked (the paper's
+//! Algorithm 1 moves along the whole path), and the robot waits for the next round. Each commitment carries a watch list (the target, its 4-neighbours and
 //! the path cells, with their current states), so the server knows when to call again.
 //!
 //! Communication: when the robot decides, and on every communication tick, it sends to each
@@ -308,6 +308,8 @@ impl Agent {
         self.last_decision = None;
         if let Some(start) = view.start {
             self.reset(&start);
+            // Anything still in the inbox was sent in an earlier episode.
+            inbox.clear();
         }
         let seq = header.seq;
         for (k, rec) in view.records.iter().enumerate() {
@@ -361,7 +363,7 @@ impl Agent {
             Schedule::Rounds => {
                 if round_start {
                     decide = true;
-                } else if !self.macro_done && !self.idle && (rejected || self.commitment_over()) {
+                } else if !self.macro_done && !self.idle && (rejected || self.path_over()) {
                     self.macro_done = true;
                     self.path.clear();
                 }
@@ -394,10 +396,16 @@ impl Agent {
     /// True when the current commitment has ended: path walked, target no longer a
     /// frontier, or path blocked.
     fn commitment_over(&self) -> bool {
-        let Some(target) = self.target else {
-            return true;
-        };
-        if self.path.is_empty() || !is_frontier(&self.belief, target) {
+        match self.target {
+            Some(target) => !is_frontier(&self.belief, target) || self.path_over(),
+            None => true,
+        }
+    }
+
+    /// True when the path is walked or blocked (the end of a macro-action in the rounds
+    /// schedule, as in the paper's Algorithm 1: the robot walks its whole path).
+    fn path_over(&self) -> bool {
+        if self.path.is_empty() {
             return true;
         }
         let passable = |b: Belief| match self.cfg.plan {
@@ -665,10 +673,12 @@ impl Agent {
         if kind == IntentKind::Commit {
             words.extend(self.path.iter().map(|&c| self.belief.index_of(c) as u32));
             if let Some(t) = self.target.filter(|_| !self.idle && !self.macro_done) {
-                for c in std::iter::once(t)
-                    .chain(t.neighbors4())
-                    .chain(self.path.iter().copied())
-                {
+                // The rounds schedule ignores whether the target is still a frontier.
+                let around = match self.cfg.schedule {
+                    Schedule::Async => Some(std::iter::once(t).chain(t.neighbors4())),
+                    Schedule::Rounds => None,
+                };
+                for c in around.into_iter().flatten().chain(self.path.iter().copied()) {
                     if let Some(b) = self.belief.get(c) {
                         words.push(pack_cell(self.belief.index_of(c) as u32, b));
                         n_watch += 1;

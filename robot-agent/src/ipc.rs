@@ -233,8 +233,11 @@ impl TrainPorts {
                 .user_header::<TrajHeader>()
                 .open()
         })?;
+        // A full trainer buffer discards the newest segment instead of blocking this robot
+        // forever behind a stalled trainer; the trainer detects and counts the gap.
         let traj = traj_svc
             .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
             .initial_max_slice_len(8 * 1024)
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()

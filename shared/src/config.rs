@@ -267,6 +267,117 @@ impl Default for RunConfig {
     }
 }
 
+/// The distribution of training maps: generated floor plans of the given families with
+/// map seeds drawn from an inclusive range.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapDistribution {
+    /// Generator families (`office`, `house`, `hospital`).
+    pub families: Vec<String>,
+    /// Smallest map seed.
+    pub seed_lo: u64,
+    /// Largest map seed.
+    pub seed_hi: u64,
+    /// Optional `WxH` size for every map.
+    pub size: Option<(u32, u32)>,
+}
+
+impl MapDistribution {
+    /// The map spec of training episode `episode` of a run seeded with `seed`.
+    pub fn spec_for(&self, seed: u64, episode: u32) -> (String, u64) {
+        let h = crate::rng::derive_seed(seed, crate::rng::Stream::TrainMaps, u64::from(episode));
+        let family = &self.families[(h % self.families.len().max(1) as u64) as usize];
+        let span = self.seed_hi.saturating_sub(self.seed_lo) + 1;
+        let map_seed = self.seed_lo + crate::rng::splitmix64(h) % span;
+        let mut spec = format!("gen:{family}:seed={map_seed}");
+        if let Some((w, h)) = self.size {
+            spec.push_str(&format!(":size={w}x{h}"));
+        }
+        (spec, map_seed)
+    }
+
+    /// True if a map seed falls inside this distribution's range.
+    pub fn contains_seed(&self, map_seed: u64) -> bool {
+        (self.seed_lo..=self.seed_hi).contains(&map_seed)
+    }
+}
+
+/// Episode index base of evaluation episodes: evaluation map `k` always uses episode
+/// `EVAL_EPISODE_BASE + k`, hence the same start poses in every evaluation and for the
+/// baseline it is compared with.
+pub const EVAL_EPISODE_BASE: u32 = 1 << 30;
+
+/// What a `dme train` run does, read by the world server and the trainer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainPlan {
+    /// Total training episodes (M).
+    pub episodes: u32,
+    /// First episode to play (> 0 when resuming).
+    pub start_episode: u32,
+    /// Training maps.
+    pub train_maps: MapDistribution,
+    /// Evaluate every this many training episodes (0: never).
+    pub eval_every: u32,
+    /// Held-out evaluation map specs (disjoint from the training distribution).
+    pub eval_maps: Vec<String>,
+    /// The nearest-frontier baseline on each evaluation map: (distance in cells, ticks,
+    /// reached 95 %), computed once by the launcher with the same start poses.
+    pub eval_reference: Vec<(f64, u64, bool)>,
+    /// Exploration probability at episode 0.
+    pub epsilon_start: f64,
+    /// Exploration probability after the decay.
+    pub epsilon_end: f64,
+    /// Episodes over which epsilon decays linearly.
+    pub epsilon_decay_episodes: u32,
+    /// Output directory (metrics, evaluations, checkpoints).
+    pub out_dir: String,
+    /// Write a checkpoint every this many episodes (and at the end).
+    pub checkpoint_every: u32,
+    /// Checkpoint to resume from.
+    pub resume: Option<String>,
+    /// The command line that started the run (recorded in checkpoints).
+    pub command: String,
+}
+
+impl TrainPlan {
+    /// The exploration probability of episode `episode`.
+    pub fn epsilon(&self, episode: u32) -> f64 {
+        if self.epsilon_decay_episodes == 0 {
+            return self.epsilon_end;
+        }
+        let f = (f64::from(episode) / f64::from(self.epsilon_decay_episodes)).min(1.0);
+        self.epsilon_start + f * (self.epsilon_end - self.epsilon_start)
+    }
+
+    /// The plan file of run `run_id`.
+    pub fn path(run_id: &str) -> String {
+        format!("{}plan.json", crate::msg::run_dir(run_id))
+    }
+
+    /// Reads a plan file.
+    pub fn read(path: &str) -> Result<Self, ConfigFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigFileError::Io {
+            path: path.to_string(),
+            source,
+        })?;
+        serde_json::from_str(&text).map_err(|source| ConfigFileError::Parse {
+            path: path.to_string(),
+            source,
+        })
+    }
+
+    /// Writes a plan file.
+    pub fn write(&self, path: &str) -> Result<(), ConfigFileError> {
+        let text = serde_json::to_string_pretty(self).map_err(|source| ConfigFileError::Parse {
+            path: path.to_string(),
+            source,
+        })?;
+        std::fs::write(path, text).map_err(|source| ConfigFileError::Io {
+            path: path.to_string(),
+            source,
+        })
+    }
+}
+
 /// A configuration that cannot run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]

@@ -542,8 +542,8 @@ pub struct TrainReady {
     pub episode: u32,
     /// 1 if the trainer is stopping (error or end).
     pub stopping: u32,
-    /// Padding.
-    pub reserved: u32,
+    /// Process id of the trainer.
+    pub pid: u32,
 }
 
 /// Server -> trainer: what happened in one episode.

@@ -35,6 +35,8 @@ pub enum Stream {
     Exploration = 7,
     /// Evaluation start configurations.
     Eval = 8,
+    /// Choice of the training map of each episode.
+    TrainMaps = 9,
 }
 
 /// The seed of stream `stream`, instance `index`, of the run seeded with `seed`.

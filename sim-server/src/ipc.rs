@@ -18,7 +18,10 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use shared::iox::{node, svc};
-use shared::msg::{IntentHeader, IntentKind, PeerHeader, WakeHeader, services};
+use shared::msg::{
+    EpisodeSummary, IntentHeader, IntentKind, PeerHeader, TrainReady, TrajHeader, WakeHeader,
+    WeightsHeader, services,
+};
 use std::time::{Duration, Instant};
 
 /// How long the server waits for every agent's `Hello`.
@@ -32,7 +35,7 @@ type PubSub<T> = publish_subscribe::PortFactory<ipc::Service, [u32], T>;
 
 /// Every port and service the server holds for a run.
 pub struct ServerPorts {
-    _node: Node<ipc::Service>,
+    node: Node<ipc::Service>,
     _services: (
         Vec<PubSub<WakeHeader>>,
         Vec<PubSub<IntentHeader>>,
@@ -140,7 +143,7 @@ impl ServerPorts {
             .context("creating listener reply-evt")?;
         events.push(e);
         Ok(Self {
-            _node: node,
+            node,
             _services: (wake_svcs, intent_svcs, events, peer_svcs),
             wake,
             wake_evt,
@@ -149,6 +152,11 @@ impl ServerPorts {
             pids: vec![0; n],
             timeout: agent_timeout,
         })
+    }
+
+    /// The server's node.
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
     }
 
     /// Waits until every agent has said hello; returns their pids by robot index.
@@ -267,6 +275,179 @@ impl Transport for ServerPorts {
                 }
             }
         }
+        Ok(())
+    }
+}
+
+/// The services a training run adds, created by the server: trajectory segments (agents ->
+/// trainer), actor weights (trainer -> agents, the latest kept for late readers), the
+/// trainer's readiness (trainer -> server) and episode summaries (server -> trainer).
+///
+/// Trajectory QoS: the trainer drains continuously, and the buffer holds every segment of
+/// several episodes; overflow is not safe (never drops silently) and a full buffer discards
+/// the newest segment, which the trainer detects as a missing (episode, round, robot) and
+/// counts.
+pub struct TrainServerPorts {
+    _services: Vec<Box<dyn std::any::Any>>,
+    ready: Subscriber<ipc::Service, TrainReady, ()>,
+    ready_listener: Listener<ipc::Service>,
+    summary: Publisher<ipc::Service, EpisodeSummary, ()>,
+    train_notify: Notifier<ipc::Service>,
+    latest: Option<TrainReady>,
+}
+
+/// Trajectory segments the trainer's buffer must hold: rounds per episode x robots x margin.
+pub fn traj_buffer(n_robots: usize, max_rounds: u32) -> usize {
+    (max_rounds as usize + 2) * n_robots * 4
+}
+
+/// How long the server waits for the trainer to publish the next weights.
+pub const READY_TIMEOUT: Duration = Duration::from_secs(3600);
+
+impl TrainServerPorts {
+    /// Creates the training services of run `run_id` with `n` robots.
+    pub fn create(node: &Node<ipc::Service>, run_id: &str, n: usize, max_rounds: u32) -> Result<Self> {
+        let nodes = n + 4;
+        let traj = node
+            .service_builder(&svc(run_id, services::TRAJ)?)
+            .publish_subscribe::<[f32]>()
+            .user_header::<TrajHeader>()
+            .max_publishers(n + 1)
+            .max_subscribers(2)
+            .max_nodes(nodes)
+            .subscriber_max_buffer_size(traj_buffer(n, max_rounds))
+            .history_size(0)
+            .enable_safe_overflow(false)
+            .create()
+            .context("creating service traj")?;
+        let weights = node
+            .service_builder(&svc(run_id, services::WEIGHTS)?)
+            .publish_subscribe::<[f32]>()
+            .user_header::<WeightsHeader>()
+            .max_publishers(2)
+            .max_subscribers(n + 2)
+            .max_nodes(nodes)
+            .history_size(1)
+            .subscriber_max_buffer_size(2)
+            .enable_safe_overflow(true)
+            .create()
+            .context("creating service weights")?;
+        let train_evt = node
+            .service_builder(&svc(run_id, services::TRAIN_EVENT)?)
+            .event()
+            .max_notifiers(n + 2)
+            .max_listeners(2)
+            .max_nodes(nodes)
+            .create()
+            .context("creating event train-evt")?;
+        let ready_svc = node
+            .service_builder(&svc(run_id, services::TRAIN_READY)?)
+            .publish_subscribe::<TrainReady>()
+            .max_publishers(2)
+            .max_subscribers(2)
+            .max_nodes(nodes)
+            .history_size(1)
+            .subscriber_max_buffer_size(8)
+            .enable_safe_overflow(true)
+            .create()
+            .context("creating service train-ready")?;
+        let ready_evt = node
+            .service_builder(&svc(run_id, services::TRAIN_READY_EVENT)?)
+            .event()
+            .max_notifiers(2)
+            .max_listeners(2)
+            .max_nodes(nodes)
+            .create()
+            .context("creating event train-ready-evt")?;
+        let summary_svc = node
+            .service_builder(&svc(run_id, services::SUMMARY)?)
+            .publish_subscribe::<EpisodeSummary>()
+            .max_publishers(2)
+            .max_subscribers(2)
+            .max_nodes(nodes)
+            .history_size(0)
+            .subscriber_max_buffer_size(256)
+            .enable_safe_overflow(false)
+            .create()
+            .context("creating service summary")?;
+        let ready = ready_svc
+            .subscriber_builder()
+            .create()
+            .context("creating train-ready subscriber")?;
+        let ready_listener = ready_evt
+            .listener_builder()
+            .create()
+            .context("creating train-ready listener")?;
+        let summary = summary_svc
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .context("creating summary publisher")?;
+        let train_notify = train_evt
+            .notifier_builder()
+            .create()
+            .context("creating train-evt notifier")?;
+        Ok(Self {
+            _services: vec![
+                Box::new(traj),
+                Box::new(weights),
+                Box::new(train_evt),
+                Box::new(ready_svc),
+                Box::new(ready_evt),
+                Box::new(summary_svc),
+            ],
+            ready,
+            ready_listener,
+            summary,
+            train_notify,
+            latest: None,
+        })
+    }
+
+    /// Waits until the trainer has published weights for episode `episode`; returns the
+    /// version. Fails if the trainer stops or its process dies.
+    pub fn wait_ready(&mut self, episode: u32) -> Result<u32> {
+        let t0 = Instant::now();
+        loop {
+            while let Some(s) = self.ready.receive().context("receiving trainer readiness")? {
+                let r = *s.payload();
+                if r.stopping != 0 {
+                    bail!("the trainer stopped");
+                }
+                self.latest = Some(r);
+            }
+            if let Some(r) = self.latest
+                && r.episode >= episode
+            {
+                return Ok(r.version);
+            }
+            if let Some(pid) = self.latest.map(|r| r.pid)
+                && !process_alive(pid)
+            {
+                bail!("the trainer process (pid {pid}) is gone");
+            }
+            if t0.elapsed() > READY_TIMEOUT {
+                bail!("the trainer did not get ready for episode {episode} within {READY_TIMEOUT:?}");
+            }
+            self.ready_listener
+                .timed_wait(|_| {}, REPLY_POLL * 10)
+                .context("waiting for the trainer")?;
+        }
+    }
+
+    /// Process id of the trainer, once it announced itself.
+    pub fn trainer_pid(&self) -> Option<u32> {
+        self.latest.map(|r| r.pid)
+    }
+
+    /// Sends an episode summary to the trainer.
+    pub fn send_summary(&self, summary: EpisodeSummary) -> Result<()> {
+        self.summary
+            .send_copy(summary)
+            .context("sending an episode summary")?;
+        self.train_notify
+            .notify()
+            .context("notifying the trainer")?;
         Ok(())
     }
 }

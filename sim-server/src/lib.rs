@@ -5,6 +5,7 @@
 
 pub mod ipc;
 pub mod output;
+pub mod train;
 pub mod world;
 
 use anyhow::{Context, Result};
@@ -31,6 +32,10 @@ pub fn output_dir(cfg: &RunConfig, run_id: &str) -> PathBuf {
 /// Runs one episode as the world server of run `args.run_id`.
 pub fn run(args: &ServerArgs) -> Result<()> {
     let cfg = RunConfig::read(&config_path(&args.run_id))?;
+    if cfg.mode == shared::config::RunMode::Train {
+        let plan = shared::config::TrainPlan::read(&shared::config::TrainPlan::path(&args.run_id))?;
+        return train::run(&args.run_id, &cfg, &plan);
+    }
     let map = shared::map::load(&cfg.map).with_context(|| format!("loading map {}", cfg.map))?;
     let n = cfg.robots as usize;
     let mut world = world::World::new(map, cfg.clone())?;

@@ -3,3 +3,4 @@
 pub mod bench;
 pub mod explore;
 pub mod maps;
+pub mod train;

@@ -1,0 +1,102 @@
+//! The world server's side of a training run: episode after episode on maps drawn from the
+//! training distribution, each started only when the trainer has published the weights it
+//! must use (so training is a deterministic function of the seed), with evaluations on
+//! held-out maps every few episodes.
+
+use crate::ipc::{ServerPorts, TrainServerPorts};
+use crate::world::World;
+use anyhow::{Context, Result, bail};
+use shared::config::{EVAL_EPISODE_BASE, RunConfig, RunMode, TrainPlan};
+use shared::msg::{EpisodeMode, EpisodeSummary};
+use std::time::Duration;
+
+/// Episode index of the end-of-run summary that tells the trainer to finish.
+pub const END_OF_RUN: u32 = u32::MAX;
+
+fn summary(
+    episode: u32,
+    mode: EpisodeMode,
+    eval_map: u32,
+    map_seed: u64,
+    r: &shared::metrics::EpisodeResult,
+) -> EpisodeSummary {
+    EpisodeSummary {
+        episode,
+        mode: mode as u32,
+        eval_map,
+        rounds: r.rounds,
+        ticks: r.ticks,
+        explored: r.explored_fraction,
+        distance_cells: r.distance_cells,
+        bytes_total: r.bytes_total,
+        reached: u32::from(r.reached_95),
+        failed: r.failed_robots.len() as u32,
+        weights_version: r.config.weights_version,
+        map_seed: map_seed as u32,
+    }
+}
+
+/// Plays one episode of `cfg` on `spec`; fails if a robot failed (training needs the whole
+/// team).
+fn play(
+    ports: &mut ServerPorts,
+    cfg: RunConfig,
+    spec: &str,
+) -> Result<shared::metrics::EpisodeResult> {
+    let map = shared::map::load(spec).with_context(|| format!("loading map {spec}"))?;
+    let world = World::new(map, cfg)?;
+    let out = world.run(ports)?;
+    if !out.result.failed_robots.is_empty() {
+        bail!(
+            "robots {:?} failed during a training episode",
+            out.result.failed_robots
+        );
+    }
+    Ok(out.result)
+}
+
+/// Runs the training episodes of `plan` with base configuration `cfg`.
+pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
+    let n = cfg.robots as usize;
+    let mut ports = ServerPorts::create(run_id, n, Duration::from_millis(cfg.agent_timeout_ms))?;
+    let mut train = TrainServerPorts::create(ports.node(), run_id, n, cfg.max_rounds)?;
+    ports.wait_hello()?;
+    for e in plan.start_episode..plan.episodes {
+        let version = train.wait_ready(e)?;
+        let (spec, map_seed) = plan.train_maps.spec_for(cfg.seed, e);
+        let ep_cfg = RunConfig {
+            map: spec.clone(),
+            episode: e,
+            mode: RunMode::Train,
+            weights_version: version,
+            epsilon: plan.epsilon(e),
+            ..cfg.clone()
+        };
+        let r = play(&mut ports, ep_cfg, &spec)?;
+        train.send_summary(summary(e, EpisodeMode::Train, 0, map_seed, &r))?;
+        let done = e + 1;
+        let eval_due = plan.eval_every > 0 && (done % plan.eval_every == 0 || done == plan.episodes);
+        if eval_due && !plan.eval_maps.is_empty() {
+            let version = train.wait_ready(done)?;
+            for (k, spec) in plan.eval_maps.iter().enumerate() {
+                let ev_cfg = RunConfig {
+                    map: spec.clone(),
+                    episode: EVAL_EPISODE_BASE + k as u32,
+                    mode: RunMode::Eval,
+                    weights_version: version,
+                    epsilon: 0.0,
+                    ..cfg.clone()
+                };
+                let r = play(&mut ports, ev_cfg, spec)?;
+                train.send_summary(summary(done, EpisodeMode::Eval, k as u32, k as u64, &r))?;
+            }
+        }
+    }
+    // Let the trainer write its last checkpoint before the run ends.
+    train.wait_ready(plan.episodes)?;
+    train.send_summary(EpisodeSummary {
+        episode: END_OF_RUN,
+        ..EpisodeSummary::default()
+    })?;
+    ports.shutdown(&(0..n).collect::<Vec<_>>(), u64::MAX)
+}

@@ -1,0 +1,453 @@
+//! `dme train`: train DME-DRL (or the raw-MADDPG baseline) with the world server, one robot
+//! process per robot and the trainer process, all over iceoryx2.
+
+use crate::launch::{self, Run, RunEnd};
+use crate::loopback::run_in_process;
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use robot_agent::actor::{LearnedKind, NetConfig};
+use shared::config::{
+    CommModel, DEFAULT_D1, DEFAULT_D2, EVAL_EPISODE_BASE, MapDistribution, PolicyKind, RunConfig,
+    RunMode, Schedule, TrainPlan,
+};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+use trainer::config::TrainConfig;
+
+/// First map seed of the held-out evaluation maps; training seed ranges must stay below.
+pub const EVAL_SEED_BASE: u64 = 1_000_000;
+
+/// Arguments of `dme train`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainArgs {
+    /// Learned policy to train.
+    #[arg(long, value_enum, default_value_t = PolicyKind::DmeDrl)]
+    pub policy: PolicyKind,
+    /// Robots in the team (one process each).
+    #[arg(long, default_value_t = 3)]
+    pub robots: u32,
+    /// Training episodes (M; the paper used 6000).
+    #[arg(long, default_value_t = 2000)]
+    pub episodes: u32,
+    /// Training map distribution: `FAMILY[,FAMILY...]:LO-HI[:size=WxH]`, generated floor
+    /// plans of those families with map seeds LO..=HI (below 1000000: evaluation seeds are
+    /// 1000000 and up, disjoint and fixed).
+    #[arg(long, default_value = "office,house:1-100000")]
+    pub maps: String,
+    /// Communication model during training.
+    #[arg(long, value_enum, default_value_t = CommModel::Lc)]
+    pub comm: CommModel,
+    /// D1, the map-exchange radius, in cells.
+    #[arg(long, default_value_t = DEFAULT_D1)]
+    pub d1: f64,
+    /// D2, the position radius, in cells.
+    #[arg(long, default_value_t = DEFAULT_D2)]
+    pub d2: f64,
+    /// Decision schedule; training uses the paper's rounds (Algorithm 1).
+    #[arg(long, value_enum, default_value_t = Schedule::Rounds)]
+    pub schedule: Schedule,
+    /// Rounds per episode (T; paper 50).
+    #[arg(long, default_value_t = 50)]
+    pub max_rounds: u32,
+    /// Seed of the run: maps, start poses, weights, noise, minibatches.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output directory: metrics.csv, eval.csv, checkpoints/ (default
+    /// `runs/train__POLICY__SEED__UNIXTIME`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Resume from the output directory of an earlier run (continues bit for bit from its
+    /// latest checkpoint, with the configuration it was started with).
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Evaluate on the held-out maps every this many episodes (0: never).
+    #[arg(long, default_value_t = 100)]
+    pub eval_every: u32,
+    /// Number of held-out generated evaluation maps.
+    #[arg(long, default_value_t = 5)]
+    pub eval_maps: u32,
+    /// Write a checkpoint every this many episodes (and always at the end).
+    #[arg(long, default_value_t = 100)]
+    pub checkpoint_every: u32,
+    /// Discount factor gamma (paper 0.95).
+    #[arg(long, default_value_t = TrainConfig::default().gamma)]
+    pub gamma: f64,
+    /// Soft-update weight tau (paper 0.01).
+    #[arg(long, default_value_t = TrainConfig::default().tau)]
+    pub tau: f64,
+    /// Actor learning rate.
+    #[arg(long, default_value_t = TrainConfig::default().lr_actor)]
+    pub lr_actor: f64,
+    /// Critic learning rate.
+    #[arg(long, default_value_t = TrainConfig::default().lr_critic)]
+    pub lr_critic: f64,
+    /// Minibatch size (joint transitions; all robots share the indices).
+    #[arg(long, default_value_t = TrainConfig::default().batch_size)]
+    pub batch: usize,
+    /// MADDPG updates per round played (the paper updates every round: 1).
+    #[arg(long, default_value_t = TrainConfig::default().updates_per_round)]
+    pub updates_per_round: f64,
+    /// Replay capacity in transitions.
+    #[arg(long, default_value_t = TrainConfig::default().replay_capacity)]
+    pub replay: usize,
+    /// Transitions collected before the first update.
+    #[arg(long, default_value_t = TrainConfig::default().warmup_transitions)]
+    pub warmup: usize,
+    /// Reward weight per newly sensed cell, w1 (paper 2e-4).
+    #[arg(long, default_value_t = shared::config::DEFAULT_REWARD_AREA)]
+    pub w1: f64,
+    /// Reward weight per cell walked, w2 (paper -1e-3).
+    #[arg(long, default_value_t = shared::config::DEFAULT_REWARD_DISTANCE, allow_hyphen_values = true)]
+    pub w2: f64,
+    /// Probability of a random valid sector at the first episode.
+    #[arg(long, default_value_t = 0.3)]
+    pub epsilon_start: f64,
+    /// Probability of a random valid sector after the decay.
+    #[arg(long, default_value_t = 0.05)]
+    pub epsilon_end: f64,
+    /// Episodes over which epsilon decays linearly.
+    #[arg(long, default_value_t = 1000)]
+    pub epsilon_decay: u32,
+    /// Side S of the downsampled map the actor sees (multiple of 8).
+    #[arg(long, default_value_t = NetConfig::new(LearnedKind::DmeDrl).obs.size)]
+    pub obs_size: usize,
+    /// Frames K the recurrent layer reads.
+    #[arg(long, default_value_t = NetConfig::new(LearnedKind::DmeDrl).obs.frames)]
+    pub frames: usize,
+    /// Hidden width of the actor's GRU and heads.
+    #[arg(long, default_value_t = NetConfig::new(LearnedKind::DmeDrl).hidden)]
+    pub hidden: usize,
+    /// Run id (selects the iceoryx2 prefix); defaults to a fresh unique id.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Files of a training output directory.
+pub const METRICS_FILE: &str = "metrics.csv";
+/// Evaluation rows.
+pub const EVAL_FILE: &str = "eval.csv";
+/// Progress written by the trainer after each episode.
+pub const PROGRESS_FILE: &str = "progress.json";
+/// Checkpoints (the latest one).
+pub const CHECKPOINT_DIR: &str = "checkpoint";
+/// The configuration of the run, to resume it.
+pub const RUN_FILE: &str = "train-config.json";
+
+/// Everything needed to (re)start a training run.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct TrainSetup {
+    /// The base run configuration.
+    pub run: RunConfig,
+    /// The plan.
+    pub plan: TrainPlan,
+    /// Trainer hyperparameters.
+    pub train: TrainConfig,
+    /// Network sizes.
+    pub net: NetConfig,
+}
+
+/// Parses `office,house:1-1000[:size=WxH]`.
+pub fn parse_maps(s: &str) -> Result<MapDistribution> {
+    let mut parts = s.split(':');
+    let families: Vec<String> = parts
+        .next()
+        .unwrap_or_default()
+        .split(',')
+        .map(|f| f.trim().to_string())
+        .filter(|f| !f.is_empty())
+        .collect();
+    if families.is_empty() {
+        bail!("--maps {s:?}: expected FAMILY[,FAMILY...]:LO-HI");
+    }
+    for f in &families {
+        if shared::map::Family::from_name(f).is_none() {
+            bail!("--maps {s:?}: unknown generator family {f:?} (see dme maps list)");
+        }
+    }
+    let range = parts
+        .next()
+        .with_context(|| format!("--maps {s:?}: expected a seed range LO-HI"))?;
+    let (lo, hi) = range
+        .split_once('-')
+        .with_context(|| format!("--maps {s:?}: expected a seed range LO-HI"))?;
+    let lo: u64 = lo.trim().parse().with_context(|| format!("--maps {s:?}: bad LO"))?;
+    let hi: u64 = hi.trim().parse().with_context(|| format!("--maps {s:?}: bad HI"))?;
+    if lo > hi || hi >= EVAL_SEED_BASE {
+        bail!("--maps {s:?}: need LO <= HI < {EVAL_SEED_BASE} (evaluation seeds start there)");
+    }
+    let mut size = None;
+    for p in parts {
+        let Some(v) = p.strip_prefix("size=") else {
+            bail!("--maps {s:?}: unknown option {p:?}");
+        };
+        let (w, h) = v
+            .split_once('x')
+            .with_context(|| format!("--maps {s:?}: size must be WxH"))?;
+        size = Some((
+            w.parse().with_context(|| format!("--maps {s:?}: bad width"))?,
+            h.parse().with_context(|| format!("--maps {s:?}: bad height"))?,
+        ));
+    }
+    Ok(MapDistribution {
+        families,
+        seed_lo: lo,
+        seed_hi: hi,
+        size,
+    })
+}
+
+/// The held-out evaluation map specs: `n` maps of the training families with seeds from
+/// [`EVAL_SEED_BASE`] (never drawn in training).
+pub fn eval_specs(dist: &MapDistribution, n: u32) -> Vec<String> {
+    (0..n)
+        .map(|k| {
+            let family = &dist.families[k as usize % dist.families.len()];
+            let mut spec = format!("gen:{family}:seed={}", EVAL_SEED_BASE + u64::from(k));
+            if let Some((w, h)) = dist.size {
+                spec.push_str(&format!(":size={w}x{h}"));
+            }
+            spec
+        })
+        .collect()
+}
+
+/// The nearest-frontier baseline on each evaluation map, with the evaluation's start poses.
+pub fn eval_reference(run: &RunConfig, specs: &[String]) -> Result<Vec<(f64, u64, bool)>> {
+    specs
+        .iter()
+        .enumerate()
+        .map(|(k, spec)| {
+            let cfg = RunConfig {
+                map: spec.clone(),
+                policy: PolicyKind::Nf,
+                mode: RunMode::Explore,
+                episode: EVAL_EPISODE_BASE + k as u32,
+                ..run.clone()
+            };
+            let (out, _) = run_in_process(&cfg)?;
+            Ok((out.result.distance_cells, out.result.ticks, out.result.reached_95))
+        })
+        .collect()
+}
+
+fn command_line() -> String {
+    std::env::args().collect::<Vec<_>>().join(" ")
+}
+
+impl TrainArgs {
+    fn setup(&self, out: &Path) -> Result<TrainSetup> {
+        if !self.policy.is_learned() {
+            bail!(
+                "--policy {} is not a learned policy: dme train trains dme-drl or maddpg",
+                self.policy.name()
+            );
+        }
+        if self.schedule != Schedule::Rounds {
+            bail!("training needs --schedule rounds (one round is one RL timestep)");
+        }
+        let dist = parse_maps(&self.maps)?;
+        let run = RunConfig {
+            map: dist.spec_for(self.seed, 0).0,
+            robots: self.robots,
+            policy: self.policy,
+            comm: self.comm,
+            d1: self.d1,
+            d2: self.d2,
+            schedule: self.schedule,
+            seed: self.seed,
+            max_rounds: self.max_rounds,
+            mode: RunMode::Train,
+            reward_area: self.w1,
+            reward_distance: self.w2,
+            ..RunConfig::default()
+        };
+        run.validate()?;
+        let kind = if self.policy == PolicyKind::DmeDrl {
+            LearnedKind::DmeDrl
+        } else {
+            LearnedKind::Maddpg
+        };
+        let mut net = NetConfig::new(kind);
+        net.obs.size = self.obs_size;
+        net.obs.frames = self.frames;
+        net.hidden = self.hidden;
+        if net.obs.size % 8 != 0 || net.obs.size == 0 || net.obs.frames == 0 {
+            bail!("--obs-size must be a positive multiple of 8 and --frames at least 1");
+        }
+        let train = TrainConfig {
+            seed: self.seed,
+            gamma: self.gamma,
+            tau: self.tau,
+            lr_actor: self.lr_actor,
+            lr_critic: self.lr_critic,
+            batch_size: self.batch,
+            updates_per_round: self.updates_per_round,
+            replay_capacity: self.replay,
+            warmup_transitions: self.warmup,
+            ..TrainConfig::default()
+        };
+        train.validate()?;
+        let eval_maps = eval_specs(&dist, self.eval_maps);
+        eprintln!(
+            "dme train: computing the nearest-frontier baseline on {} held-out maps",
+            eval_maps.len()
+        );
+        let eval_reference = eval_reference(&run, &eval_maps)?;
+        let plan = TrainPlan {
+            episodes: self.episodes,
+            start_episode: 0,
+            train_maps: dist,
+            eval_every: self.eval_every,
+            eval_maps,
+            eval_reference,
+            epsilon_start: self.epsilon_start,
+            epsilon_end: self.epsilon_end,
+            epsilon_decay_episodes: self.epsilon_decay,
+            out_dir: out.to_string_lossy().into_owned(),
+            checkpoint_every: self.checkpoint_every.max(1),
+            resume: None,
+            command: command_line(),
+        };
+        Ok(TrainSetup {
+            run,
+            plan,
+            train,
+            net,
+        })
+    }
+}
+
+fn read_progress(out: &Path) -> Option<(u32, u32)> {
+    let text = std::fs::read_to_string(out.join(PROGRESS_FILE)).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    Some((
+        v.get("episodes_done")?.as_u64()? as u32,
+        v.get("episodes")?.as_u64()? as u32,
+    ))
+}
+
+/// Starts the processes of a training run described by `setup` and supervises them with a
+/// progress bar.
+pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Result<()> {
+    let out = PathBuf::from(&setup.plan.out_dir);
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let run_id = match run_id {
+        Some(id) => {
+            launch::check_run_id(id)?;
+            id.to_string()
+        }
+        None => launch::new_run_id(),
+    };
+    launch::install_interrupt_handler()?;
+    std::fs::write(out.join(RUN_FILE), serde_json::to_string_pretty(setup)?)
+        .with_context(|| format!("writing {}", out.join(RUN_FILE).display()))?;
+    let extra_files = |dir: &Path| -> Result<()> {
+        std::fs::write(dir.join(robot_agent::NET_FILE), serde_json::to_string(&setup.net)?)?;
+        std::fs::write(dir.join(trainer::TRAIN_FILE), serde_json::to_string(&setup.train)?)?;
+        setup
+            .plan
+            .write(&dir.join("plan.json").to_string_lossy())?;
+        Ok(())
+    };
+    let mut run = Run::start_with(&run_id, &setup.run, true, extra_files)?;
+    let total = setup.plan.episodes;
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(u64::from(total))
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} episode {pos}/{len} [{elapsed_precise} < {eta_precise}] {wide_bar} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_position(u64::from(setup.plan.start_episode));
+    bar.reset_eta();
+    let mut last_poll = Instant::now();
+    let end = run.supervise_with(|| {
+        if last_poll.elapsed() > Duration::from_millis(250) {
+            last_poll = Instant::now();
+            if let Some((done, _)) = read_progress(&out) {
+                bar.set_position(u64::from(done));
+            }
+        }
+    });
+    bar.finish_and_clear();
+    run.cleanup();
+    match end? {
+        RunEnd::Interrupted => bail!(
+            "interrupted; all processes of run {run_id} were stopped; resume with --resume {}",
+            out.display()
+        ),
+        RunEnd::Finished => Ok(()),
+    }
+}
+
+/// `dme train`.
+pub fn run(args: &TrainArgs) -> Result<()> {
+    let setup = if let Some(dir) = &args.resume {
+        resume_setup(dir)?
+    } else {
+        let unix = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let out = args.out.clone().unwrap_or_else(|| {
+            PathBuf::from(format!(
+                "runs/train__{}__{}__{unix}",
+                args.policy.name(),
+                args.seed
+            ))
+        });
+        args.setup(&out)?
+    };
+    let t0 = Instant::now();
+    run_training(&setup, args.run_id.as_deref(), args.quiet)?;
+    print_summary(&setup, t0.elapsed())
+}
+
+/// The setup of the run in `dir`, advanced to continue after its latest checkpoint.
+pub fn resume_setup(dir: &Path) -> Result<TrainSetup> {
+    let path = dir.join(RUN_FILE);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("--resume {}: reading {}", dir.display(), path.display()))?;
+    let mut setup: TrainSetup = serde_json::from_str(&text)
+        .with_context(|| format!("parsing {}", path.display()))?;
+    let ckpt = dir.join(CHECKPOINT_DIR);
+    let meta = trainer::checkpoint::read_meta(&ckpt)
+        .with_context(|| format!("--resume {}: no checkpoint", dir.display()))?;
+    if meta.episode >= u64::from(setup.plan.episodes) {
+        bail!(
+            "--resume {}: the run already finished its {} episodes",
+            dir.display(),
+            setup.plan.episodes
+        );
+    }
+    setup.plan.start_episode = meta.episode as u32;
+    setup.plan.resume = Some(ckpt.to_string_lossy().into_owned());
+    setup.plan.out_dir = dir.to_string_lossy().into_owned();
+    Ok(setup)
+}
+
+fn print_summary(setup: &TrainSetup, wall: Duration) -> Result<()> {
+    let out = Path::new(&setup.plan.out_dir);
+    println!(
+        "dme train: {} episodes of {} with {} robots in {:.1} min",
+        setup.plan.episodes - setup.plan.start_episode,
+        setup.run.policy.name(),
+        setup.run.robots,
+        wall.as_secs_f64() / 60.0
+    );
+    println!("  metrics      {}", out.join(METRICS_FILE).display());
+    println!("  evaluations  {}", out.join(EVAL_FILE).display());
+    println!(
+        "  checkpoint   {} (use: dme explore --policy {} --checkpoint {})",
+        out.join(CHECKPOINT_DIR).display(),
+        setup.run.policy.name(),
+        out.join(CHECKPOINT_DIR).display()
+    );
+    Ok(())
+}

@@ -1,0 +1,422 @@
+//! The trainer process's run loop: collect each training episode's trajectory segments,
+//! store the joint episode in the replay buffer, run the scheduled MADDPG updates, publish
+//! the new actor weights, and tell the world server it may start the next episode. Also
+//! writes `metrics.csv`, `eval.csv`, `progress.json` and the checkpoints.
+//!
+//! The loop is deterministic: segments are keyed by (episode, round, robot), so the order
+//! in which they arrive does not matter; the number of updates after an episode depends only
+//! on the transitions seen; every random draw comes from the checkpointed RNGs.
+
+use crate::checkpoint::{CheckpointExtra, read_meta};
+use crate::config::TrainConfig;
+use crate::ipc::{Segment, TrainerPorts};
+use crate::maddpg::{Maddpg, UpdateStats};
+use crate::replay::{EpisodeRecord, ReplayBuffer, ReplaySpec, StepRecord};
+use anyhow::{Context, Result, bail};
+use robot_agent::actor::{NetConfig, layout_hash};
+use shared::config::{RunConfig, TrainPlan, config_path};
+use shared::msg::{EpisodeMode, EpisodeSummary, WeightsHeader};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// File in the run directory holding the [`TrainConfig`].
+pub const TRAIN_FILE: &str = "trainer.json";
+/// Episode index of the summary that ends the run (must match the server's).
+pub const END_OF_RUN: u32 = u32::MAX;
+/// Per-episode metrics.
+pub const METRICS_FILE: &str = "metrics.csv";
+/// Evaluation rows.
+pub const EVAL_FILE: &str = "eval.csv";
+/// Progress after each episode.
+pub const PROGRESS_FILE: &str = "progress.json";
+/// Latest checkpoint directory inside the output directory.
+pub const CHECKPOINT_DIR: &str = "checkpoint";
+/// Loop state saved beside a checkpoint.
+const LOOP_STATE_FILE: &str = "loop-state.json";
+/// How long to wait for missing segments once an episode's summary arrived.
+const MISSING_GRACE: Duration = Duration::from_secs(10);
+/// Poll period of the trainer's wait.
+const POLL: Duration = Duration::from_millis(50);
+
+/// Command-line arguments of the trainer process.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrainerArgs {
+    /// Run id: selects the run's iceoryx2 prefix, services and files.
+    #[arg(long)]
+    pub run_id: String,
+}
+
+/// What the loop must remember across a resume besides the checkpoint itself.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize, serde::Deserialize)]
+struct LoopState {
+    transitions_seen: u64,
+    segments_lost: u64,
+    episodes_dropped: u64,
+}
+
+/// Metrics header (CleanRL-style names; defined in docs/maddpg.md).
+const METRICS_HEADER: &str = "episode,map,charts/episodic_return,charts/coverage,charts/distance,ticks,rounds,reached,losses/critic,losses/actor,losses/q_mean,updates,updates_total,charts/ups,replay_transitions,replay_bytes_per_transition,epsilon,weights_version,segments_lost,wall_s";
+/// Evaluation header.
+const EVAL_HEADER: &str = "episode,eval_map,map,policy,distance_cells,ticks,explored,reached,nf_distance_cells,nf_ticks,nf_reached";
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+/// Keeps the header and the rows whose first column (an episode index) is below `keep`;
+/// creates the file with the header if it does not exist.
+fn prepare_csv(path: &Path, header: &str, keep: u32) -> Result<std::fs::File> {
+    let mut lines = vec![header.to_string()];
+    if let Ok(text) = std::fs::read_to_string(path) {
+        lines.extend(text.lines().skip(1).filter(|l| {
+            l.split(',')
+                .next()
+                .and_then(|e| e.parse::<u32>().ok())
+                .is_some_and(|e| e < keep)
+        }).map(String::from));
+    }
+    let mut f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    for l in &lines {
+        writeln!(f, "{l}")?;
+    }
+    Ok(f)
+}
+
+/// The segments of one episode, by (round, robot).
+#[derive(Debug, Default)]
+struct Assembly {
+    steps: BTreeMap<(u32, u32), Segment>,
+    finals: BTreeMap<u32, u32>,
+    summary: Option<(EpisodeSummary, Instant)>,
+}
+
+impl Assembly {
+    fn complete(&self, n: usize) -> bool {
+        self.summary.is_some()
+            && self.finals.len() == n
+            && self
+                .finals
+                .iter()
+                .all(|(&robot, &last)| (0..=last).all(|t| self.steps.contains_key(&(t, robot))))
+    }
+
+    /// The joint episode; missing segments are counted and cut the episode short.
+    fn into_record(self, episode: u32, n: usize, frame_len: usize) -> (Option<EpisodeRecord>, u64) {
+        let rounds_per_robot: Vec<u32> = (0..n as u32)
+            .map(|r| self.finals.get(&r).copied().map_or(0, |l| l + 1))
+            .collect();
+        let expected: u64 = rounds_per_robot.iter().map(|&k| u64::from(k)).sum();
+        let present = self.steps.len() as u64;
+        let lost = expected.saturating_sub(present);
+        let len = rounds_per_robot.iter().copied().min().unwrap_or(0);
+        if lost > 0 || len < 2 || rounds_per_robot.iter().any(|&k| k != len) {
+            return (None, lost);
+        }
+        let mut rounds = Vec::with_capacity(len as usize);
+        for t in 0..len {
+            let mut row = Vec::with_capacity(n);
+            for r in 0..n as u32 {
+                let Some(seg) = self.steps.get(&(t, r)) else {
+                    return (None, lost + 1);
+                };
+                let h = seg.header;
+                let fl = (h.frame_len as usize).min(seg.data.len());
+                debug_assert!(fl == frame_len || fl == 0);
+                row.push(StepRecord {
+                    frame: seg.data[..fl].to_vec(),
+                    vector: seg.data[fl..].to_vec(),
+                    mask: h.action_mask as u8,
+                    action: h.action.min(255) as u8,
+                    reward_prev: h.reward,
+                    done: h.done == 1,
+                });
+            }
+            rounds.push(row);
+        }
+        (Some(EpisodeRecord { episode, rounds }), 0)
+    }
+}
+
+struct Loop {
+    ports: TrainerPorts,
+    maddpg: Maddpg,
+    replay: ReplayBuffer,
+    state: LoopState,
+    plan: TrainPlan,
+    n: usize,
+    frame_len: usize,
+    out: PathBuf,
+    metrics: std::fs::File,
+    eval: std::fs::File,
+    assemblies: BTreeMap<u32, Assembly>,
+    version: u32,
+    started: Instant,
+    ended: bool,
+}
+
+impl Loop {
+    fn publish(&self, episode: u32) -> Result<()> {
+        let flat = self.maddpg.actor_weights()?;
+        self.ports.publish_weights(
+            WeightsHeader {
+                version: self.version,
+                len: flat.len() as u32,
+                layout_hash: layout_hash(self.maddpg.actor_var_map())?,
+            },
+            &flat,
+        )?;
+        self.ports.announce_ready(self.version, episode, false)
+    }
+
+    fn file_segment(&mut self, seg: Segment) {
+        let h = seg.header;
+        let a = self.assemblies.entry(h.episode).or_default();
+        if h.done != 0 {
+            a.finals.insert(h.robot, h.round);
+        }
+        a.steps.insert((h.round, h.robot), seg);
+    }
+
+    fn file_summary(&mut self, s: EpisodeSummary) -> Result<()> {
+        if s.episode == END_OF_RUN {
+            self.ended = true;
+            return Ok(());
+        }
+        if s.mode == EpisodeMode::Eval as u32 {
+            let k = s.eval_map as usize;
+            let map = self.plan.eval_maps.get(k).cloned().unwrap_or_default();
+            let (nd, nt, nr) = self.plan.eval_reference.get(k).copied().unwrap_or_default();
+            writeln!(
+                self.eval,
+                "{},{k},{map},{},{:.3},{},{:.5},{},{nd:.3},{nt},{}",
+                s.episode,
+                policy_name(self.maddpg.net()),
+                s.distance_cells,
+                s.ticks,
+                s.explored,
+                s.reached,
+                u32::from(nr)
+            )?;
+            self.eval.flush()?;
+            return Ok(());
+        }
+        self.assemblies.entry(s.episode).or_default().summary = Some((s, Instant::now()));
+        Ok(())
+    }
+
+    fn poll(&mut self) -> Result<()> {
+        let mut segs = Vec::new();
+        let mut sums = Vec::new();
+        self.ports.poll(POLL, &mut segs, &mut sums)?;
+        for s in segs {
+            self.file_segment(s);
+        }
+        for s in sums {
+            self.file_summary(s)?;
+        }
+        Ok(())
+    }
+
+    /// Waits until episode `e` is complete (or its missing segments are given up on).
+    fn collect(&mut self, e: u32) -> Result<(Option<EpisodeRecord>, EpisodeSummary)> {
+        loop {
+            self.poll()?;
+            if self.ended {
+                bail!("the run ended before episode {e} was played");
+            }
+            let a = self.assemblies.entry(e).or_default();
+            let give_up = a
+                .summary
+                .is_some_and(|(_, t)| t.elapsed() > MISSING_GRACE);
+            if a.complete(self.n) || give_up {
+                let a = self.assemblies.remove(&e).unwrap_or_default();
+                let Some((summary, _)) = a.summary else {
+                    bail!("episode {e} has no summary");
+                };
+                let (record, lost) = a.into_record(e, self.n, self.frame_len);
+                self.state.segments_lost += lost;
+                if record.is_none() {
+                    self.state.episodes_dropped += 1;
+                }
+                return Ok((record, summary));
+            }
+        }
+    }
+
+    fn train_on(&mut self, record: Option<EpisodeRecord>) -> Result<(UpdateStats, u64, f64, f64)> {
+        let mut ret = 0.0;
+        if let Some(rec) = record {
+            let t = rec.rounds.len().saturating_sub(1) as u64;
+            ret = rec
+                .rounds
+                .iter()
+                .skip(1)
+                .flat_map(|row| row.iter().map(|s| f64::from(s.reward_prev)))
+                .sum::<f64>()
+                / self.n as f64;
+            self.replay
+                .push_episode(rec)
+                .context("storing an episode in the replay buffer")?;
+            self.state.transitions_seen += t;
+        }
+        let due = self
+            .maddpg
+            .config()
+            .updates_due(self.state.transitions_seen)
+            .saturating_sub(self.maddpg.updates());
+        let mut mean = UpdateStats::default();
+        let t0 = Instant::now();
+        for _ in 0..due {
+            let batch = self.maddpg.sample_batch(&self.replay)?;
+            let s = self.maddpg.update(&batch)?;
+            mean.critic_loss += s.critic_loss;
+            mean.actor_loss += s.actor_loss;
+            mean.q_mean += s.q_mean;
+        }
+        let secs = t0.elapsed().as_secs_f64();
+        if due > 0 {
+            let k = due as f64;
+            mean.critic_loss /= k;
+            mean.actor_loss /= k;
+            mean.q_mean /= k;
+        }
+        let ups = if secs > 0.0 { due as f64 / secs } else { 0.0 };
+        Ok((mean, due, ups, ret))
+    }
+
+    fn checkpoint(&self, episodes_done: u32) -> Result<()> {
+        let dir = self.out.join(CHECKPOINT_DIR);
+        self.maddpg.save(
+            &dir,
+            &CheckpointExtra {
+                episode: u64::from(episodes_done),
+                command: &self.plan.command,
+                replay: Some(&self.replay),
+            },
+        )?;
+        let path = dir.join(LOOP_STATE_FILE);
+        std::fs::write(&path, serde_json::to_string_pretty(&self.state)?)
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
+    fn progress(&self, done: u32) -> Result<()> {
+        let path = self.out.join(PROGRESS_FILE);
+        let tmp = self.out.join(format!("{PROGRESS_FILE}.tmp"));
+        let v = serde_json::json!({
+            "episodes_done": done,
+            "episodes": self.plan.episodes,
+            "updates": self.maddpg.updates(),
+            "transitions_seen": self.state.transitions_seen,
+            "segments_lost": self.state.segments_lost,
+            "episodes_dropped": self.state.episodes_dropped,
+            "replay_bytes_per_transition": self.replay.bytes_per_transition(),
+            "wall_s": self.started.elapsed().as_secs_f64(),
+        });
+        std::fs::write(&tmp, serde_json::to_string_pretty(&v)?)?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))
+    }
+}
+
+fn policy_name(net: &NetConfig) -> &'static str {
+    match net.kind {
+        robot_agent::actor::LearnedKind::DmeDrl => "dme-drl",
+        robot_agent::actor::LearnedKind::Maddpg => "maddpg",
+    }
+}
+
+/// Runs the trainer process of run `args.run_id`.
+pub fn run(args: &TrainerArgs) -> Result<()> {
+    let dir = PathBuf::from(shared::msg::run_dir(&args.run_id));
+    let cfg = RunConfig::read(&config_path(&args.run_id))?;
+    let plan = TrainPlan::read(&TrainPlan::path(&args.run_id))?;
+    let net: NetConfig = read_json(&dir.join(robot_agent::NET_FILE))?;
+    let tc: TrainConfig = read_json(&dir.join(TRAIN_FILE))?;
+    let n = cfg.robots as usize;
+    let (maddpg, replay, state) = match &plan.resume {
+        Some(ckpt) => {
+            let ckpt = PathBuf::from(ckpt);
+            let r = Maddpg::load(&ckpt)?;
+            let meta = read_meta(&ckpt)?;
+            if u64::from(plan.start_episode) != meta.episode {
+                bail!(
+                    "resume plan starts at episode {} but the checkpoint holds {}",
+                    plan.start_episode,
+                    meta.episode
+                );
+            }
+            let replay = r
+                .replay
+                .context("the checkpoint has no replay snapshot; cannot resume bit for bit")?;
+            let state: LoopState = read_json(&ckpt.join(LOOP_STATE_FILE))?;
+            (r.maddpg, replay, state)
+        }
+        None => {
+            let m = Maddpg::new(net, n, tc.clone())?;
+            let replay = ReplayBuffer::new(ReplaySpec::new(&net, n), tc.replay_capacity);
+            (m, replay, LoopState::default())
+        }
+    };
+    let out = PathBuf::from(&plan.out_dir);
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let metrics = prepare_csv(&out.join(METRICS_FILE), METRICS_HEADER, plan.start_episode)?;
+    let eval = prepare_csv(&out.join(EVAL_FILE), EVAL_HEADER, plan.start_episode + 1)?;
+    let n_params = maddpg.actor_weights()?.len();
+    let ports = TrainerPorts::open(&args.run_id, n_params)?;
+    let mut lp = Loop {
+        ports,
+        frame_len: if net.uses_frames() { net.obs.frame_len() } else { 0 },
+        maddpg,
+        replay,
+        state,
+        n,
+        out,
+        metrics,
+        eval,
+        assemblies: BTreeMap::new(),
+        version: plan.start_episode + 1,
+        started: Instant::now(),
+        ended: false,
+        plan,
+    };
+    lp.publish(lp.plan.start_episode)?;
+    for e in lp.plan.start_episode..lp.plan.episodes {
+        let (record, summary) = lp.collect(e)?;
+        let (stats, due, ups, ret) = lp.train_on(record)?;
+        lp.version += 1;
+        let done = e + 1;
+        let (map, _) = lp.plan.train_maps.spec_for(cfg.seed, e);
+        writeln!(
+            lp.metrics,
+            "{e},{map},{ret:.6},{:.5},{:.3},{},{},{},{:.6},{:.6},{:.6},{due},{},{ups:.2},{},{:.1},{:.4},{},{},{:.2}",
+            summary.explored,
+            summary.distance_cells,
+            summary.ticks,
+            summary.rounds,
+            summary.reached,
+            stats.critic_loss,
+            stats.actor_loss,
+            stats.q_mean,
+            lp.maddpg.updates(),
+            lp.replay.len(),
+            lp.replay.bytes_per_transition(),
+            lp.plan.epsilon(e),
+            summary.weights_version,
+            lp.state.segments_lost,
+            lp.started.elapsed().as_secs_f64(),
+        )?;
+        lp.metrics.flush()?;
+        if done % lp.plan.checkpoint_every == 0 || done == lp.plan.episodes {
+            lp.checkpoint(done)?;
+        }
+        lp.progress(done)?;
+        lp.publish(done)?;
+    }
+    while !lp.ended {
+        lp.poll()?;
+    }
+    Ok(())
+}
