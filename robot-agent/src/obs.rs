@@ -16,8 +16,10 @@
 //! **Aux vector** (both learned policies), [`AUX_DIM`] values: the pose `(x / L, y / L)`,
 //! then per sector k = 0..8 (see `shared::frontier::sector_of`): 1 if the sector holds a
 //! reachable frontier cell, the path cost to its nearest one divided by `L` (1 if none,
-//! capped at 1), and the number of reachable frontier cells in it divided by
-//! [`COUNT_SCALE`] (capped at 1).
+//! capped at 1), the number of reachable frontier cells in it divided by [`COUNT_SCALE`]
+//! (capped at 1), the fraction of unknown cells among the sector's cells within
+//! [`GAIN_RADIUS_FACTOR`] sensor ranges of the robot (an information-gain proxy), and the
+//! number of teammates whose last known position lies in the sector (capped at 1).
 //!
 //! **Raw vector** (the raw-MADDPG baseline), [`RAW_DIM`] values: the aux vector followed by
 //! [`LASER_BEAMS`] ranges: along evenly spaced directions, the distance from the robot to
@@ -41,7 +43,9 @@ pub const CH_SELF: usize = 3;
 /// Channel: teammates' last known positions.
 pub const CH_MATES: usize = 4;
 /// Per-sector features in the aux vector.
-pub const SECTOR_FEATURES: usize = 3;
+pub const SECTOR_FEATURES: usize = 5;
+/// The information-gain window of a sector reaches this many sensor ranges.
+pub const GAIN_RADIUS_FACTOR: u32 = 2;
 /// Length of the aux vector.
 pub const AUX_DIM: usize = 2 + SECTOR_FEATURES * N_SECTORS;
 /// Number of laser ranges in the raw vector.
@@ -144,6 +148,10 @@ pub struct SectorFeatures {
     pub nearest: [Option<Cell>; N_SECTORS],
     /// Number of reachable frontier cells in the sector.
     pub count: [usize; N_SECTORS],
+    /// Fraction of unknown cells in the sector's part of the gain window.
+    pub unknown: [f32; N_SECTORS],
+    /// Teammates last known to be in the sector.
+    pub mates: [usize; N_SECTORS],
 }
 
 impl SectorFeatures {
@@ -165,6 +173,38 @@ impl SectorFeatures {
             if d < f.cost[k] {
                 f.cost[k] = d;
                 f.nearest[k] = Some(c);
+            }
+        }
+        let r = (ctx.sensor_range * GAIN_RADIUS_FACTOR) as i32;
+        let mut seen = [0u32; N_SECTORS];
+        let mut unknown = [0u32; N_SECTORS];
+        for dy in -r..=r {
+            for dx in -r..=r {
+                if dx * dx + dy * dy > r * r {
+                    continue;
+                }
+                let c = pose.offset(dx, dy);
+                let (Some(k), Some(b)) = (sector_of(pose, c), ctx.belief.get(c)) else {
+                    continue;
+                };
+                seen[k] += 1;
+                if b == Belief::Unknown {
+                    unknown[k] += 1;
+                }
+            }
+        }
+        for k in 0..N_SECTORS {
+            f.unknown[k] = if seen[k] > 0 {
+                unknown[k] as f32 / seen[k] as f32
+            } else {
+                0.0
+            };
+        }
+        for (j, mate) in ctx.teammates.iter().enumerate() {
+            if j != ctx.robot
+                && let Some(k) = mate.pose.and_then(|p| sector_of(pose, p))
+            {
+                f.mates[k] += 1;
             }
         }
         f
@@ -196,6 +236,8 @@ pub fn encode_aux(belief: &BeliefGrid, pose: Cell, sectors: &SectorFeatures, out
             1.0
         };
         out[base + 2] = (sectors.count[k] as f32 / COUNT_SCALE).min(1.0);
+        out[base + 3] = sectors.unknown[k];
+        out[base + 4] = (sectors.mates[k] as f32).min(1.0);
     }
 }
 

@@ -83,7 +83,8 @@ pub struct EpisodeArgs {
     /// Milliseconds the server waits for a robot before declaring it failed.
     #[arg(long, default_value_t = 10_000)]
     pub agent_timeout_ms: u64,
-    /// Actor checkpoint for learned policies (defaults to the shipped one).
+    /// Actor checkpoint directory for learned policies (default: the shipped one in
+    /// assets/checkpoints/).
     #[arg(long)]
     pub checkpoint: Option<String>,
     /// Run id (selects the iceoryx2 prefix); defaults to a fresh unique id.
@@ -157,7 +158,10 @@ impl EpisodeArgs {
             wake: self.wake,
             plan: self.plan,
             agent_timeout_ms: self.agent_timeout_ms,
-            checkpoint: self.checkpoint.clone(),
+            checkpoint: self
+                .checkpoint
+                .clone()
+                .or_else(|| shipped_checkpoint(self.policy)),
             out_dir: None,
             gif: false,
             fault: self.fault,
@@ -189,12 +193,47 @@ pub fn preflight(cfg: &RunConfig) -> Result<shared::map::WorldMap> {
         );
     }
     if cfg.policy.is_learned() {
-        bail!(
-            "--policy {} needs a trained checkpoint (learned policies are not available in this build yet)",
-            cfg.policy.name()
-        );
+        let path = cfg
+            .checkpoint
+            .as_deref()
+            .context("a learned policy needs a checkpoint")?;
+        let (weights, meta) = robot_agent::checkpoint::resolve(Path::new(path));
+        if !weights.exists() {
+            bail!(
+                "--policy {}: no checkpoint at {} (train one with `dme train --policy {}` or pass --checkpoint DIR)",
+                cfg.policy.name(),
+                weights.display(),
+                cfg.policy.name()
+            );
+        }
+        let net = robot_agent::checkpoint::read_net(&meta)?;
+        let want = match cfg.policy {
+            PolicyKind::DmeDrl => robot_agent::actor::LearnedKind::DmeDrl,
+            _ => robot_agent::actor::LearnedKind::Maddpg,
+        };
+        if net.kind != want {
+            bail!(
+                "--policy {}: the checkpoint {} holds a {:?} actor",
+                cfg.policy.name(),
+                path,
+                net.kind
+            );
+        }
     }
     Ok(map)
+}
+
+/// Where the shipped checkpoint of a learned policy lives.
+pub fn shipped_checkpoint(policy: PolicyKind) -> Option<String> {
+    let dir = match policy {
+        PolicyKind::DmeDrl => "dme-drl",
+        PolicyKind::Maddpg => "maddpg",
+        _ => return None,
+    };
+    Some(format!(
+        "{}/assets/checkpoints/{dir}",
+        env!("CARGO_MANIFEST_DIR")
+    ))
 }
 
 /// Runs one episode through real processes and returns its result, with pids and the
