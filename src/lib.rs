@@ -27,6 +27,10 @@ pub enum Command {
     /// Train DME-DRL or the raw-MADDPG baseline: world server, robot processes and the
     /// trainer process; writes metrics.csv, eval.csv and checkpoints.
     Train(cmd::train::TrainArgs),
+    /// Reproduce the paper's experiments (distance per map and method, time to 95 %,
+    /// NC/CC/LC communication, scaling with robots) as CSV, Markdown tables, PNG plots and
+    /// a report.
+    Eval(cmd::eval::EvalArgs),
     /// List, render and describe maps.
     #[command(subcommand)]
     Maps(cmd::maps::MapsCommand),
@@ -53,6 +57,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Explore(args) => cmd::explore::run(&args),
         Command::Train(args) => cmd::train::run(&args),
+        Command::Eval(args) => cmd::eval::run(&args),
         Command::Trainer(args) => trainer::run(&args),
         Command::Maps(cmd) => cmd::maps::run(cmd),
         Command::Bench(cmd) => cmd::bench::run(cmd),

@@ -95,6 +95,7 @@ pub fn comparable(r: &EpisodeResult) -> serde_json::Value {
         if let Some(c) = o.get_mut("config").and_then(|c| c.as_object_mut()) {
             c.remove("out_dir");
             c.remove("gif");
+            c.remove("result_only");
         }
     }
     v

@@ -208,6 +208,8 @@ pub struct RunConfig {
     pub out_dir: Option<String>,
     /// Write an animated GIF of the episode.
     pub gif: bool,
+    /// Write only `result.json` (no trajectory CSV, no pictures): for batch evaluation.
+    pub result_only: bool,
     /// Fault injection for tests.
     pub fault: Option<FaultSpec>,
     /// Episode index (training and evaluation run many episodes).
@@ -256,6 +258,7 @@ impl Default for RunConfig {
             checkpoint: None,
             out_dir: None,
             gif: false,
+            result_only: false,
             fault: None,
             episode: 0,
             mode: RunMode::Explore,

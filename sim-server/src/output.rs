@@ -28,6 +28,9 @@ pub fn write_all(dir: &Path, out: &EpisodeOutputs) -> Result<()> {
     let json = serde_json::to_string_pretty(&out.result).context("serialising the result")?;
     let path = dir.join(RESULT_FILE);
     std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))?;
+    if out.result.config.result_only {
+        return Ok(());
+    }
     write_trajectory(&dir.join(TRAJECTORY_FILE), out)?;
     let img = picture(&out.team, &out.trails, usize::MAX);
     let path = dir.join(FINAL_PNG);
