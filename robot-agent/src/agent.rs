@@ -308,8 +308,6 @@ impl Agent {
         self.last_decision = None;
         if let Some(start) = view.start {
             self.reset(&start);
-            // Anything still in the inbox was sent in an earlier episode.
-            inbox.clear();
         }
         let seq = header.seq;
         for (k, rec) in view.records.iter().enumerate() {
@@ -533,7 +531,10 @@ impl Agent {
     }
 
     fn consume_messages(&mut self, seq: u64, inbox: &mut Vec<PeerMsg>) {
-        self.stash.append(inbox);
+        // Messages of an earlier episode (sent just before it ended) are stale.
+        let episode = self.episode;
+        self.stash
+            .extend(inbox.drain(..).filter(|m| m.header.episode == episode));
         if self.stash.is_empty() {
             return;
         }
@@ -548,6 +549,7 @@ impl Agent {
 
     fn receive(&mut self, seq: u64, m: &PeerMsg) {
         let h = &m.header;
+
         let from = h.from as usize;
         if h.to as usize != self.robot || from >= self.n_robots || from == self.robot {
             self.stats.msgs_bad += 1;
@@ -635,7 +637,7 @@ impl Agent {
             target_y: ty,
             width: self.belief.width(),
             height: self.belief.height(),
-            reserved: 0,
+            episode: self.episode,
         };
         let mut payload = Vec::new();
         if kind == PeerKind::Map {
@@ -678,7 +680,11 @@ impl Agent {
                     Schedule::Async => Some(std::iter::once(t).chain(t.neighbors4())),
                     Schedule::Rounds => None,
                 };
-                for c in around.into_iter().flatten().chain(self.path.iter().copied()) {
+                for c in around
+                    .into_iter()
+                    .flatten()
+                    .chain(self.path.iter().copied())
+                {
                     if let Some(b) = self.belief.get(c) {
                         words.push(pack_cell(self.belief.index_of(c) as u32, b));
                         n_watch += 1;

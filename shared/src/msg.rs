@@ -451,7 +451,7 @@ pub enum MapCoding {
 
 /// Header of a peer message (robot -> robot). Its size counts in the bytes sent.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[type_name("dme::PeerHeader.v1")]
+#[type_name("dme::PeerHeader.v2")]
 #[repr(C)]
 pub struct PeerHeader {
     /// The sender's phase `seq` when it sent; receivers consume only messages with a `seq`
@@ -479,8 +479,8 @@ pub struct PeerHeader {
     pub width: u32,
     /// Sender's map height (map messages).
     pub height: u32,
-    /// Padding to a multiple of 8 bytes.
-    pub reserved: u32,
+    /// Episode the message belongs to (receivers drop messages of other episodes).
+    pub episode: u32,
 }
 
 /// Header of a trajectory segment (agent -> trainer); the `[f32]` slice holds the newest

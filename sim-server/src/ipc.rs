@@ -306,7 +306,12 @@ pub const READY_TIMEOUT: Duration = Duration::from_secs(3600);
 
 impl TrainServerPorts {
     /// Creates the training services of run `run_id` with `n` robots.
-    pub fn create(node: &Node<ipc::Service>, run_id: &str, n: usize, max_rounds: u32) -> Result<Self> {
+    pub fn create(
+        node: &Node<ipc::Service>,
+        run_id: &str,
+        n: usize,
+        max_rounds: u32,
+    ) -> Result<Self> {
         let nodes = n + 4;
         let traj = node
             .service_builder(&svc(run_id, services::TRAJ)?)
@@ -409,7 +414,11 @@ impl TrainServerPorts {
     pub fn wait_ready(&mut self, episode: u32) -> Result<u32> {
         let t0 = Instant::now();
         loop {
-            while let Some(s) = self.ready.receive().context("receiving trainer readiness")? {
+            while let Some(s) = self
+                .ready
+                .receive()
+                .context("receiving trainer readiness")?
+            {
                 let r = *s.payload();
                 if r.stopping != 0 {
                     bail!("the trainer stopped");
@@ -427,7 +436,9 @@ impl TrainServerPorts {
                 bail!("the trainer process (pid {pid}) is gone");
             }
             if t0.elapsed() > READY_TIMEOUT {
-                bail!("the trainer did not get ready for episode {episode} within {READY_TIMEOUT:?}");
+                bail!(
+                    "the trainer did not get ready for episode {episode} within {READY_TIMEOUT:?}"
+                );
             }
             self.ready_listener
                 .timed_wait(|_| {}, REPLY_POLL * 10)

@@ -75,7 +75,8 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
         let r = play(&mut ports, ep_cfg, &spec)?;
         train.send_summary(summary(e, EpisodeMode::Train, 0, map_seed, &r))?;
         let done = e + 1;
-        let eval_due = plan.eval_every > 0 && (done % plan.eval_every == 0 || done == plan.episodes);
+        let eval_due =
+            plan.eval_every > 0 && (done % plan.eval_every == 0 || done == plan.episodes);
         if eval_due && !plan.eval_maps.is_empty() {
             let version = train.wait_ready(done)?;
             for (k, spec) in plan.eval_maps.iter().enumerate() {

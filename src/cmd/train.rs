@@ -14,6 +14,9 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use trainer::config::TrainConfig;
 
+/// Training episodes when `--episodes` is not given.
+pub const DEFAULT_EPISODES: u32 = 2000;
+
 /// First map seed of the held-out evaluation maps; training seed ranges must stay below.
 pub const EVAL_SEED_BASE: u64 = 1_000_000;
 
@@ -26,9 +29,10 @@ pub struct TrainArgs {
     /// Robots in the team (one process each).
     #[arg(long, default_value_t = 3)]
     pub robots: u32,
-    /// Training episodes (M; the paper used 6000).
-    #[arg(long, default_value_t = 2000)]
-    pub episodes: u32,
+    /// Training episodes (M; the paper used 6000) [default: 2000]. With --resume: the new
+    /// total, to extend a finished run.
+    #[arg(long)]
+    pub episodes: Option<u32>,
     /// Training map distribution: `FAMILY[,FAMILY...]:LO-HI[:size=WxH]`, generated floor
     /// plans of those families with map seeds LO..=HI (below 1000000: evaluation seeds are
     /// 1000000 and up, disjoint and fixed).
@@ -173,8 +177,14 @@ pub fn parse_maps(s: &str) -> Result<MapDistribution> {
     let (lo, hi) = range
         .split_once('-')
         .with_context(|| format!("--maps {s:?}: expected a seed range LO-HI"))?;
-    let lo: u64 = lo.trim().parse().with_context(|| format!("--maps {s:?}: bad LO"))?;
-    let hi: u64 = hi.trim().parse().with_context(|| format!("--maps {s:?}: bad HI"))?;
+    let lo: u64 = lo
+        .trim()
+        .parse()
+        .with_context(|| format!("--maps {s:?}: bad LO"))?;
+    let hi: u64 = hi
+        .trim()
+        .parse()
+        .with_context(|| format!("--maps {s:?}: bad HI"))?;
     if lo > hi || hi >= EVAL_SEED_BASE {
         bail!("--maps {s:?}: need LO <= HI < {EVAL_SEED_BASE} (evaluation seeds start there)");
     }
@@ -187,8 +197,10 @@ pub fn parse_maps(s: &str) -> Result<MapDistribution> {
             .split_once('x')
             .with_context(|| format!("--maps {s:?}: size must be WxH"))?;
         size = Some((
-            w.parse().with_context(|| format!("--maps {s:?}: bad width"))?,
-            h.parse().with_context(|| format!("--maps {s:?}: bad height"))?,
+            w.parse()
+                .with_context(|| format!("--maps {s:?}: bad width"))?,
+            h.parse()
+                .with_context(|| format!("--maps {s:?}: bad height"))?,
         ));
     }
     Ok(MapDistribution {
@@ -228,7 +240,11 @@ pub fn eval_reference(run: &RunConfig, specs: &[String]) -> Result<Vec<(f64, u64
                 ..run.clone()
             };
             let (out, _) = run_in_process(&cfg)?;
-            Ok((out.result.distance_cells, out.result.ticks, out.result.reached_95))
+            Ok((
+                out.result.distance_cells,
+                out.result.ticks,
+                out.result.reached_95,
+            ))
         })
         .collect()
 }
@@ -297,7 +313,7 @@ impl TrainArgs {
         );
         let eval_reference = eval_reference(&run, &eval_maps)?;
         let plan = TrainPlan {
-            episodes: self.episodes,
+            episodes: self.episodes.unwrap_or(DEFAULT_EPISODES),
             start_episode: 0,
             train_maps: dist,
             eval_every: self.eval_every,
@@ -345,11 +361,15 @@ pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Re
     std::fs::write(out.join(RUN_FILE), serde_json::to_string_pretty(setup)?)
         .with_context(|| format!("writing {}", out.join(RUN_FILE).display()))?;
     let extra_files = |dir: &Path| -> Result<()> {
-        std::fs::write(dir.join(robot_agent::NET_FILE), serde_json::to_string(&setup.net)?)?;
-        std::fs::write(dir.join(trainer::TRAIN_FILE), serde_json::to_string(&setup.train)?)?;
-        setup
-            .plan
-            .write(&dir.join("plan.json").to_string_lossy())?;
+        std::fs::write(
+            dir.join(robot_agent::NET_FILE),
+            serde_json::to_string(&setup.net)?,
+        )?;
+        std::fs::write(
+            dir.join(trainer::TRAIN_FILE),
+            serde_json::to_string(&setup.train)?,
+        )?;
+        setup.plan.write(&dir.join("plan.json").to_string_lossy())?;
         Ok(())
     };
     let mut run = Run::start_with(&run_id, &setup.run, true, extra_files)?;
@@ -390,7 +410,7 @@ pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Re
 /// `dme train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
     let setup = if let Some(dir) = &args.resume {
-        resume_setup(dir)?
+        resume_setup(dir, args.episodes)?
     } else {
         let unix = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -409,13 +429,17 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     print_summary(&setup, t0.elapsed())
 }
 
-/// The setup of the run in `dir`, advanced to continue after its latest checkpoint.
-pub fn resume_setup(dir: &Path) -> Result<TrainSetup> {
+/// The setup of the run in `dir`, advanced to continue after its latest checkpoint;
+/// `episodes` replaces the total (to extend a finished run).
+pub fn resume_setup(dir: &Path, episodes: Option<u32>) -> Result<TrainSetup> {
     let path = dir.join(RUN_FILE);
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("--resume {}: reading {}", dir.display(), path.display()))?;
-    let mut setup: TrainSetup = serde_json::from_str(&text)
-        .with_context(|| format!("parsing {}", path.display()))?;
+    let mut setup: TrainSetup =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    if let Some(total) = episodes {
+        setup.plan.episodes = total;
+    }
     let ckpt = dir.join(CHECKPOINT_DIR);
     let meta = trainer::checkpoint::read_meta(&ckpt)
         .with_context(|| format!("--resume {}: no checkpoint", dir.display()))?;

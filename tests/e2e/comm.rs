@@ -21,11 +21,23 @@ fn layered_sends_fewer_bytes_than_complete_and_delta_fewer_than_full() {
     let cc = TestRun::new("cc").explore_ok(&[&base[..], &["--comm", "cc"]].concat());
     let lc = TestRun::new("lc").explore_ok(&[&base[..], &["--comm", "lc"]].concat());
     assert!(cc.bytes_total > 0);
-    assert!(lc.bytes_total < cc.bytes_total, "lc {} vs cc {}", lc.bytes_total, cc.bytes_total);
-    let full = TestRun::new("full").explore_ok(&[&base[..], &["--comm", "cc", "--map-encoding", "full"]].concat());
-    let delta = TestRun::new("delta").explore_ok(&[&base[..], &["--comm", "cc", "--map-encoding", "delta"]].concat());
+    assert!(
+        lc.bytes_total < cc.bytes_total,
+        "lc {} vs cc {}",
+        lc.bytes_total,
+        cc.bytes_total
+    );
+    let full = TestRun::new("full")
+        .explore_ok(&[&base[..], &["--comm", "cc", "--map-encoding", "full"]].concat());
+    let delta = TestRun::new("delta")
+        .explore_ok(&[&base[..], &["--comm", "cc", "--map-encoding", "delta"]].concat());
     assert!(delta.bytes_map > 0);
-    assert!(delta.bytes_map < full.bytes_map, "delta {} vs full {}", delta.bytes_map, full.bytes_map);
+    assert!(
+        delta.bytes_map < full.bytes_map,
+        "delta {} vs full {}",
+        delta.bytes_map,
+        full.bytes_map
+    );
     // Bytes are real message bytes: header plus payload. A full map message on this map is
     // the header plus one byte per cell.
     let cells = u64::from(full.map.width) * u64::from(full.map.height);
@@ -54,10 +66,18 @@ fn merged_maps_never_contain_cells_that_no_robot_sensed() {
             for (i, &b) in agent.belief().cells().iter().enumerate() {
                 if b.is_known() {
                     // The team map is the union of what the robots sensed themselves.
-                    assert_eq!(out.team[i], b, "{comm:?}/{coding:?}: cell {i} unknown to every sensor");
+                    assert_eq!(
+                        out.team[i], b,
+                        "{comm:?}/{coding:?}: cell {i} unknown to every sensor"
+                    );
                 }
             }
-            let known = agent.belief().cells().iter().filter(|b| **b != Belief::Unknown).count();
+            let known = agent
+                .belief()
+                .cells()
+                .iter()
+                .filter(|b| **b != Belief::Unknown)
+                .count();
             merged_somewhere |= known > out.result.per_robot[0].sensed_free.min(known);
         }
         assert!(merged_somewhere);

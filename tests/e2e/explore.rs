@@ -32,7 +32,11 @@ fn every_policy_and_comm_model_completes() {
         for comm in ["nc", "cc", "lc"] {
             let run = TestRun::new("pc");
             let r = run.explore_ok(&["--map", SMALL, "--policy", policy, "--comm", comm]);
-            assert!(r.reached_95, "{policy}/{comm}: coverage {}", r.explored_fraction);
+            assert!(
+                r.reached_95,
+                "{policy}/{comm}: coverage {}",
+                r.explored_fraction
+            );
             assert!(r.failed_robots.is_empty(), "{policy}/{comm}");
         }
     }
@@ -41,14 +45,23 @@ fn every_policy_and_comm_model_completes() {
 #[test]
 fn rounds_schedule_completes() {
     let run = TestRun::new("rounds");
-    let r = run.explore_ok(&["--map", SMALL, "--schedule", "rounds", "--max-rounds", "400"]);
+    let r = run.explore_ok(&[
+        "--map",
+        SMALL,
+        "--schedule",
+        "rounds",
+        "--max-rounds",
+        "400",
+    ]);
     assert!(r.reached_95, "coverage {}", r.explored_fraction);
     assert!(r.rounds > 0);
 }
 
 #[test]
 fn same_command_twice_gives_identical_results() {
-    let args = ["--map", SMALL, "--policy", "rf", "--seed", "11", "--comm", "lc"];
+    let args = [
+        "--map", SMALL, "--policy", "rf", "--seed", "11", "--comm", "lc",
+    ];
     let a = TestRun::new("detA").explore_ok(&args);
     let b = TestRun::new("detB").explore_ok(&args);
     assert_eq!(comparable(&a), comparable(&b));
@@ -58,7 +71,16 @@ fn same_command_twice_gives_identical_results() {
 #[test]
 fn waking_on_events_gives_the_same_result_as_every_tick_lockstep() {
     for policy in ["nf", "utility", "rf"] {
-        let base = ["--map", SMALL, "--policy", policy, "--seed", "5", "--map-encoding", "delta"];
+        let base = [
+            "--map",
+            SMALL,
+            "--policy",
+            policy,
+            "--seed",
+            "5",
+            "--map-encoding",
+            "delta",
+        ];
         let ev = TestRun::new("ev").explore_ok(&[&base[..], &["--wake", "event"]].concat());
         let et = TestRun::new("et").explore_ok(&[&base[..], &["--wake", "every-tick"]].concat());
         let mut a = comparable(&ev);
@@ -72,7 +94,10 @@ fn waking_on_events_gives_the_same_result_as_every_tick_lockstep() {
         assert!(ev.wake_phases <= et.wake_phases, "{policy}");
         if policy == "rf" {
             // Long walks to random frontiers: most ticks need no agent at all.
-            assert!(ev.wake_phases < et.wake_phases, "{policy}: event mode should need fewer round trips");
+            assert!(
+                ev.wake_phases < et.wake_phases,
+                "{policy}: event mode should need fewer round trips"
+            );
         }
     }
 }
@@ -110,7 +135,11 @@ fn each_repository_map_explores() {
         }
         let r = run.explore_ok(&args);
         assert!(r.failed_robots.is_empty(), "{rel}");
-        assert!(r.explored_fraction > 0.02, "{rel}: coverage {}", r.explored_fraction);
+        assert!(
+            r.explored_fraction > 0.02,
+            "{rel}: coverage {}",
+            r.explored_fraction
+        );
         if limit.is_none() {
             assert!(r.reached_95, "{rel}: coverage {}", r.explored_fraction);
         }

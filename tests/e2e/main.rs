@@ -6,4 +6,5 @@
 mod comm;
 mod explore;
 mod faults;
+mod train;
 mod util;

@@ -63,7 +63,11 @@ impl Drop for TestRun {
         dme::launch::cleanup_run(&self.id);
         let _ = std::fs::remove_dir_all(&self.out);
         if !std::thread::panicking() {
-            assert!(left.is_empty(), "run {} leaked shared memory: {left:?}", self.id);
+            assert!(
+                left.is_empty(),
+                "run {} leaked shared memory: {left:?}",
+                self.id
+            );
             assert!(!dir_left, "run {} left its run directory", self.id);
         }
     }

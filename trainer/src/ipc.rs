@@ -7,6 +7,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use shared::iox::{node, svc};
 use shared::msg::{EpisodeSummary, TrainReady, TrajHeader, WeightsHeader, services};
@@ -47,6 +48,11 @@ pub struct TrainerPorts {
     summary: Subscriber<ipc::Service, EpisodeSummary, ()>,
     wake: Listener<ipc::Service>,
     weights: Publisher<ipc::Service, [f32], WeightsHeader>,
+    weights_svc: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        [f32],
+        WeightsHeader,
+    >,
     ready: Publisher<ipc::Service, TrainReady, ()>,
     ready_notify: Notifier<ipc::Service>,
 }
@@ -62,7 +68,10 @@ impl TrainerPorts {
                 .user_header::<TrajHeader>()
                 .open()
         })?;
-        let traj = s.subscriber_builder().create().context("creating traj subscriber")?;
+        let traj = s
+            .subscriber_builder()
+            .create()
+            .context("creating traj subscriber")?;
         let name = svc(run_id, services::SUMMARY)?;
         let s = open_with_retry(&name.to_string(), || {
             node.service_builder(&name)
@@ -74,8 +83,13 @@ impl TrainerPorts {
             .create()
             .context("creating summary subscriber")?;
         let name = svc(run_id, services::TRAIN_EVENT)?;
-        let s = open_with_retry(&name.to_string(), || node.service_builder(&name).event().open())?;
-        let wake = s.listener_builder().create().context("creating train-evt listener")?;
+        let s = open_with_retry(&name.to_string(), || {
+            node.service_builder(&name).event().open()
+        })?;
+        let wake = s
+            .listener_builder()
+            .create()
+            .context("creating train-evt listener")?;
         let name = svc(run_id, services::WEIGHTS)?;
         let s = open_with_retry(&name.to_string(), || {
             node.service_builder(&name)
@@ -89,15 +103,21 @@ impl TrainerPorts {
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
             .context("creating weights publisher")?;
+        let weights_svc = s;
         let name = svc(run_id, services::TRAIN_READY)?;
         let s = open_with_retry(&name.to_string(), || {
             node.service_builder(&name)
                 .publish_subscribe::<TrainReady>()
                 .open()
         })?;
-        let ready = s.publisher_builder().create().context("creating ready publisher")?;
+        let ready = s
+            .publisher_builder()
+            .create()
+            .context("creating ready publisher")?;
         let name = svc(run_id, services::TRAIN_READY_EVENT)?;
-        let s = open_with_retry(&name.to_string(), || node.service_builder(&name).event().open())?;
+        let s = open_with_retry(&name.to_string(), || {
+            node.service_builder(&name).event().open()
+        })?;
         let ready_notify = s
             .notifier_builder()
             .create()
@@ -108,9 +128,28 @@ impl TrainerPorts {
             summary,
             wake,
             weights,
+            weights_svc,
             ready,
             ready_notify,
         })
+    }
+
+    /// Waits until `n` robots subscribe to the weights (so none misses the first version).
+    pub fn wait_for_robots(&self, n: usize, timeout: Duration) -> Result<()> {
+        let t0 = Instant::now();
+        while self.weights_svc.dynamic_config().number_of_subscribers() < n {
+            if t0.elapsed() > timeout {
+                bail!(
+                    "only {} of {n} robots subscribed to the weights within {timeout:?}",
+                    self.weights_svc.dynamic_config().number_of_subscribers()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        self.weights
+            .update_connections()
+            .context("connecting the weights publisher")?;
+        Ok(())
     }
 
     /// Publishes actor weights (written in place into the loaned sample).
@@ -149,6 +188,10 @@ impl TrainerPorts {
         self.wake
             .timed_wait(|_| {}, timeout)
             .context("waiting for trajectory segments")?;
+        // Late subscribers receive the latest weights (history) on a connection update.
+        self.weights
+            .update_connections()
+            .context("updating weights connections")?;
         while let Some(s) = self.traj.receive().context("receiving a segment")? {
             segments.push(Segment {
                 header: *s.user_header(),

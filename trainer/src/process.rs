@@ -37,6 +37,8 @@ pub const CHECKPOINT_DIR: &str = "checkpoint";
 const LOOP_STATE_FILE: &str = "loop-state.json";
 /// How long to wait for missing segments once an episode's summary arrived.
 const MISSING_GRACE: Duration = Duration::from_secs(10);
+/// How long the trainer waits for the robots to subscribe to its weights.
+const ROBOTS_TIMEOUT: Duration = Duration::from_secs(60);
 /// Poll period of the trainer's wait.
 const POLL: Duration = Duration::from_millis(50);
 
@@ -72,14 +74,20 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
 fn prepare_csv(path: &Path, header: &str, keep: u32) -> Result<std::fs::File> {
     let mut lines = vec![header.to_string()];
     if let Ok(text) = std::fs::read_to_string(path) {
-        lines.extend(text.lines().skip(1).filter(|l| {
-            l.split(',')
-                .next()
-                .and_then(|e| e.parse::<u32>().ok())
-                .is_some_and(|e| e < keep)
-        }).map(String::from));
+        lines.extend(
+            text.lines()
+                .skip(1)
+                .filter(|l| {
+                    l.split(',')
+                        .next()
+                        .and_then(|e| e.parse::<u32>().ok())
+                        .is_some_and(|e| e < keep)
+                })
+                .map(String::from),
+        );
     }
-    let mut f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut f =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     for l in &lines {
         writeln!(f, "{l}")?;
     }
@@ -174,6 +182,7 @@ impl Loop {
 
     fn file_segment(&mut self, seg: Segment) {
         let h = seg.header;
+
         let a = self.assemblies.entry(h.episode).or_default();
         if h.done != 0 {
             a.finals.insert(h.robot, h.round);
@@ -229,9 +238,7 @@ impl Loop {
                 bail!("the run ended before episode {e} was played");
             }
             let a = self.assemblies.entry(e).or_default();
-            let give_up = a
-                .summary
-                .is_some_and(|(_, t)| t.elapsed() > MISSING_GRACE);
+            let give_up = a.summary.is_some_and(|(_, t)| t.elapsed() > MISSING_GRACE);
             if a.complete(self.n) || give_up {
                 let a = self.assemblies.remove(&e).unwrap_or_default();
                 let Some((summary, _)) = a.summary else {
@@ -366,9 +373,14 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
     let eval = prepare_csv(&out.join(EVAL_FILE), EVAL_HEADER, plan.start_episode + 1)?;
     let n_params = maddpg.actor_weights()?.len();
     let ports = TrainerPorts::open(&args.run_id, n_params)?;
+    ports.wait_for_robots(n, ROBOTS_TIMEOUT)?;
     let mut lp = Loop {
         ports,
-        frame_len: if net.uses_frames() { net.obs.frame_len() } else { 0 },
+        frame_len: if net.uses_frames() {
+            net.obs.frame_len()
+        } else {
+            0
+        },
         maddpg,
         replay,
         state,

@@ -159,7 +159,7 @@ pub fn peer_header(sent_ns: u64, iteration: u64, map_len: usize) -> PeerHeader {
         target_y: -1,
         width: side,
         height: side,
-        reserved: 0,
+        episode: 0,
     }
 }
 

@@ -163,7 +163,7 @@ pub struct MapMsg {
     pub width: u32,
     /// See [`PeerHeader::height`].
     pub height: u32,
-    /// See [`PeerHeader::reserved`].
+    /// See [`PeerHeader::episode`].
     pub reserved: u32,
     /// The map slice (empty for a position message).
     pub map: Vec<u8>,
@@ -185,7 +185,7 @@ impl MapMsg {
             target_y: h.target_y,
             width: h.width,
             height: h.height,
-            reserved: h.reserved,
+            reserved: h.episode,
             map,
         }
     }

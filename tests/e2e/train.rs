@@ -1,0 +1,139 @@
+//! Training through the real processes: a short run writes a loadable checkpoint, and a
+//! resumed run continues bit for bit.
+
+use crate::util::{TestRun, dme};
+use std::path::Path;
+
+const TINY: &str = "office:1-50:size=100x100";
+
+fn train(run: &TestRun, out: &Path, extra: &[&str]) {
+    let status = dme()
+        .args(["train", "--quiet", "--run-id", &run.id, "--out"])
+        .arg(out)
+        .args([
+            "--maps",
+            TINY,
+            "--max-rounds",
+            "8",
+            "--eval-every",
+            "2",
+            "--eval-maps",
+            "1",
+        ])
+        .args([
+            "--warmup",
+            "4",
+            "--batch",
+            "4",
+            "--updates-per-round",
+            "1",
+            "--checkpoint-every",
+            "2",
+        ])
+        .args([
+            "--obs-size",
+            "16",
+            "--frames",
+            "2",
+            "--hidden",
+            "32",
+            "--replay",
+            "200",
+        ])
+        .args(extra)
+        .status()
+        .expect("dme train runs");
+    assert!(status.success(), "dme train {extra:?} failed");
+}
+
+/// Every tensor of a safetensors file, by name.
+fn tensors(path: &Path) -> std::collections::BTreeMap<String, Vec<f32>> {
+    let map = candle_core::safetensors::load(path, &candle_core::Device::Cpu).expect("loads");
+    map.into_iter()
+        .map(|(k, v)| {
+            (
+                k,
+                v.flatten_all()
+                    .and_then(|t| t.to_vec1::<f32>())
+                    .expect("f32"),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_short_training_run_writes_a_checkpoint_that_explore_can_use() {
+    let run = TestRun::new("train");
+    let out = run.out.join("train");
+    train(&run, &out, &["--episodes", "4"]);
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics");
+    assert_eq!(metrics.lines().count(), 5, "{metrics}");
+    let eval = std::fs::read_to_string(out.join("eval.csv")).expect("eval");
+    assert!(eval.lines().count() >= 3, "{eval}");
+    let last = metrics.lines().last().expect("row");
+    let updates_total: u64 = last
+        .split(',')
+        .nth(12)
+        .and_then(|v| v.parse().ok())
+        .expect("updates");
+    assert!(updates_total > 0, "no MADDPG update ran: {last}");
+    assert!(out.join("checkpoint/actor.safetensors").exists());
+    let explore = TestRun::new("useck");
+    let ckpt = out.join("checkpoint");
+    let r = explore.explore_ok(&[
+        "--map",
+        "gen:office:seed=3:size=120x120",
+        "--policy",
+        "dme-drl",
+        "--checkpoint",
+        ckpt.to_str().expect("utf8"),
+    ]);
+    assert!(r.reached_95, "coverage {}", r.explored_fraction);
+}
+
+#[test]
+fn resuming_continues_bit_for_bit() {
+    let run = TestRun::new("resA");
+    let straight = run.out.join("straight");
+    train(&run, &straight, &["--episodes", "4"]);
+    let run2 = TestRun::new("resB");
+    let split = run2.out.join("split");
+    train(&run2, &split, &["--episodes", "2"]);
+    let status = dme()
+        .args(["train", "--quiet", "--run-id", &run2.id, "--resume"])
+        .arg(&split)
+        .args(["--episodes", "4"])
+        .status()
+        .expect("resume runs");
+    assert!(status.success());
+    let a = tensors(&straight.join("checkpoint/trainer.safetensors"));
+    let b = tensors(&split.join("checkpoint/trainer.safetensors"));
+    assert_eq!(a.len(), b.len());
+    for (name, va) in &a {
+        assert_eq!(Some(va), b.get(name), "tensor {name} differs after resume");
+    }
+    let strip = |p: &Path| -> Vec<String> {
+        std::fs::read_to_string(p)
+            .expect("csv")
+            .lines()
+            .map(|l| {
+                // Drop timing columns (updates per second, wall time).
+                let cols: Vec<&str> = l.split(',').collect();
+                cols.iter()
+                    .enumerate()
+                    .filter(|(i, _)| *i != 13 && *i != cols.len() - 1)
+                    .map(|(_, c)| *c)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .collect()
+    };
+    assert_eq!(
+        strip(&straight.join("metrics.csv")),
+        strip(&split.join("metrics.csv"))
+    );
+    assert_eq!(
+        std::fs::read_to_string(straight.join("eval.csv")).expect("eval"),
+        std::fs::read_to_string(split.join("eval.csv")).expect("eval")
+    );
+}
