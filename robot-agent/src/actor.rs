@@ -99,7 +99,7 @@ impl FrameEncoder {
     /// Builds the encoder for frames of `cfg.obs`.
     pub fn new(cfg: &NetConfig, vb: VarBuilder) -> Result<Self> {
         let s = cfg.obs.size;
-        if s % (PATCH1 * PATCH2) != 0 {
+        if !s.is_multiple_of(PATCH1 * PATCH2) {
             candle_core::bail!(
                 "observation size {s} must be a multiple of {}",
                 PATCH1 * PATCH2

@@ -567,10 +567,8 @@ impl Agent {
         };
         self.peers[from].mate = mate;
         self.teammates[from] = mate;
-        if h.kind == PeerKind::Map as u32 {
-            if let Err(_e) = self.merge_map(seq, m) {
-                self.stats.msgs_bad += 1;
-            }
+        if h.kind == PeerKind::Map as u32 && self.merge_map(seq, m).is_err() {
+            self.stats.msgs_bad += 1;
         }
     }
 

@@ -566,8 +566,10 @@ mod tests {
 
     #[test]
     fn radii_follow_the_comm_model() {
-        let mut cfg = RunConfig::default();
-        cfg.comm = CommModel::Lc;
+        let mut cfg = RunConfig {
+            comm: CommModel::Lc,
+            ..RunConfig::default()
+        };
         assert_eq!(
             (cfg.map_radius(), cfg.position_radius()),
             (Some(20.0), Some(60.0))

@@ -85,17 +85,17 @@ pub fn encode_delta(
     let mut pos = 0usize;
     for &(gap, len) in &runs {
         pos += gap as usize;
-        for idx in pos..pos + len as usize {
-            acc |= cells[idx].code() << (2 * (n % 4));
+        for cell in &cells[pos..pos + len as usize] {
+            acc |= cell.code() << (2 * (n % 4));
             n += 1;
-            if n % 4 == 0 {
+            if n.is_multiple_of(4) {
                 out.push(acc);
                 acc = 0;
             }
         }
         pos += len as usize;
     }
-    if n % 4 != 0 {
+    if !n.is_multiple_of(4) {
         out.push(acc);
     }
     n

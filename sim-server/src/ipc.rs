@@ -16,7 +16,6 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event, publish_subscribe};
 use shared::iox::{node, svc};
 use shared::msg::{
     EpisodeSummary, IntentHeader, IntentKind, PeerHeader, TrainReady, TrajHeader, WakeHeader,
@@ -31,17 +30,11 @@ const LIVENESS_PERIOD: Duration = Duration::from_millis(50);
 /// Longest single wait on the reply event.
 const REPLY_POLL: Duration = Duration::from_millis(20);
 
-type PubSub<T> = publish_subscribe::PortFactory<ipc::Service, [u32], T>;
-
 /// Every port and service the server holds for a run.
 pub struct ServerPorts {
     node: Node<ipc::Service>,
-    _services: (
-        Vec<PubSub<WakeHeader>>,
-        Vec<PubSub<IntentHeader>>,
-        Vec<event::PortFactory<ipc::Service>>,
-        Vec<publish_subscribe::PortFactory<ipc::Service, [u8], PeerHeader>>,
-    ),
+    /// The services, kept alive for the run's lifetime.
+    _services: Vec<Box<dyn std::any::Any>>,
     wake: Vec<Publisher<ipc::Service, [u32], WakeHeader>>,
     wake_evt: Vec<Notifier<ipc::Service>>,
     intent: Vec<Subscriber<ipc::Service, [u32], IntentHeader>>,
@@ -144,7 +137,12 @@ impl ServerPorts {
         events.push(e);
         Ok(Self {
             node,
-            _services: (wake_svcs, intent_svcs, events, peer_svcs),
+            _services: vec![
+                Box::new(wake_svcs),
+                Box::new(intent_svcs),
+                Box::new(events),
+                Box::new(peer_svcs),
+            ],
             wake,
             wake_evt,
             intent,
@@ -266,10 +264,10 @@ impl Transport for ServerPorts {
             let timed_out = now.duration_since(t0) > self.timeout;
             if timed_out || now.duration_since(last_check) > LIVENESS_PERIOD {
                 last_check = now;
-                for i in 0..n {
-                    if expected[i].is_some() && (timed_out || !process_alive(self.pids[i])) {
+                for (i, slot) in expected.iter_mut().enumerate() {
+                    if slot.is_some() && (timed_out || !process_alive(self.pids[i])) {
                         answers.push((i, Answer::Failed));
-                        expected[i] = None;
+                        *slot = None;
                         pending -= 1;
                     }
                 }

@@ -446,7 +446,7 @@ impl World {
     }
 
     fn comm_due(&self) -> bool {
-        self.tick % u64::from(self.cfg.comm_period) == 0
+        self.tick.is_multiple_of(u64::from(self.cfg.comm_period))
     }
 
     fn should_wake(&mut self, i: usize) -> bool {
@@ -598,7 +598,7 @@ impl World {
     }
 
     fn capture_frame(&mut self) {
-        if !self.cfg.gif || self.tick % self.gif_interval != 0 {
+        if !self.cfg.gif || !self.tick.is_multiple_of(self.gif_interval) {
             return;
         }
         self.frames.push(Frame {

@@ -290,7 +290,7 @@ impl TrainArgs {
         net.obs.size = self.obs_size;
         net.obs.frames = self.frames;
         net.hidden = self.hidden;
-        if net.obs.size % 8 != 0 || net.obs.size == 0 || net.obs.frames == 0 {
+        if !net.obs.size.is_multiple_of(8) || net.obs.size == 0 || net.obs.frames == 0 {
             bail!("--obs-size must be a positive multiple of 8 and --frames at least 1");
         }
         let train = TrainConfig {
