@@ -16,7 +16,7 @@
 mod content;
 mod iox;
 mod procs;
-mod report;
+pub(crate) mod report;
 mod uds;
 
 #[cfg(test)]
