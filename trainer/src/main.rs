@@ -1,1 +1,2 @@
+//! The trainer process (thin binary; the run loop lives in the library).
 fn main() {}
