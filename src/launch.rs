@@ -301,6 +301,23 @@ impl Run {
                 self.stop();
                 bail!("the trainer failed ({status}); see its message above");
             }
+            // A robot that dies before the run is live would leave the server waiting for
+            // its hello: fail fast instead.
+            if let Some(p) = self
+                .agents
+                .iter()
+                .find(|p| p.status.is_some_and(|s| !s.success()))
+                && !Path::new(&format!(
+                    "{}{}",
+                    run_dir(&self.run_id),
+                    sim_server::RUNNING_FILE
+                ))
+                .exists()
+            {
+                let role = p.role.clone();
+                self.stop();
+                bail!("{role} failed before the run started; see its message above");
+            }
             if interrupted() {
                 self.stop();
                 return Ok(RunEnd::Interrupted);

@@ -29,6 +29,16 @@ pub fn output_dir(cfg: &RunConfig, run_id: &str) -> PathBuf {
     )
 }
 
+/// File in the run directory that exists once every robot has said hello; it holds the
+/// robots' pids as JSON (for tools and tests that act on a live run).
+pub const RUNNING_FILE: &str = "running.json";
+
+/// Writes [`RUNNING_FILE`].
+pub fn mark_running(run_id: &str, pids: &[u32]) -> Result<()> {
+    let path = format!("{}{RUNNING_FILE}", shared::msg::run_dir(run_id));
+    std::fs::write(&path, serde_json::to_string(pids)?).with_context(|| format!("writing {path}"))
+}
+
 /// Runs one episode as the world server of run `args.run_id`.
 pub fn run(args: &ServerArgs) -> Result<()> {
     let cfg = RunConfig::read(&config_path(&args.run_id))?;
@@ -42,6 +52,7 @@ pub fn run(args: &ServerArgs) -> Result<()> {
     let mut ports =
         ipc::ServerPorts::create(&args.run_id, n, Duration::from_millis(cfg.agent_timeout_ms))?;
     let pids = ports.wait_hello()?;
+    mark_running(&args.run_id, &pids)?;
     for (i, pid) in pids.into_iter().enumerate() {
         world.set_pid(i, pid);
     }

@@ -60,7 +60,8 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
     let n = cfg.robots as usize;
     let mut ports = ServerPorts::create(run_id, n, Duration::from_millis(cfg.agent_timeout_ms))?;
     let mut train = TrainServerPorts::create(ports.node(), run_id, n, cfg.max_rounds)?;
-    ports.wait_hello()?;
+    let pids = ports.wait_hello()?;
+    crate::mark_running(run_id, &pids)?;
     for e in plan.start_episode..plan.episodes {
         let version = train.wait_ready(e)?;
         let (spec, map_seed) = plan.train_maps.spec_for(cfg.seed, e);

@@ -44,17 +44,7 @@ fn intents_through_walls_or_jumping_are_rejected_and_counted() {
 fn bad_arguments_fail_before_anything_starts() {
     let cases: [(&[&str], &str); 5] = [
         (&["--robots", "100000"], "robots"),
-        (
-            &[
-                "--map",
-                "gen:office:seed=1:size=100x100",
-                "--robots",
-                "64",
-                "--d1",
-                "1",
-            ],
-            "",
-        ),
+        (&["--robots", "0"], "robots"),
         (&["--policy", "teleport"], "teleport"),
         (&["--d1", "80", "--d2", "60"], "--d1"),
         (&["--map", "/nonexistent/map.yaml"], "nonexistent"),
@@ -62,15 +52,6 @@ fn bad_arguments_fail_before_anything_starts() {
     for (args, needle) in cases {
         let run = TestRun::new("arg");
         let out = run.explore(args);
-        if needle.is_empty() {
-            // 64 robots fit on this map: the run must succeed.
-            assert!(
-                out.status.success(),
-                "{args:?}: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-            continue;
-        }
         assert!(!out.status.success(), "{args:?} should fail");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(needle), "{args:?}: {err}");
@@ -78,23 +59,36 @@ fn bad_arguments_fail_before_anything_starts() {
     }
 }
 
+/// Writes a ROS map whose free space is a `side` x `side` square inside a wall.
+fn tiny_ros_map(dir: &std::path::Path, side: usize) -> std::path::PathBuf {
+    std::fs::create_dir_all(dir).expect("dir");
+    let n = side + 4;
+    let mut pgm = format!("P5\n{n} {n}\n255\n").into_bytes();
+    for y in 0..n {
+        for x in 0..n {
+            let free = (2..2 + side).contains(&x) && (2..2 + side).contains(&y);
+            pgm.push(if free { 254 } else { 0 });
+        }
+    }
+    std::fs::write(dir.join("tiny.pgm"), pgm).expect("pgm");
+    let yaml = "image: tiny.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n";
+    std::fs::write(dir.join("tiny.yaml"), yaml).expect("yaml");
+    dir.join("tiny.yaml")
+}
+
 #[test]
-fn more_robots_than_free_cells_is_a_clear_error() {
+fn more_robots_than_the_map_can_place_is_a_clear_error() {
     let run = TestRun::new("full");
-    let map = format!(
-        "{}/maps/ros/turtlebot3_world.yaml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let out = run.explore(&["--map", &map, "--robots", "64", "--max-ticks", "1"]);
-    // turtlebot3_world has thousands of free cells, so 64 robots fit; the limit check is
-    // exercised with a tiny crop instead.
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let out = run.explore(&["--map", "gen:office:seed=1:size=100x100", "--robots", "65"]);
+    let map = tiny_ros_map(&run.out.join("map"), 3);
+    let spec = map.to_str().expect("utf8");
+    // 9 free cells: 9 robots fit, 10 do not.
+    let r = run.explore_ok(&["--map", spec, "--robots", "9", "--comm", "nc"]);
+    assert!(r.reached_95);
+    let out = run.explore(&["--map", spec, "--robots", "10"]);
     assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("too few to place 10 robots"), "{err}");
+    assert!(!std::path::Path::new(&shared::msg::run_dir(&run.id)).exists());
 }
 
 #[test]
@@ -116,12 +110,7 @@ fn ctrl_c_stops_every_child_and_removes_shared_memory() {
         .spawn()
         .expect("starts");
     // Wait until the robots are up: their iceoryx2 node files exist.
-    let nodes = format!("{}iox/nodes", shared::msg::run_dir(&run.id));
-    let t0 = Instant::now();
-    while std::fs::read_dir(&nodes).map_or(0, |d| d.count()) < 4 {
-        assert!(t0.elapsed() < Duration::from_secs(60), "run never started");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_running(&run.id);
     let kids = children_of(child.id());
     assert!(kids.len() >= 4, "children {kids:?}");
     nix::sys::signal::kill(
@@ -138,6 +127,20 @@ fn ctrl_c_stops_every_child_and_removes_shared_memory() {
         );
     }
     // TestRun's drop asserts that no shared memory and no run directory is left.
+}
+
+/// Waits until every robot of the run said hello (the server writes `running.json`).
+fn wait_running(run_id: &str) {
+    let path = format!(
+        "{}{}",
+        shared::msg::run_dir(run_id),
+        sim_server::RUNNING_FILE
+    );
+    let t0 = Instant::now();
+    while !std::path::Path::new(&path).exists() {
+        assert!(t0.elapsed() < Duration::from_secs(60), "run never started");
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
 
 fn children_of(pid: u32) -> Vec<u32> {
@@ -205,4 +208,47 @@ fn two_runs_at_once_do_not_interfere() {
     let solo_b = TestRun::new("soloB").explore_ok(&args_b);
     assert_eq!(comparable(&ra), comparable(&solo_a));
     assert_eq!(comparable(&rb), comparable(&solo_b));
+}
+
+#[test]
+fn an_external_sigkill_of_a_robot_is_detected_and_reported() {
+    let run = TestRun::new("ext");
+    let child = dme()
+        .args(["explore", "--json", "--run-id", &run.id, "--out"])
+        .arg(&run.out)
+        .args([
+            "--map",
+            "gen:office:seed=2:size=400x400",
+            "--wake",
+            "every-tick",
+        ])
+        .args(["--agent-timeout-ms", "5000"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("starts");
+    wait_running(&run.id);
+    let victim = children_of(child.id())
+        .into_iter()
+        .find(|&pid| {
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let args: Vec<&[u8]> = cmd.split(|&b| b == 0).collect();
+            args.contains(&b"__agent".as_slice())
+                && args.windows(2).any(|w| w[0] == b"--robot" && w[1] == b"1")
+        })
+        .expect("robot 1 runs");
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(victim as i32),
+        nix::sys::signal::SIGKILL,
+    )
+    .expect("kill");
+    let out = child.wait_with_output().expect("exits");
+    assert!(
+        out.status.success(),
+        "the run must finish without the killed robot"
+    );
+    let r: shared::metrics::EpisodeResult = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(r.failed_robots, vec![1]);
+    assert_eq!(r.pids.agents[1], victim);
+    assert!(r.ticks > 0);
 }
