@@ -29,6 +29,10 @@ const POLL: Duration = Duration::from_millis(5);
 /// A run directory without owner file older than this is considered abandoned.
 const ABANDONED_AFTER: Duration = Duration::from_secs(60);
 
+/// glibc malloc settings for the trainer process (see the candle notes in docs/maddpg.md).
+const TRAINER_MALLOC_TUNABLES: &str =
+    "glibc.malloc.mmap_threshold=4294967296:glibc.malloc.trim_threshold=4294967296";
+
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 static RUN_COUNTER: AtomicU64 = AtomicU64::new(0);
 
@@ -240,7 +244,13 @@ impl Run {
                 });
             }
             if with_trainer {
-                let child = role_command(&exe, "__trainer", run_id)
+                let mut cmd = role_command(&exe, "__trainer", run_id);
+                // candle on CPU spends 20-35 % in malloc's mmap/munmap of large temporaries
+                // unless these thresholds are raised (read at process start).
+                if std::env::var_os("GLIBC_TUNABLES").is_none() {
+                    cmd.env("GLIBC_TUNABLES", TRAINER_MALLOC_TUNABLES);
+                }
+                let child = cmd
                     .spawn()
                     .context("starting the trainer")?;
                 run.trainer = Some(RoleProcess {

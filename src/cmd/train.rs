@@ -91,6 +91,11 @@ pub struct TrainArgs {
     /// MADDPG updates per round played (the paper updates every round: 1).
     #[arg(long, default_value_t = TrainConfig::default().updates_per_round)]
     pub updates_per_round: f64,
+    /// Actor gradient estimator: expected-q (exact expected Q over the 8 sectors, the
+    /// default; see docs/maddpg.md) or gumbel-st (straight-through Gumbel-softmax, the
+    /// paper's MADDPG recipe).
+    #[arg(long, value_enum, default_value_t = TrainConfig::default().actor_gradient)]
+    pub actor_gradient: trainer::config::ActorGradient,
     /// Replay capacity in transitions.
     #[arg(long, default_value_t = TrainConfig::default().replay_capacity)]
     pub replay: usize,
@@ -303,6 +308,7 @@ impl TrainArgs {
             updates_per_round: self.updates_per_round,
             replay_capacity: self.replay,
             warmup_transitions: self.warmup,
+            actor_gradient: self.actor_gradient,
             ..TrainConfig::default()
         };
         train.validate()?;

@@ -73,7 +73,7 @@ pub struct TrainConfig {
 }
 
 /// The actor's gradient estimator.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum ActorGradient {
     /// `-mean Q(o, a_i = ST-Gumbel-softmax(logits_i), a_-i)`: the critic is differentiated
