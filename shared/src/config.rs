@@ -358,26 +358,12 @@ impl TrainPlan {
 
     /// Reads a plan file.
     pub fn read(path: &str) -> Result<Self, ConfigFileError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigFileError::Io {
-            path: path.to_string(),
-            source,
-        })?;
-        serde_json::from_str(&text).map_err(|source| ConfigFileError::Parse {
-            path: path.to_string(),
-            source,
-        })
+        read_json(path)
     }
 
     /// Writes a plan file.
     pub fn write(&self, path: &str) -> Result<(), ConfigFileError> {
-        let text = serde_json::to_string_pretty(self).map_err(|source| ConfigFileError::Parse {
-            path: path.to_string(),
-            source,
-        })?;
-        std::fs::write(path, text).map_err(|source| ConfigFileError::Io {
-            path: path.to_string(),
-            source,
-        })
+        write_json(self, path)
     }
 }
 
@@ -443,6 +429,30 @@ pub enum ConfigFileError {
     },
 }
 
+/// Reads a JSON file into `T`.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &str) -> Result<T, ConfigFileError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigFileError::Io {
+        path: path.to_string(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|source| ConfigFileError::Parse {
+        path: path.to_string(),
+        source,
+    })
+}
+
+/// Writes `value` as pretty JSON.
+pub fn write_json<T: Serialize>(value: &T, path: &str) -> Result<(), ConfigFileError> {
+    let text = serde_json::to_string_pretty(value).map_err(|source| ConfigFileError::Parse {
+        path: path.to_string(),
+        source,
+    })?;
+    std::fs::write(path, text).map_err(|source| ConfigFileError::Io {
+        path: path.to_string(),
+        source,
+    })
+}
+
 /// The configuration file of run `run_id`.
 pub fn config_path(run_id: &str) -> String {
     format!("{}config.json", crate::msg::run_dir(run_id))
@@ -451,26 +461,12 @@ pub fn config_path(run_id: &str) -> String {
 impl RunConfig {
     /// Reads a configuration written by [`RunConfig::write`].
     pub fn read(path: &str) -> Result<Self, ConfigFileError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigFileError::Io {
-            path: path.to_string(),
-            source,
-        })?;
-        serde_json::from_str(&text).map_err(|source| ConfigFileError::Parse {
-            path: path.to_string(),
-            source,
-        })
+        read_json(path)
     }
 
     /// Writes this configuration as pretty JSON.
     pub fn write(&self, path: &str) -> Result<(), ConfigFileError> {
-        let text = serde_json::to_string_pretty(self).map_err(|source| ConfigFileError::Parse {
-            path: path.to_string(),
-            source,
-        })?;
-        std::fs::write(path, text).map_err(|source| ConfigFileError::Io {
-            path: path.to_string(),
-            source,
-        })
+        write_json(self, path)
     }
 
     /// Checks everything that can be checked without loading the map.

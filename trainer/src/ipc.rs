@@ -9,28 +9,10 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use robot_agent::ipc::open_with_retry;
 use shared::iox::{node, svc};
 use shared::msg::{EpisodeSummary, TrainReady, TrajHeader, WeightsHeader, services};
 use std::time::{Duration, Instant};
-
-/// How long to keep retrying to open the services the server creates.
-const OPEN_TIMEOUT: Duration = Duration::from_secs(60);
-
-fn open_with_retry<T, E: std::fmt::Debug>(
-    what: &str,
-    mut open: impl FnMut() -> std::result::Result<T, E>,
-) -> Result<T> {
-    let t0 = Instant::now();
-    loop {
-        match open() {
-            Ok(v) => return Ok(v),
-            Err(e) if t0.elapsed() > OPEN_TIMEOUT => {
-                bail!("opening service {what}: gave up after {OPEN_TIMEOUT:?}: {e:?}")
-            }
-            Err(_) => std::thread::sleep(Duration::from_millis(10)),
-        }
-    }
-}
 
 /// One received trajectory segment.
 #[derive(Debug, Clone)]
