@@ -761,3 +761,6 @@ pub fn line_of_sight(truth: &Grid<Truth>, a: Cell, b: Cell) -> bool {
         truth.get(c) == Some(Truth::Free)
     })
 }
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,226 @@
+//! Unit tests of the tick loop with scripted transports (no processes).
+
+use super::*;
+use shared::config::CommModel;
+use shared::msg::{IntentHeader, WakeView};
+
+/// A 30 x 12 map: two rooms joined by a door in a wall at x = 15.
+fn two_rooms() -> WorldMap {
+    let mut rows = Vec::new();
+    for y in 0..12 {
+        let row: String = (0..30)
+            .map(|x| {
+                let border = x == 0 || y == 0 || x == 29 || y == 11;
+                let wall = x == 15 && !(5..=6).contains(&y);
+                if border || wall { '#' } else { '.' }
+            })
+            .collect();
+        rows.push(row);
+    }
+    WorldMap::from_ascii(&rows.join("\n"), 0.05).expect("valid map")
+}
+
+/// Replies to every wake-up with what `script` returns (path words, idle).
+struct Scripted<F: FnMut(usize, &WakeHeader, &WakeView<'_>) -> (Vec<u32>, bool)> {
+    script: F,
+    fail: Vec<usize>,
+    seen_links: Vec<Vec<Link>>,
+}
+
+impl<F: FnMut(usize, &WakeHeader, &WakeView<'_>) -> (Vec<u32>, bool)> Transport for Scripted<F> {
+    fn exchange(
+        &mut self,
+        wakes: &[Wake<'_>],
+        answers: &mut Vec<(usize, Answer)>,
+    ) -> anyhow::Result<()> {
+        for w in wakes {
+            if self.fail.contains(&w.robot) {
+                answers.push((w.robot, Answer::Failed));
+                continue;
+            }
+            let view = WakeView::decode(&w.header, w.words)?;
+            if self.seen_links.len() <= w.robot {
+                self.seen_links.resize(w.robot + 1, Vec::new());
+            }
+            self.seen_links[w.robot] = view.links.clone();
+            let (path, idle) = (self.script)(w.robot, &w.header, &view);
+            let header = IntentHeader {
+                seq: w.header.seq,
+                robot: w.robot as u32,
+                kind: IntentKind::Commit as u32,
+                flags: if idle { INTENT_FLAG_IDLE } else { 0 },
+                n_path: path.len() as u32,
+                ..IntentHeader::default()
+            };
+            answers.push((
+                w.robot,
+                Answer::Reply(Reply {
+                    header,
+                    words: path,
+                }),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn idle_everywhere() -> Scripted<impl FnMut(usize, &WakeHeader, &WakeView<'_>) -> (Vec<u32>, bool)>
+{
+    Scripted {
+        script: |_, _, _| (Vec::new(), true),
+        fail: Vec::new(),
+        seen_links: Vec::new(),
+    }
+}
+
+#[test]
+fn line_of_sight_is_blocked_by_walls_and_clear_in_a_room() {
+    let map = two_rooms();
+    assert!(line_of_sight(&map.truth, Cell::new(2, 2), Cell::new(12, 9)));
+    assert!(!line_of_sight(
+        &map.truth,
+        Cell::new(5, 2),
+        Cell::new(25, 2)
+    ));
+    // Through the door.
+    assert!(line_of_sight(
+        &map.truth,
+        Cell::new(10, 5),
+        Cell::new(20, 6)
+    ));
+}
+
+#[test]
+fn start_poses_are_distinct_reachable_and_seeded() {
+    let map = two_rooms();
+    let cfg = |seed| RunConfig {
+        robots: 6,
+        seed,
+        ..RunConfig::default()
+    };
+    let a = start_poses(&map, &cfg(3));
+    assert_eq!(a, start_poses(&map, &cfg(3)));
+    assert_ne!(a, start_poses(&map, &cfg(4)));
+    let mut sorted = a.clone();
+    sorted.sort();
+    sorted.dedup();
+    assert_eq!(sorted.len(), 6);
+    assert!(a.iter().all(|&c| map.is_reachable(c)));
+}
+
+#[test]
+fn too_many_robots_is_a_setup_error() {
+    let map = WorldMap::from_ascii("#####\n#...#\n#####", 0.05).expect("map");
+    let cfg = RunConfig {
+        robots: 4,
+        ..RunConfig::default()
+    };
+    assert!(matches!(
+        World::new(map, cfg),
+        Err(WorldSetupError::TooManyRobots {
+            cells: 3,
+            robots: 4,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn a_step_into_a_wall_is_rejected_and_counted() {
+    let map = two_rooms();
+    let cfg = RunConfig {
+        robots: 1,
+        max_ticks: 20,
+        ..RunConfig::default()
+    };
+    let world = World::new(map, cfg).expect("world");
+    let start = world.starts()[0];
+    // Robot 0 is told to step onto the outer wall at row 0 above it, once.
+    let mut sent = false;
+    let mut t = Scripted {
+        script: move |_, _, _| {
+            if sent {
+                (Vec::new(), true)
+            } else {
+                sent = true;
+                // Jump straight to the border (more than one cell away, and a wall).
+                (vec![start.x as u32], false)
+            }
+        },
+        fail: Vec::new(),
+        seen_links: Vec::new(),
+    };
+    let out = world.run(&mut t).expect("runs");
+    assert_eq!(out.result.rejected_intents, 1);
+    assert_eq!(out.result.distance_cells, 0.0);
+    assert!(out.trails[0].iter().all(|&c| c == start));
+}
+
+#[test]
+fn links_follow_the_layered_model() {
+    // Two robots placed by seed; compute the distance and check the flags.
+    for comm in [CommModel::Lc, CommModel::Cc, CommModel::Nc] {
+        for (d1, d2) in [(1.0, 100.0), (100.0, 100.0), (0.5, 1.0)] {
+            let cfg = RunConfig {
+                robots: 2,
+                comm,
+                d1,
+                d2,
+                max_ticks: 1,
+                seed: 5,
+                ..RunConfig::default()
+            };
+            let world = World::new(two_rooms(), cfg.clone()).expect("world");
+            let s = world.starts();
+            let d = s[0].dist(s[1]);
+            let mut t = idle_everywhere();
+            world.run(&mut t).expect("runs");
+            let flags = t
+                .seen_links
+                .first()
+                .and_then(|l| l.first())
+                .map_or(0, |l| l.flags);
+            let want = match comm {
+                CommModel::Nc => 0,
+                CommModel::Cc if d <= d2 => LINK_MAP | LINK_POSITION,
+                CommModel::Lc if d <= d1 => LINK_MAP | LINK_POSITION,
+                CommModel::Lc if d <= d2 => LINK_POSITION,
+                _ => 0,
+            };
+            assert_eq!(flags, want, "{comm:?} d1 {d1} d2 {d2} dist {d}");
+        }
+    }
+}
+
+#[test]
+fn full_dropout_cuts_every_link() {
+    let cfg = RunConfig {
+        robots: 3,
+        d1: 100.0,
+        d2: 100.0,
+        dropout: 1.0,
+        max_ticks: 1,
+        ..RunConfig::default()
+    };
+    let world = World::new(two_rooms(), cfg).expect("world");
+    let mut t = idle_everywhere();
+    world.run(&mut t).expect("runs");
+    assert!(t.seen_links.iter().all(Vec::is_empty));
+}
+
+#[test]
+fn a_failed_robot_is_reported_and_the_episode_goes_on() {
+    let cfg = RunConfig {
+        robots: 2,
+        max_ticks: 500,
+        ..RunConfig::default()
+    };
+    let world = World::new(two_rooms(), cfg).expect("world");
+    let mut t = idle_everywhere();
+    t.fail = vec![1];
+    let out = world.run(&mut t).expect("runs");
+    assert_eq!(out.result.failed_robots, vec![1]);
+    assert_eq!(out.result.per_robot[1].failed_at_tick, Some(0));
+    // Robot 0 idles: the episode stalls rather than crashing.
+    assert_eq!(out.result.end_reason, EndReason::Stalled);
+}
