@@ -783,3 +783,6 @@ impl Agent {
             && matches!(spec.fault, Fault::Crash(at) if tick >= at))
     }
 }
+
+#[cfg(test)]
+mod tests;

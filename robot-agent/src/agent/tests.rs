@@ -1,0 +1,182 @@
+//! Unit tests of the agent's state machine with hand-made wake-ups and messages.
+
+use super::*;
+use shared::grid::Grid;
+use shared::mapcodec::encode_full;
+use shared::msg::{WakeWriter, pack_cell};
+
+const W: u32 = 20;
+const H: u32 = 10;
+
+fn agent(robot: usize) -> Agent {
+    let cfg = RunConfig {
+        robots: 2,
+        ..RunConfig::default()
+    };
+    Agent::new(robot, cfg, classic_policy(PolicyKind::Nf).expect("nf"))
+}
+
+/// A start wake-up at `pose` whose scan reveals the cells `known` as free.
+fn start_wake(pose: Cell, known: &[Cell], episode: u32) -> (WakeHeader, Vec<u32>) {
+    let mut w = WakeWriter::default();
+    StartInfo {
+        width: W,
+        height: H,
+        resolution: 0.05,
+        n_robots: 2,
+        episode,
+        mode: EpisodeMode::Explore as u32,
+        weights_version: 0,
+    }
+    .write(&mut w.words);
+    let cells: Vec<u32> = known
+        .iter()
+        .map(|c| pack_cell((c.y * W as i32 + c.x) as u32, Belief::Free))
+        .collect();
+    w.push_record(0, pose, &cells);
+    let header = WakeHeader {
+        seq: 0,
+        tick: 0,
+        kind: WakeKind::Start as u32,
+        flags: 0,
+        n_records: w.n_records,
+        n_links: w.n_links,
+    };
+    (header, w.words)
+}
+
+fn step_wake(seq: u64, tick: u64) -> (WakeHeader, Vec<u32>) {
+    (
+        WakeHeader {
+            seq,
+            tick,
+            kind: WakeKind::Step as u32,
+            ..WakeHeader::default()
+        },
+        Vec::new(),
+    )
+}
+
+fn handle(a: &mut Agent, (h, words): &(WakeHeader, Vec<u32>), inbox: &mut Vec<PeerMsg>) -> Commit {
+    let view = WakeView::decode(h, words).expect("decodes");
+    let mut out = Vec::new();
+    a.handle_wake(h, &view, inbox, &mut out)
+}
+
+fn map_msg(from: u32, seq: u64, episode: u32, known: &[(Cell, Belief)]) -> PeerMsg {
+    let mut g = Grid::new(W, H, Belief::Unknown);
+    for &(c, b) in known {
+        g.set(c, b);
+    }
+    let mut payload = Vec::new();
+    encode_full(&g, &mut payload);
+    PeerMsg {
+        header: PeerHeader {
+            seq,
+            from,
+            to: 0,
+            kind: PeerKind::Map as u32,
+            coding: MapCoding::Full as u32,
+            msg_seq: 1,
+            width: W,
+            height: H,
+            episode,
+            target_x: -1,
+            target_y: -1,
+            ..PeerHeader::default()
+        },
+        payload,
+    }
+}
+
+#[test]
+fn a_peer_map_fills_unknown_cells_and_never_overwrites_known_ones() {
+    let mut a = agent(0);
+    let pose = Cell::new(2, 2);
+    handle(
+        &mut a,
+        &start_wake(pose, &[pose, Cell::new(3, 2)], 0),
+        &mut Vec::new(),
+    );
+    let mut inbox = vec![map_msg(
+        1,
+        0,
+        0,
+        &[
+            (Cell::new(3, 2), Belief::Occupied),
+            (Cell::new(10, 5), Belief::Occupied),
+        ],
+    )];
+    handle(&mut a, &step_wake(2, 1), &mut inbox);
+    assert_eq!(
+        a.belief().get(Cell::new(3, 2)),
+        Some(Belief::Free),
+        "known cell kept"
+    );
+    assert_eq!(
+        a.belief().get(Cell::new(10, 5)),
+        Some(Belief::Occupied),
+        "unknown filled"
+    );
+    assert_eq!(a.belief().get(Cell::new(11, 5)), Some(Belief::Unknown));
+}
+
+#[test]
+fn messages_of_the_current_phase_wait_for_the_next_one() {
+    let mut a = agent(0);
+    let pose = Cell::new(2, 2);
+    handle(&mut a, &start_wake(pose, &[pose], 0), &mut Vec::new());
+    let c = Cell::new(7, 7);
+    // Sent in phase 4: the agent handling phase 4 must not use it yet.
+    let mut inbox = vec![map_msg(1, 4, 0, &[(c, Belief::Free)])];
+    handle(&mut a, &step_wake(4, 2), &mut inbox);
+    assert_eq!(a.belief().get(c), Some(Belief::Unknown));
+    handle(&mut a, &step_wake(6, 3), &mut Vec::new());
+    assert_eq!(a.belief().get(c), Some(Belief::Free));
+}
+
+#[test]
+fn messages_of_another_episode_are_dropped() {
+    let mut a = agent(0);
+    let pose = Cell::new(2, 2);
+    handle(&mut a, &start_wake(pose, &[pose], 3), &mut Vec::new());
+    let c = Cell::new(7, 7);
+    let mut inbox = vec![map_msg(1, 0, 2, &[(c, Belief::Free)])];
+    handle(&mut a, &step_wake(2, 1), &mut inbox);
+    assert_eq!(a.belief().get(c), Some(Belief::Unknown));
+}
+
+#[test]
+fn a_robot_with_no_reachable_frontier_idles() {
+    let mut a = agent(0);
+    // Everything known: a closed 20 x 10 box, no frontier anywhere.
+    let all: Vec<Cell> = (0..H as i32)
+        .flat_map(|y| (0..W as i32).map(move |x| Cell::new(x, y)))
+        .collect();
+    let c = handle(
+        &mut a,
+        &start_wake(Cell::new(2, 2), &all, 0),
+        &mut Vec::new(),
+    );
+    assert_ne!(c.header.flags & INTENT_FLAG_IDLE, 0);
+    assert_eq!(c.header.n_path, 0);
+}
+
+#[test]
+fn the_commitment_leads_to_the_nearest_frontier_and_watches_it() {
+    let mut a = agent(0);
+    let pose = Cell::new(2, 2);
+    // A known free corridor along row 2 from x = 1 to x = 6; everything else unknown.
+    let known: Vec<Cell> = (1..=6).map(|x| Cell::new(x, 2)).collect();
+    let c = handle(&mut a, &start_wake(pose, &known, 0), &mut Vec::new());
+    assert_ne!(c.header.flags & INTENT_FLAG_DECIDED, 0);
+    assert!(c.header.n_path >= 1);
+    // The nearest frontier cells are the corridor cells next to the robot.
+    let first = c.words[0] as i32;
+    let first = Cell::new(first % W as i32, first / W as i32);
+    assert!(first.chebyshev(pose) == 1, "first step {first}");
+    assert!(
+        c.header.n_watch >= 5,
+        "target and its neighbours are watched"
+    );
+}
