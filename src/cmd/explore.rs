@@ -87,6 +87,10 @@ pub struct EpisodeArgs {
     /// assets/checkpoints/).
     #[arg(long)]
     pub checkpoint: Option<String>,
+    /// Episode index: with the seed, it selects the robots' start configuration (evaluation
+    /// episodes use 0, 1, 2, ... for their start configurations).
+    #[arg(long, default_value_t = 0)]
+    pub episode: u32,
     /// Run id (selects the iceoryx2 prefix); defaults to a fresh unique id.
     #[arg(long)]
     pub run_id: Option<String>,
@@ -165,6 +169,7 @@ impl EpisodeArgs {
             out_dir: None,
             gif: false,
             fault: self.fault,
+            episode: self.episode,
             ..RunConfig::default()
         }
     }
