@@ -1,0 +1,344 @@
+//! The PNG figures of the evaluation, drawn with plotters: distance per map and method as
+//! grouped bars with 95 % confidence intervals (the paper's Figure 2), and distance against
+//! the number of robots as lines with error bars (Figure 3).
+//!
+//! Text is drawn with the DejaVu Sans font shipped in `assets/fonts/` (plotters' ab_glyph
+//! backend has no system fonts), registered once under the family name `sans-serif`.
+
+use super::aggregate::{DistanceResults, ScalingResults};
+use super::stats::Summary;
+use anyhow::{Context, Result, anyhow};
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+use shared::config::PolicyKind;
+use std::path::Path;
+use std::sync::OnceLock;
+
+/// DejaVu Sans (Bitstream Vera licence, see `assets/fonts/LICENSE`).
+const FONT_BYTES: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
+/// The family name the font is registered under (plotters' default family).
+const FONT: &str = "sans-serif";
+
+/// Size of the distance figure in pixels.
+const DISTANCE_SIZE: (u32, u32) = (1600, 800);
+/// Size of the scaling figure in pixels.
+const SCALING_SIZE: (u32, u32) = (1200, 800);
+/// Font size of the title, in pixels.
+const TITLE_PX: u32 = 34;
+/// Font size of the subtitle.
+const SUBTITLE_PX: u32 = 24;
+/// Font size of the axis descriptions.
+const AXIS_DESC_PX: u32 = 26;
+/// Font size of the tick labels.
+const LABEL_PX: u32 = 22;
+/// Font size of the legend.
+const LEGEND_PX: u32 = 22;
+/// Space above the title, in pixels.
+const TOP_MARGIN_PX: u32 = 16;
+/// Margin around the chart, in pixels.
+const CHART_MARGIN_PX: u32 = 24;
+/// Height of the x label area and width of the y label area, in pixels.
+const X_LABEL_AREA_PX: u32 = 70;
+const Y_LABEL_AREA_PX: u32 = 100;
+/// Padding inside the legend box, in pixels.
+const LEGEND_MARGIN_PX: u32 = 12;
+/// Legend swatch of a bar: width and half height, in pixels.
+const SWATCH_WIDTH_PX: i32 = 20;
+const SWATCH_HALF_HEIGHT_PX: i32 = 8;
+/// Legend swatch of a line: length, in pixels.
+const LINE_SWATCH_PX: i32 = 24;
+/// Stroke widths of lines and of whiskers, in pixels.
+const LINE_WIDTH_PX: u32 = 3;
+const WHISKER_WIDTH_PX: u32 = 2;
+/// Width of an error bar's caps (and diameter of its marker) in the scaling figure.
+const ERROR_BAR_CAP_PX: u32 = 12;
+/// Colour of the subtitle.
+const SUBTITLE_GREY: RGBColor = RGBColor(90, 90, 90);
+/// Colour of the grid lines at the labelled ticks (the finer grid is not drawn).
+const GRID_GREY: RGBColor = RGBColor(225, 225, 225);
+/// Opacity of the legend's white background.
+const LEGEND_OPACITY: f64 = 0.9;
+/// Fraction of a map's slot the bars of its group fill.
+const GROUP_WIDTH: f64 = 0.8;
+/// Fraction of a bar's slot it fills (the rest is a gap to its neighbour).
+const BAR_FILL: f64 = 0.88;
+/// Half-width of a whisker's caps as a fraction of the bar width.
+const CAP_FRACTION: f64 = 0.25;
+/// Category labels are dropped (ids only) when there are more categories than this.
+const MAX_NAMED_CATEGORIES: usize = 12;
+/// Headroom above the highest error bar, for the legend.
+const HEADROOM: f64 = 1.35;
+/// Horizontal offset between the methods' points in the scaling figure (robots).
+const SCALING_DODGE: f64 = 0.06;
+/// How close to an integer an axis position must be to get a category label.
+const INTEGER_TOLERANCE: f64 = 1e-6;
+
+/// The chart type of both figures.
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+/// A drawing area of a figure.
+type Area<'b> = DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>;
+
+/// Registers the font once; later calls return the first result.
+fn register_font() -> Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(anyhow!("the bundled DejaVu Sans font could not be read"))
+    }
+}
+
+/// The colour of a method, the same in every figure (Okabe-Ito palette, colour-blind safe).
+pub fn policy_colour(policy: PolicyKind) -> RGBColor {
+    match policy {
+        PolicyKind::DmeDrl => RGBColor(0, 114, 178),
+        PolicyKind::Maddpg => RGBColor(230, 159, 0),
+        PolicyKind::Rf => RGBColor(153, 153, 153),
+        PolicyKind::Nf => RGBColor(0, 158, 115),
+        PolicyKind::Utility => RGBColor(204, 121, 167),
+        PolicyKind::NfSector => RGBColor(213, 94, 0),
+    }
+}
+
+/// Maps a plotters drawing error into anyhow.
+fn drawing<T, E: std::fmt::Display>(r: std::result::Result<T, E>) -> Result<T> {
+    r.map_err(|e| anyhow!("drawing: {e}"))
+}
+
+/// The words of a figure.
+#[derive(Debug, Clone, Copy)]
+pub struct FigureText<'a> {
+    /// The title.
+    pub title: &'a str,
+    /// A smaller second line under the title (what the error bars are).
+    pub subtitle: &'a str,
+    /// Labels of the categories along x (the distance figure's maps), by position.
+    pub categories: &'a [String],
+}
+
+/// Fills the figure white, draws title and subtitle, and returns the area left for the
+/// chart.
+fn frame<'b>(root: &Area<'b>, text: FigureText<'_>) -> Result<Area<'b>> {
+    drawing(root.fill(&WHITE))?;
+    let body = drawing(
+        root.margin(TOP_MARGIN_PX, 0, 0, 0)
+            .titled(text.title, (FONT, TITLE_PX)),
+    )?;
+    let subtitle_style = TextStyle::from((FONT, SUBTITLE_PX).into_font()).color(&SUBTITLE_GREY);
+    drawing(body.titled(text.subtitle, subtitle_style))
+}
+
+/// The chart of a figure: white, margins and label areas as every figure has them.
+fn chart<'a, 'b>(body: &'a Area<'b>, x: std::ops::Range<f64>, y_top: f64) -> Result<Chart<'a, 'b>> {
+    drawing(
+        ChartBuilder::on(body)
+            .margin(CHART_MARGIN_PX)
+            .x_label_area_size(X_LABEL_AREA_PX)
+            .y_label_area_size(Y_LABEL_AREA_PX)
+            .build_cartesian_2d(x, 0.0..y_top),
+    )
+}
+
+/// The axes, tick labels and grid; `x_label` names the tick at each x position.
+fn mesh(chart: &mut Chart<'_, '_>, axes: Axes<'_>) -> Result<()> {
+    let label = |x: &f64| {
+        let i = x.round();
+        if (x - i).abs() < INTEGER_TOLERANCE {
+            (axes.x_label)(i as i64)
+        } else {
+            String::new()
+        }
+    };
+    let mut mesh = chart.configure_mesh();
+    if !axes.x_grid {
+        mesh.disable_x_mesh();
+    }
+    drawing(
+        mesh.x_labels(axes.x_ticks)
+            .x_label_formatter(&label)
+            .y_label_formatter(&|y| format!("{y:.0}"))
+            .x_desc(axes.x_desc)
+            .y_desc("distance travelled by the team (m)")
+            .axis_desc_style((FONT, AXIS_DESC_PX))
+            .label_style((FONT, LABEL_PX))
+            .bold_line_style(GRID_GREY)
+            .light_line_style(TRANSPARENT)
+            .draw(),
+    )
+}
+
+/// How a figure's axes look.
+struct Axes<'a> {
+    /// Description of the x axis.
+    x_desc: &'a str,
+    /// How many ticks to ask plotters for along x.
+    x_ticks: usize,
+    /// Vertical grid lines.
+    x_grid: bool,
+    /// The label of the tick at integer position `i`.
+    x_label: &'a dyn Fn(i64) -> String,
+}
+
+/// The legend box in the upper right corner.
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Result<()> {
+    drawing(
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(LEGEND_OPACITY))
+            .border_style(BLACK)
+            .label_font((FONT, LEGEND_PX))
+            .margin(LEGEND_MARGIN_PX)
+            .draw(),
+    )
+}
+
+/// The top of the y axis: the highest interval end plus headroom for the legend.
+fn y_top<'s>(summaries: impl Iterator<Item = &'s Summary>) -> f64 {
+    summaries
+        .map(|s| s.interval().1)
+        .fold(0.0, f64::max)
+        .max(1.0)
+        * HEADROOM
+}
+
+/// Figure 2: grouped bars of the mean distance per map and method, with 95 % CIs.
+pub fn distance_figure(d: &DistanceResults, text: FigureText<'_>, path: &Path) -> Result<()> {
+    register_font()?;
+    let n_maps = d.map_ids.len();
+    let n_policies = d.policies.len().max(1);
+    let root = BitMapBackend::new(path, DISTANCE_SIZE).into_drawing_area();
+    let body = frame(&root, text)?;
+    let mut chart = chart(
+        &body,
+        -0.5..(n_maps as f64 - 0.5),
+        y_top(d.cells.iter().flatten().flatten()),
+    )?;
+    let labels: Vec<String> = if n_maps <= MAX_NAMED_CATEGORIES {
+        text.categories.to_vec()
+    } else {
+        d.map_ids.iter().map(usize::to_string).collect()
+    };
+    let x_label = |i: i64| {
+        usize::try_from(i)
+            .ok()
+            .and_then(|i| labels.get(i).cloned())
+            .unwrap_or_default()
+    };
+    mesh(
+        &mut chart,
+        Axes {
+            x_desc: "map (id and family or name; see the map table in report.md)",
+            x_ticks: n_maps + 1,
+            x_grid: false,
+            x_label: &x_label,
+        },
+    )?;
+    let bar_width = GROUP_WIDTH / n_policies as f64;
+    let gap = bar_width * (1.0 - BAR_FILL) / 2.0;
+    let cap = bar_width * CAP_FRACTION;
+    let whisker = BLACK.stroke_width(WHISKER_WIDTH_PX);
+    for (j, &policy) in d.policies.iter().enumerate() {
+        let colour = policy_colour(policy);
+        let left = |i: usize| i as f64 - GROUP_WIDTH / 2.0 + j as f64 * bar_width;
+        let bars = d.cells.iter().enumerate().filter_map(|(i, row)| {
+            row[j].map(|s| {
+                Rectangle::new(
+                    [(left(i) + gap, 0.0), (left(i) + bar_width - gap, s.mean)],
+                    colour.filled(),
+                )
+            })
+        });
+        drawing(chart.draw_series(bars))?
+            .label(policy.name())
+            .legend(move |(x, y)| {
+                Rectangle::new(
+                    [
+                        (x, y - SWATCH_HALF_HEIGHT_PX),
+                        (x + SWATCH_WIDTH_PX, y + SWATCH_HALF_HEIGHT_PX),
+                    ],
+                    colour.filled(),
+                )
+            });
+        let whiskers = d.cells.iter().enumerate().filter_map(|(i, row)| {
+            let s = row[j]?;
+            s.ci95?;
+            let (lo, hi) = s.interval();
+            let lo = lo.max(0.0);
+            let x = left(i) + bar_width / 2.0;
+            Some([
+                PathElement::new(vec![(x, lo), (x, hi)], whisker),
+                PathElement::new(vec![(x - cap, lo), (x + cap, lo)], whisker),
+                PathElement::new(vec![(x - cap, hi), (x + cap, hi)], whisker),
+            ])
+        });
+        drawing(chart.draw_series(whiskers.flatten()))?;
+    }
+    legend(&mut chart)?;
+    drawing(root.present()).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Figure 3: mean distance against the number of robots, one line per method, 95 % CIs.
+pub fn scaling_figure(s: &ScalingResults, text: FigureText<'_>, path: &Path) -> Result<()> {
+    register_font()?;
+    let max_robots = s.robot_counts.iter().copied().max().unwrap_or(1);
+    let min_robots = s.robot_counts.iter().copied().min().unwrap_or(1);
+    let root = BitMapBackend::new(path, SCALING_SIZE).into_drawing_area();
+    let body = frame(&root, text)?;
+    let mut chart = chart(
+        &body,
+        (f64::from(min_robots) - 0.5)..(f64::from(max_robots) + 0.5),
+        y_top(s.cells.iter().flatten().flatten()),
+    )?;
+    let x_label = |i: i64| if i >= 1 { i.to_string() } else { String::new() };
+    mesh(
+        &mut chart,
+        Axes {
+            x_desc: "number of robots",
+            x_ticks: (max_robots - min_robots + 2) as usize,
+            x_grid: true,
+            x_label: &x_label,
+        },
+    )?;
+    let n_policies = s.policies.len();
+    for (j, &policy) in s.policies.iter().enumerate() {
+        let colour = policy_colour(policy);
+        let dodge = (j as f64 - (n_policies as f64 - 1.0) / 2.0) * SCALING_DODGE;
+        let points: Vec<(f64, f64, (f64, f64))> = s
+            .robot_counts
+            .iter()
+            .zip(&s.cells)
+            .filter_map(|(&robots, row)| {
+                row[j].map(|c| (f64::from(robots) + dodge, c.mean, c.interval()))
+            })
+            .collect();
+        drawing(chart.draw_series(LineSeries::new(
+            points.iter().map(|&(x, y, _)| (x, y)),
+            colour.stroke_width(LINE_WIDTH_PX),
+        )))?
+        .label(policy.name())
+        .legend(move |(x, y)| {
+            PathElement::new(
+                vec![(x, y), (x + LINE_SWATCH_PX, y)],
+                colour.stroke_width(LINE_WIDTH_PX),
+            )
+        });
+        drawing(chart.draw_series(points.iter().map(|&(x, y, (lo, hi))| {
+            ErrorBar::new_vertical(
+                x,
+                lo.max(0.0),
+                y,
+                hi,
+                colour.filled().stroke_width(WHISKER_WIDTH_PX),
+                ERROR_BAR_CAP_PX,
+            )
+        })))?;
+    }
+    legend(&mut chart)?;
+    drawing(root.present()).with_context(|| format!("writing {}", path.display()))
+}

@@ -1,0 +1,493 @@
+//! Unit tests of the pure parts of `dme eval`: plan sizes, CSV rows and resume, statistics
+//! against hand-computed values, rankings, Markdown bolding.
+
+use super::aggregate::{Lookup, Ranking, Results};
+use super::plan::{Experiment, Plan, PlanInput, PlanSizes, RowKey, RunKey, held_out_spec};
+use super::report::{TableCell, bold_smallest, markdown_table, short_name};
+use super::rows::{self, Metrics, Outcome, Row, format_record, parse_record};
+use super::stats::{Summary, reduction, t_975};
+use shared::config::{CommModel, MapEncoding, PolicyKind};
+
+const BASELINES: [PolicyKind; 4] = [
+    PolicyKind::Rf,
+    PolicyKind::Nf,
+    PolicyKind::Utility,
+    PolicyKind::NfSector,
+];
+const ALL_SIX: [PolicyKind; 6] = [
+    PolicyKind::DmeDrl,
+    PolicyKind::Maddpg,
+    PolicyKind::Rf,
+    PolicyKind::Nf,
+    PolicyKind::Utility,
+    PolicyKind::NfSector,
+];
+
+fn input(sizes: PlanSizes, policies: &[PolicyKind], comm: &[PolicyKind]) -> PlanInput {
+    PlanInput {
+        sizes,
+        policies: policies.to_vec(),
+        comm_policies: comm.to_vec(),
+        robots: 3,
+        extra_maps: Vec::new(),
+    }
+}
+
+#[track_caller]
+fn check_plan(plan_input: PlanInput, episodes: usize, rows: usize) {
+    let plan = Plan::build(plan_input);
+    assert_eq!(
+        (plan.episodes.len(), plan.n_rows()),
+        (episodes, rows),
+        "(episodes, rows)"
+    );
+}
+
+#[test]
+fn quick_plan_without_checkpoints_runs_34_episodes_for_58_rows() {
+    check_plan(
+        input(PlanSizes::quick(), &BASELINES, &[PolicyKind::Nf]),
+        34,
+        58,
+    );
+}
+
+#[test]
+fn quick_plan_with_both_checkpoints_stays_under_60_episodes() {
+    check_plan(
+        input(
+            PlanSizes::quick(),
+            &ALL_SIX,
+            &[PolicyKind::DmeDrl, PolicyKind::Nf],
+        ),
+        56,
+        92,
+    );
+}
+
+#[test]
+fn full_plan_sizes_match_the_help_text() {
+    check_plan(
+        input(PlanSizes::full(), &BASELINES, &[PolicyKind::Nf]),
+        3300,
+        4100,
+    );
+    check_plan(
+        input(
+            PlanSizes::full(),
+            &ALL_SIX,
+            &[PolicyKind::DmeDrl, PolicyKind::Nf],
+        ),
+        5200,
+        6400,
+    );
+}
+
+#[test]
+fn shared_episodes_are_attributed_to_every_experiment_that_needs_them() {
+    let plan = Plan::build(input(PlanSizes::quick(), &[PolicyKind::Nf], &[]));
+    let first = &plan.episodes[0];
+    assert_eq!(first.run.map, held_out_spec(0));
+    assert_eq!(first.run.robots, 3);
+    assert_eq!(
+        first.experiments,
+        vec![Experiment::Distance, Experiment::Time, Experiment::Scaling]
+    );
+    let one_robot = plan
+        .episodes
+        .iter()
+        .find(|e| e.run.robots == 1)
+        .expect("the quick scaling experiment has a 1-robot team");
+    assert_eq!(one_robot.experiments, vec![Experiment::Scaling]);
+}
+
+#[test]
+fn extra_maps_come_first_in_every_experiment_and_held_out_maps_alternate_families() {
+    let mut plan_input = input(PlanSizes::quick(), &[PolicyKind::Nf], &[PolicyKind::Nf]);
+    plan_input.extra_maps = vec!["maps/ros/intel_lab.yaml".to_string()];
+    let plan = Plan::build(plan_input);
+    for experiment in Experiment::ALL {
+        assert_eq!(plan.maps[&experiment][0].spec, "maps/ros/intel_lab.yaml");
+        assert_eq!(plan.maps[&experiment][0].id, 0);
+    }
+    let comm: Vec<&str> = plan.maps[&Experiment::Comm]
+        .iter()
+        .map(|m| m.spec.as_str())
+        .collect();
+    assert_eq!(comm, ["maps/ros/intel_lab.yaml", "gen:office:seed=1000002"]);
+    assert_eq!(held_out_spec(1), "gen:house:seed=1000001");
+    let ids: Vec<usize> = plan.all_maps.iter().map(|m| m.id).collect();
+    assert_eq!(ids, [0, 1, 2, 3]);
+}
+
+fn metrics(distance_m: f64, ticks: u64, reached_95: bool, bytes_total: u64) -> Metrics {
+    Metrics {
+        explored_fraction: if reached_95 { 0.95 } else { 0.5 },
+        reached_95,
+        ticks,
+        distance_cells: distance_m * 20.0,
+        distance_m,
+        bytes_map: bytes_total,
+        bytes_position: 0,
+        bytes_total,
+        messages_map: 3,
+        messages_position: 4,
+        overlap: 0.125,
+        decisions: 9,
+        rounds: 7,
+        end_reason: "coverage".to_string(),
+        failed_robots: 0,
+        wall_time_s: 0.25,
+    }
+}
+
+fn run_key(map: &str, policy: PolicyKind, start: u32) -> RunKey {
+    RunKey {
+        map: map.to_string(),
+        policy,
+        comm: CommModel::Lc,
+        encoding: MapEncoding::Full,
+        robots: 3,
+        start,
+    }
+}
+
+fn ok_row(experiment: Experiment, run: RunKey, m: Metrics) -> Row {
+    Row {
+        key: RowKey { experiment, run },
+        seed: 1,
+        outcome: Outcome::Ok(m),
+    }
+}
+
+#[track_caller]
+fn check_record(fields: &[&str], line: &str) {
+    let fields: Vec<String> = fields.iter().map(|f| f.to_string()).collect();
+    assert_eq!(format_record(&fields), line);
+    assert_eq!(parse_record(line).expect("parses"), fields);
+}
+
+#[test]
+fn csv_fields_with_commas_and_quotes_round_trip() {
+    check_record(&["a", "b", ""], "a,b,");
+    check_record(&["x,y", "say \"hi\""], "\"x,y\",\"say \"\"hi\"\"\"");
+    check_record(&[""], "");
+    assert!(parse_record("\"open").is_err());
+}
+
+#[test]
+fn rows_round_trip_through_csv_fields() {
+    let ok = ok_row(
+        Experiment::Scaling,
+        run_key("maps/a,b.yaml", PolicyKind::NfSector, 4),
+        metrics(86.5625, 785, true, 1_126_000),
+    );
+    let failed = Row {
+        key: RowKey {
+            experiment: Experiment::Comm,
+            run: RunKey {
+                comm: CommModel::Cc,
+                encoding: MapEncoding::Delta,
+                ..run_key("gen:house:seed=1000001", PolicyKind::DmeDrl, 0)
+            },
+        },
+        seed: 7,
+        outcome: Outcome::Failed("the world server failed\nsee above, \"really\"".to_string()),
+    };
+    for row in [ok, failed] {
+        let line = format_record(&row.to_fields());
+        assert_eq!(row.to_fields().len(), rows::HEADER.len());
+        let back = Row::from_fields(&parse_record(&line).expect("parses")).expect("row");
+        match (&row.outcome, &back.outcome) {
+            (Outcome::Failed(_), Outcome::Failed(e)) => {
+                assert_eq!(e, "the world server failed | see above, \"really\"");
+                assert_eq!(back.key, row.key);
+            }
+            _ => assert_eq!(back, row),
+        }
+    }
+}
+
+#[test]
+fn resume_skips_done_rows_copies_shared_episodes_and_retries_failures() {
+    let plan = Plan::build(input(PlanSizes::quick(), &[PolicyKind::Nf], &[]));
+    let first = plan.episodes[0].run.clone();
+    let second = plan.episodes[1].run.clone();
+    let existing = vec![
+        // Done for distance only: time and scaling get copies.
+        ok_row(
+            Experiment::Distance,
+            first.clone(),
+            metrics(10.0, 100, true, 5),
+        ),
+        // Failed: runs again.
+        Row {
+            key: RowKey {
+                experiment: Experiment::Distance,
+                run: second.clone(),
+            },
+            seed: 1,
+            outcome: Outcome::Failed("boom".to_string()),
+        },
+    ];
+    let work = rows::resume(&plan.episodes, &existing);
+    assert_eq!(work.done, 1);
+    let copied: Vec<Experiment> = work.to_copy.iter().map(|r| r.key.experiment).collect();
+    assert_eq!(copied, [Experiment::Time, Experiment::Scaling]);
+    assert!(work.to_copy.iter().all(|r| r.key.run == first));
+    assert_eq!(work.to_run.len(), plan.episodes.len() - 1);
+    assert_eq!(work.to_run[0].run, second);
+    let nothing_yet = rows::resume(&plan.episodes, &[]);
+    assert_eq!(nothing_yet.to_run.len(), plan.episodes.len());
+}
+
+#[test]
+fn latest_row_per_key_prefers_success_over_a_later_failure() {
+    let run = run_key("m", PolicyKind::Nf, 0);
+    let good = ok_row(Experiment::Time, run.clone(), metrics(1.0, 10, true, 0));
+    let bad = Row {
+        outcome: Outcome::Failed("late".to_string()),
+        ..good.clone()
+    };
+    let newer = ok_row(Experiment::Time, run, metrics(2.0, 20, true, 0));
+    let latest = rows::latest_by_key(&[good.clone(), bad.clone()]);
+    assert_eq!(latest[&good.key], good);
+    let latest = rows::latest_by_key(&[bad, good.clone(), newer.clone()]);
+    assert_eq!(latest[&good.key], newer);
+}
+
+#[test]
+fn a_partial_last_line_is_cut_off_and_appending_continues_cleanly() {
+    let dir = std::env::temp_dir().join(format!("dme-eval-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join("episodes.csv");
+    let _ = std::fs::remove_file(&path);
+    let row = ok_row(
+        Experiment::Distance,
+        run_key("m", PolicyKind::Rf, 1),
+        metrics(3.5, 40, false, 9),
+    );
+    {
+        let mut writer = rows::CsvWriter::open(&path).expect("open");
+        writer.append(&row).expect("append");
+    }
+    let mut text = std::fs::read_to_string(&path).expect("read");
+    text.push_str("distance,m,nf,lc,fu");
+    std::fs::write(&path, &text).expect("write");
+    let loaded = rows::load(&path).expect("load");
+    assert!(loaded.truncated_tail);
+    assert_eq!(loaded.rows, vec![row.clone()]);
+    {
+        let mut writer = rows::CsvWriter::open(&path).expect("reopen");
+        writer.append(&row).expect("append");
+    }
+    let loaded = rows::load(&path).expect("load again");
+    assert!(!loaded.truncated_tail);
+    assert!(loaded.bad_lines.is_empty());
+    assert_eq!(loaded.rows.len(), 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[track_caller]
+fn check_close(got: f64, want: f64) {
+    assert!((got - want).abs() < 1e-6, "got {got}, want {want}");
+}
+
+#[test]
+fn summary_matches_hand_computed_mean_sd_and_t_interval() {
+    // numpy: x = [1, 2, 3, 4]; x.mean() = 2.5; x.std(ddof=1) = 1.2909944487358056;
+    // with the tabulated t(0.975, 3) = 3.1824: 3.1824 * 1.2909944487358056 / 2
+    // = 2.054230366828414 (scipy's exact t gives 2.0542602568, 3e-5 away).
+    let s = Summary::of(&[1.0, 2.0, 3.0, 4.0]).expect("non-empty");
+    assert_eq!(s.n, 4);
+    check_close(s.mean, 2.5);
+    check_close(s.sd, 1.290_994_448_7);
+    check_close(s.ci95.expect("n >= 2"), 2.054_230_366_8);
+    let (lo, hi) = s.interval();
+    check_close(hi - lo, 2.0 * 2.054_230_366_8);
+
+    let one = Summary::of(&[7.0]).expect("non-empty");
+    assert_eq!((one.mean, one.sd, one.ci95), (7.0, 0.0, None));
+    assert_eq!(Summary::of(&[]), None);
+}
+
+#[test]
+fn t_quantiles_match_the_table_and_the_expansion_beyond_it() {
+    check_close(t_975(1), 12.7062);
+    check_close(t_975(9), 2.2622);
+    check_close(t_975(30), 2.0423);
+    // scipy.stats.t.ppf(0.975, 31) = 2.0395134464; ppf(0.975, 99) = 1.9842169516
+    assert!((t_975(31) - 2.039_513_446_4).abs() < 1e-5);
+    assert!((t_975(99) - 1.984_216_951_6).abs() < 1e-6);
+    assert!(t_975(0).is_infinite());
+}
+
+#[test]
+fn lc_saving_of_the_paper_table_iii_averages_is_77_73_percent() {
+    // Table III averages: CC 0.211 MB, LC 0.047 MB; distance CC 1124.5, LC 1245.7.
+    let saved = reduction(0.047, 0.211).expect("cc > 0");
+    check_close((saved * 1e4).round() / 1e4, 0.7773);
+    check_close(((1245.7f64 / 1124.5 - 1.0) * 1e4).round() / 1e4, 0.1078);
+}
+
+#[test]
+fn ranking_averages_common_maps_counts_wins_and_reduces_against_the_second() {
+    let policies = [PolicyKind::DmeDrl, PolicyKind::Rf, PolicyKind::Nf];
+    let per_map = vec![
+        vec![Some(90.0), Some(120.0), Some(100.0)],
+        vec![Some(110.0), Some(120.0), Some(100.0)],
+        // Not common: rf has no value here.
+        vec![Some(1.0), None, Some(500.0)],
+    ];
+    let r = Ranking::of(&policies, &per_map);
+    assert_eq!(r.common_maps, 2);
+    assert_eq!(
+        r.averages,
+        vec![
+            (PolicyKind::DmeDrl, 100.0),
+            (PolicyKind::Nf, 100.0),
+            (PolicyKind::Rf, 120.0)
+        ]
+    );
+    assert_eq!(
+        r.wins,
+        vec![
+            (PolicyKind::DmeDrl, 1),
+            (PolicyKind::Rf, 0),
+            (PolicyKind::Nf, 1)
+        ]
+    );
+    check_close(r.reduction.expect("two methods"), 0.0);
+
+    let r = Ranking::of(&policies[..2], &per_map[..1]);
+    check_close(r.reduction.expect("two methods"), 1.0 - 90.0 / 120.0);
+    assert_eq!(r.best_two(), Some((PolicyKind::DmeDrl, PolicyKind::Rf)));
+}
+
+#[test]
+fn the_smallest_shown_value_is_bold_and_ties_are_all_bold() {
+    let cells = bold_smallest(
+        vec!["1.04".into(), "1.0".into(), "–".into(), "2.0".into()],
+        &[Some(1.04), Some(0.96), None, Some(2.0)],
+        1,
+    );
+    let bold: Vec<bool> = cells.iter().map(|c| c.bold).collect();
+    // 1.04 and 0.96 both show as 1.0.
+    assert_eq!(bold, [true, true, false, false]);
+    let table = markdown_table(
+        &["Map".to_string(), "nf".to_string()],
+        &[vec![TableCell::plain("0"), cells[0].clone()]],
+    );
+    assert_eq!(table, "| Map | nf |\n| --- | --- |\n| 0 | **1.04** |\n");
+}
+
+#[test]
+fn short_names_of_generated_and_file_maps() {
+    assert_eq!(
+        short_name("gen:office:seed=1000000:size=200x200", "whatever"),
+        "office 1000000"
+    );
+    assert_eq!(
+        short_name("maps/ros/intel_lab.yaml", "intel_lab"),
+        "intel_lab"
+    );
+}
+
+#[test]
+fn time_only_counts_episodes_that_reached_95_percent() {
+    let plan = Plan::build(input(
+        PlanSizes::quick(),
+        &[PolicyKind::Nf, PolicyKind::Rf],
+        &[],
+    ));
+    let map = held_out_spec(0);
+    let rows = vec![
+        ok_row(
+            Experiment::Time,
+            run_key(&map, PolicyKind::Nf, 0),
+            metrics(1.0, 100, true, 0),
+        ),
+        ok_row(
+            Experiment::Time,
+            run_key(&map, PolicyKind::Nf, 1),
+            metrics(1.0, 900, false, 0),
+        ),
+        ok_row(
+            Experiment::Time,
+            run_key(&map, PolicyKind::Rf, 0),
+            metrics(1.0, 300, true, 0),
+        ),
+        ok_row(
+            Experiment::Time,
+            run_key(&map, PolicyKind::Rf, 1),
+            metrics(1.0, 500, true, 0),
+        ),
+    ];
+    let lookup = Lookup::new(&plan, rows::latest_by_key(&rows));
+    let results = Results::compute(&lookup);
+    let nf = &results.time.cells[0][0];
+    assert_eq!((nf.reached, nf.finished), (1, 2));
+    check_close(nf.summary.expect("one reached").mean, 100.0);
+    let rf = &results.time.cells[0][1];
+    check_close(rf.summary.expect("two reached").mean, 400.0);
+    assert_eq!(
+        results.time.not_reached,
+        vec![(PolicyKind::Nf, 1), (PolicyKind::Rf, 0)]
+    );
+    // Map 1 has no rows, so the ranking rests on map 0 alone.
+    assert_eq!(results.time.ranking.common_maps, 1);
+    check_close(
+        results.time.ranking.reduction.expect("two"),
+        1.0 - 100.0 / 400.0,
+    );
+}
+
+fn settings_with(seed: u64, checkpoints: &[(&str, &str)]) -> super::EpisodeSettings {
+    super::EpisodeSettings {
+        format: super::SETTINGS_FORMAT,
+        seed,
+        schedule: shared::config::Schedule::Rounds,
+        max_ticks: 20_000,
+        max_rounds: 100,
+        d1: 20.0,
+        d2: 60.0,
+        comm_period: 20,
+        coverage_target: 0.95,
+        sensor: shared::sensor::SensorConfig::default(),
+        checkpoints: checkpoints
+            .iter()
+            .map(|(policy, hash)| {
+                (
+                    policy.to_string(),
+                    super::CheckpointId {
+                        path: format!("/ckpt/{policy}"),
+                        weights_fnv1a64: hash.to_string(),
+                    },
+                )
+            })
+            .collect(),
+    }
+}
+
+#[test]
+fn resuming_accepts_a_new_checkpoint_but_not_a_changed_one_or_another_seed() {
+    let old = settings_with(1, &[("maddpg", "aa")]);
+    let with_new = settings_with(1, &[("maddpg", "aa"), ("dme-drl", "bb")]);
+    let merged = super::merge_settings(&old, &with_new).expect("a new policy is fine");
+    assert_eq!(merged.checkpoints.len(), 2);
+    assert_eq!(super::merge_settings(&with_new, &old), Ok(with_new.clone()));
+
+    let changed = settings_with(1, &[("maddpg", "cc")]);
+    let why = super::merge_settings(&old, &changed).expect_err("changed weights");
+    assert!(why.contains("maddpg checkpoint"), "{why}");
+
+    let why = super::merge_settings(&old, &settings_with(2, &[])).expect_err("other seed");
+    assert_eq!(why, "seed: 1 there, 2 now");
+}
+
+#[test]
+fn fnv1a64_matches_the_reference_test_vectors() {
+    // From the FNV reference (isthe.com/chongo/tech/comp/fnv): "" and "a".
+    assert_eq!(super::fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
+    assert_eq!(super::fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+}
