@@ -173,6 +173,16 @@ pub enum RunEnd {
     Interrupted,
 }
 
+/// The executable the roles run: this very binary (through `/proc/self/exe`, so a rebuild
+/// of the file on disk during a long evaluation cannot mix versions or break the start).
+pub fn role_executable() -> Result<PathBuf> {
+    let proc_exe = PathBuf::from("/proc/self/exe");
+    if proc_exe.exists() {
+        return Ok(proc_exe);
+    }
+    std::env::current_exe().context("locating the dme executable")
+}
+
 fn role_command(exe: &Path, role: &str, run_id: &str) -> Command {
     let mut cmd = Command::new(exe);
     cmd.arg(role).arg("--run-id").arg(run_id);
@@ -213,7 +223,7 @@ impl Run {
         let started = (|| -> Result<Self> {
             cfg.write(&config_path(run_id))?;
             extra_files(&dir)?;
-            let exe = std::env::current_exe().context("locating the dme executable")?;
+            let exe = role_executable()?;
             let server = role_command(&exe, "__server", run_id)
                 .spawn()
                 .context("starting the world server")?;
@@ -250,9 +260,7 @@ impl Run {
                 if std::env::var_os("GLIBC_TUNABLES").is_none() {
                     cmd.env("GLIBC_TUNABLES", TRAINER_MALLOC_TUNABLES);
                 }
-                let child = cmd
-                    .spawn()
-                    .context("starting the trainer")?;
+                let child = cmd.spawn().context("starting the trainer")?;
                 run.trainer = Some(RoleProcess {
                     role: "trainer".into(),
                     child,

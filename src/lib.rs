@@ -54,6 +54,9 @@ pub enum Command {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    // iceoryx2 warns on stderr when it cleans up a node that died before writing its
+    // details; keep such noise off the terminal unless IOX2_LOG_LEVEL asks for it.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     match cli.command {
         Command::Explore(args) => cmd::explore::run(&args),
         Command::Train(args) => cmd::train::run(&args),

@@ -212,6 +212,9 @@ pub fn preflight(cfg: &RunConfig) -> Result<shared::map::WorldMap> {
             );
         }
         let net = robot_agent::checkpoint::read_net(&meta)?;
+        // Load the weights once here, so a stale or corrupt checkpoint fails now and not
+        // in every robot process.
+        robot_agent::checkpoint::load_actor(Path::new(path))?;
         let want = match cfg.policy {
             PolicyKind::DmeDrl => robot_agent::actor::LearnedKind::DmeDrl,
             _ => robot_agent::actor::LearnedKind::Maddpg,

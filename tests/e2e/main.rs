@@ -6,5 +6,6 @@
 mod comm;
 mod explore;
 mod faults;
+mod smoke;
 mod train;
 mod util;

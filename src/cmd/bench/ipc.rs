@@ -652,7 +652,7 @@ struct Results {
 fn measure(run_id: &str, plan: &Plan) -> Result<Results> {
     let mut bench = Bench {
         run_id: run_id.to_string(),
-        exe: std::env::current_exe().context("locating the dme executable")?,
+        exe: crate::launch::role_executable()?,
         endpoint: iox::Endpoint::create(run_id)?,
         rows: 0,
     };

@@ -96,7 +96,7 @@ pub fn run(args: &BenchTrainArgs) -> Result<()> {
     } else {
         (args.batches.clone(), args.threads.clone(), args.iters)
     };
-    let exe = std::env::current_exe().context("locating the dme executable")?;
+    let exe = crate::launch::role_executable()?;
     let mut rows: Vec<TrainRow> = Vec::new();
     for policy in ["dme-drl", "maddpg"] {
         for &batch in &batches {
