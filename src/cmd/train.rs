@@ -132,6 +132,68 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Only redraw `curve.png` of the finished run in this directory.
+    #[arg(long, hide = true)]
+    pub replot: Option<PathBuf>,
+}
+
+/// The training curve figure written beside the metrics.
+pub const CURVE_FILE: &str = "curve.png";
+
+/// Draws `curve.png` from a run directory's metrics.csv and eval.csv.
+pub fn write_curve(dir: &Path) -> Result<PathBuf> {
+    let setup: TrainSetup = serde_json::from_str(
+        &std::fs::read_to_string(dir.join(RUN_FILE))
+            .with_context(|| format!("reading {}", dir.join(RUN_FILE).display()))?,
+    )?;
+    let res = shared::map::DEFAULT_RESOLUTION_M;
+    let metrics = std::fs::read_to_string(dir.join(METRICS_FILE))
+        .with_context(|| format!("reading {}", dir.join(METRICS_FILE).display()))?;
+    let returns = metrics
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            Some((c.first()?.parse().ok()?, c.get(2)?.parse().ok()?))
+        })
+        .collect();
+    let evals = std::fs::read_to_string(dir.join(EVAL_FILE)).unwrap_or_default();
+    let mut by_episode: std::collections::BTreeMap<u64, Vec<f64>> = Default::default();
+    for l in evals.lines().skip(1) {
+        let c: Vec<&str> = l.split(',').collect();
+        if let (Some(e), Some(d)) = (
+            c.first().and_then(|v| v.parse().ok()),
+            c.get(4).and_then(|v| v.parse::<f64>().ok()),
+        ) {
+            by_episode.entry(e).or_default().push(d * res);
+        }
+    }
+    let eval = by_episode
+        .into_iter()
+        .map(|(e, d)| (e as f64, d.iter().sum::<f64>() / d.len() as f64))
+        .collect();
+    let refs = &setup.plan.eval_reference;
+    let nf_reference =
+        (!refs.is_empty()).then(|| refs.iter().map(|r| r.0 * res).sum::<f64>() / refs.len() as f64);
+    let curve = crate::cmd::eval::plot::TrainingCurve {
+        policy: setup.run.policy,
+        returns,
+        eval,
+        nf_reference,
+    };
+    let path = dir.join(CURVE_FILE);
+    crate::cmd::eval::plot::training_figure(
+        &curve,
+        &format!(
+            "Training {} ({} robots, {} episodes, seed {})",
+            setup.run.policy.name(),
+            setup.run.robots,
+            setup.plan.episodes,
+            setup.run.seed
+        ),
+        &path,
+    )?;
+    Ok(path)
 }
 
 /// Files of a training output directory.
@@ -415,6 +477,11 @@ pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Re
 
 /// `dme train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
+    if let Some(dir) = &args.replot {
+        let path = write_curve(dir)?;
+        println!("wrote {}", path.display());
+        return Ok(());
+    }
     let setup = if let Some(dir) = &args.resume {
         resume_setup(dir, args.episodes)?
     } else {
@@ -432,6 +499,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     };
     let t0 = Instant::now();
     run_training(&setup, args.run_id.as_deref(), args.quiet)?;
+    write_curve(Path::new(&setup.plan.out_dir))?;
     print_summary(&setup, t0.elapsed())
 }
 
@@ -473,6 +541,7 @@ fn print_summary(setup: &TrainSetup, wall: Duration) -> Result<()> {
     );
     println!("  metrics      {}", out.join(METRICS_FILE).display());
     println!("  evaluations  {}", out.join(EVAL_FILE).display());
+    println!("  curve        {}", out.join(CURVE_FILE).display());
     println!(
         "  checkpoint   {} (use: dme explore --policy {} --checkpoint {})",
         out.join(CHECKPOINT_DIR).display(),

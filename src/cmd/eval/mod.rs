@@ -8,7 +8,7 @@
 
 mod aggregate;
 mod plan;
-mod plot;
+pub(crate) mod plot;
 mod report;
 mod rows;
 mod runner;

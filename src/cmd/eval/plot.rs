@@ -342,3 +342,176 @@ pub fn scaling_figure(s: &ScalingResults, text: FigureText<'_>, path: &Path) -> 
     legend(&mut chart)?;
     drawing(root.present()).with_context(|| format!("writing {}", path.display()))
 }
+
+/// A training run's curves, for the figure shipped with a checkpoint.
+#[derive(Debug, Clone)]
+pub struct TrainingCurve {
+    /// The policy trained.
+    pub policy: PolicyKind,
+    /// (episode, episodic return, mean over robots).
+    pub returns: Vec<(f64, f64)>,
+    /// (episode, mean team distance in metres on the held-out maps).
+    pub eval: Vec<(f64, f64)>,
+    /// The nearest-frontier baseline's mean distance on the same maps, metres.
+    pub nf_reference: Option<f64>,
+}
+
+/// Episodes in the moving average of the return curve.
+const RETURN_WINDOW: usize = 50;
+/// Size of the training figure in pixels.
+const TRAINING_SIZE: (u32, u32) = (1400, 1000);
+
+/// The training figure: the moving-average episodic return (top) and the held-out
+/// evaluation distance against the nearest-frontier baseline (bottom).
+pub fn training_figure(c: &TrainingCurve, title: &str, path: &Path) -> Result<()> {
+    register_font()?;
+    let root = BitMapBackend::new(path, TRAINING_SIZE).into_drawing_area();
+    drawing(root.fill(&WHITE))?;
+    let body = drawing(
+        root.margin(TOP_MARGIN_PX, 0, 0, 0)
+            .titled(title, (FONT, TITLE_PX)),
+    )?;
+    let panels = body.split_evenly((2, 1));
+    let colour = policy_colour(c.policy);
+    let x_max = c
+        .returns
+        .iter()
+        .chain(&c.eval)
+        .map(|p| p.0)
+        .fold(1.0, f64::max);
+    // Top: returns.
+    let smoothed: Vec<(f64, f64)> = c
+        .returns
+        .iter()
+        .enumerate()
+        .map(|(i, &(e, _))| {
+            let lo = i.saturating_sub(RETURN_WINDOW - 1);
+            let w = &c.returns[lo..=i];
+            (e, w.iter().map(|p| p.1).sum::<f64>() / w.len() as f64)
+        })
+        .collect();
+    let (r_lo, r_hi) = c
+        .returns
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.1), hi.max(p.1))
+        });
+    let (r_lo, r_hi) = if r_lo.is_finite() {
+        (r_lo.min(0.0), r_hi * HEADROOM)
+    } else {
+        (0.0, 1.0)
+    };
+    let mut top = drawing(
+        ChartBuilder::on(&panels[0])
+            .margin(CHART_MARGIN_PX)
+            .x_label_area_size(X_LABEL_AREA_PX)
+            .y_label_area_size(Y_LABEL_AREA_PX)
+            .build_cartesian_2d(0.0..x_max, r_lo..r_hi),
+    )?;
+    drawing(
+        top.configure_mesh()
+            .x_desc("training episode")
+            .y_desc("episodic return (mean over robots)")
+            .axis_desc_style((FONT, AXIS_DESC_PX))
+            .label_style((FONT, LABEL_PX))
+            .bold_line_style(GRID_GREY)
+            .light_line_style(TRANSPARENT)
+            .y_label_formatter(&|y| format!("{y:.1}"))
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .draw(),
+    )?;
+    drawing(
+        top.draw_series(
+            c.returns
+                .iter()
+                .map(|&(x, y)| Circle::new((x, y), 1, colour.mix(0.25).filled())),
+        ),
+    )?
+    .label("per episode")
+    .legend(move |(x, y)| Circle::new((x + LINE_SWATCH_PX / 2, y), 3, colour.mix(0.4).filled()));
+    drawing(top.draw_series(LineSeries::new(
+        smoothed,
+        colour.stroke_width(LINE_WIDTH_PX),
+    )))?
+    .label(format!("moving average over {RETURN_WINDOW} episodes"))
+    .legend(move |(x, y)| {
+        PathElement::new(
+            vec![(x, y), (x + LINE_SWATCH_PX, y)],
+            colour.stroke_width(LINE_WIDTH_PX),
+        )
+    });
+    drawing(
+        top.configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(LEGEND_OPACITY))
+            .border_style(BLACK)
+            .label_font((FONT, LEGEND_PX))
+            .margin(LEGEND_MARGIN_PX)
+            .draw(),
+    )?;
+    // Bottom: held-out evaluation distance.
+    let d_hi = c
+        .eval
+        .iter()
+        .map(|p| p.1)
+        .chain(c.nf_reference)
+        .fold(1.0, f64::max)
+        * HEADROOM;
+    let mut bottom = drawing(
+        ChartBuilder::on(&panels[1])
+            .margin(CHART_MARGIN_PX)
+            .x_label_area_size(X_LABEL_AREA_PX)
+            .y_label_area_size(Y_LABEL_AREA_PX)
+            .build_cartesian_2d(0.0..x_max, 0.0..d_hi),
+    )?;
+    drawing(
+        bottom
+            .configure_mesh()
+            .x_desc("training episode")
+            .y_desc("held-out distance to 95 % (m)")
+            .axis_desc_style((FONT, AXIS_DESC_PX))
+            .label_style((FONT, LABEL_PX))
+            .bold_line_style(GRID_GREY)
+            .light_line_style(TRANSPARENT)
+            .y_label_formatter(&|y| format!("{y:.0}"))
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .draw(),
+    )?;
+    drawing(bottom.draw_series(
+        LineSeries::new(c.eval.clone(), colour.stroke_width(LINE_WIDTH_PX)).point_size(5),
+    ))?
+    .label(c.policy.name())
+    .legend(move |(x, y)| {
+        PathElement::new(
+            vec![(x, y), (x + LINE_SWATCH_PX, y)],
+            colour.stroke_width(LINE_WIDTH_PX),
+        )
+    });
+    if let Some(nf) = c.nf_reference {
+        let nf_colour = policy_colour(PolicyKind::Nf);
+        drawing(bottom.draw_series(DashedLineSeries::new(
+            vec![(0.0, nf), (x_max, nf)],
+            12,
+            8,
+            nf_colour.stroke_width(LINE_WIDTH_PX),
+        )))?
+        .label("nf (same maps and starts)")
+        .legend(move |(x, y)| {
+            PathElement::new(
+                vec![(x, y), (x + LINE_SWATCH_PX, y)],
+                nf_colour.stroke_width(LINE_WIDTH_PX),
+            )
+        });
+    }
+    drawing(
+        bottom
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(LEGEND_OPACITY))
+            .border_style(BLACK)
+            .label_font((FONT, LEGEND_PX))
+            .margin(LEGEND_MARGIN_PX)
+            .draw(),
+    )?;
+    drawing(root.present()).with_context(|| format!("writing {}", path.display()))
+}
