@@ -298,7 +298,7 @@ mod tests {
         assert_eq!(out[CH_FREE * plane], 1.0);
         assert_eq!(out[CH_SELF * plane], 1.0);
         assert_eq!(out[CH_MATES * plane + size + 6], 1.0);
-        assert_eq!(out.iter().filter(|&&v| v == 1.0).count() > 0, true);
+        assert!(out.contains(&1.0));
     }
 
     #[test]
