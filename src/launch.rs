@@ -47,6 +47,16 @@ pub fn install_interrupt_handler() -> Result<()> {
     result
 }
 
+/// Makes this role process die when the launcher that started it dies (so a killed
+/// launcher leaves no headless run behind; the next start removes its shared memory).
+pub fn die_with_parent() {
+    let _ = nix::sys::prctl::set_pdeathsig(nix::sys::signal::SIGKILL);
+    // The launcher may have died before the call above took effect.
+    if nix::unistd::getppid() == nix::unistd::Pid::from_raw(1) {
+        std::process::exit(1);
+    }
+}
+
 /// True once Ctrl-C (or SIGTERM) was received.
 pub fn interrupted() -> bool {
     INTERRUPTED.load(Ordering::SeqCst)
@@ -62,15 +72,12 @@ pub fn new_run_id() -> String {
     format!("r{}x{n}t{t}", std::process::id())
 }
 
-/// Checks a user-supplied run id: short, and only letters, digits, `-` and `_`.
+/// Checks a user-supplied run id: short, and only letters, digits and `-`. (No `_`: the
+/// iceoryx2 prefix is `dme<id>_`, and a run id with `_` could be a prefix of another's.)
 pub fn check_run_id(id: &str) -> Result<()> {
-    if id.is_empty()
-        || id.len() > 24
-        || !id
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    if id.is_empty() || id.len() > 24 || !id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-')
     {
-        bail!("run id {id:?} must be 1 to 24 letters, digits, '-' or '_'");
+        bail!("run id {id:?} must be 1 to 24 letters, digits or '-'");
     }
     Ok(())
 }

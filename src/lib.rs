@@ -61,11 +61,20 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Explore(args) => cmd::explore::run(&args),
         Command::Train(args) => cmd::train::run(&args),
         Command::Eval(args) => cmd::eval::run(&args),
-        Command::Trainer(args) => trainer::run(&args),
+        Command::Trainer(args) => {
+            launch::die_with_parent();
+            trainer::run(&args)
+        }
         Command::Maps(cmd) => cmd::maps::run(cmd),
         Command::Bench(cmd) => cmd::bench::run(cmd),
         Command::BenchPeer(args) => cmd::bench::ipc::peer(&args),
-        Command::Server(args) => sim_server::run(&args),
-        Command::Agent(args) => robot_agent::run(&args),
+        Command::Server(args) => {
+            launch::die_with_parent();
+            sim_server::run(&args)
+        }
+        Command::Agent(args) => {
+            launch::die_with_parent();
+            robot_agent::run(&args)
+        }
     }
 }

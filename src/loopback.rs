@@ -3,7 +3,7 @@
 //! system, without IPC, which makes it the baseline of `dme bench sim` and a fast oracle in
 //! tests (a multi-process run must give the same result).
 
-use robot_agent::agent::{Agent, PeerMsg, classic_policy};
+use robot_agent::agent::{Agent, PeerMsg, TrajStep};
 use shared::config::RunConfig;
 use shared::metrics::EpisodeResult;
 use shared::msg::WakeView;
@@ -14,23 +14,25 @@ pub struct Loopback {
     agents: Vec<Agent>,
     inboxes: Vec<Vec<PeerMsg>>,
     out: Vec<PeerMsg>,
+    /// Trajectory segments the agents produced, by robot (training episodes).
+    pub traj: Vec<Vec<TrajStep>>,
 }
 
 impl Loopback {
-    /// Agents for every robot of `cfg`, with the classic policy `cfg.policy`.
+    /// Agents for every robot of `cfg`, with the policy a robot process would build (a
+    /// learned one is loaded from `cfg.checkpoint`).
     pub fn new(cfg: &RunConfig) -> anyhow::Result<Self> {
         let n = cfg.robots as usize;
         let mut agents = Vec::with_capacity(n);
         for i in 0..n {
-            let policy = classic_policy(cfg.policy).ok_or_else(|| {
-                anyhow::anyhow!("policy {} is not a classic policy", cfg.policy.name())
-            })?;
+            let policy = robot_agent::make_policy(cfg, "loopback")?;
             agents.push(Agent::new(i, cfg.clone(), policy));
         }
         Ok(Self {
             agents,
             inboxes: vec![Vec::new(); n],
             out: Vec::new(),
+            traj: vec![Vec::new(); n],
         })
     }
 
@@ -58,6 +60,9 @@ impl Transport for Loopback {
             let mut inbox = std::mem::take(&mut self.inboxes[w.robot]);
             let commit = agent.handle_wake(&w.header, &view, &mut inbox, &mut self.out);
             self.inboxes[w.robot] = inbox;
+            if let Some(step) = agent.take_traj() {
+                self.traj[w.robot].push(step);
+            }
             sent.append(&mut self.out);
             answers.push((
                 w.robot,
@@ -99,4 +104,168 @@ pub fn comparable(r: &EpisodeResult) -> serde_json::Value {
         }
     }
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::config::{CommModel, MapEncoding, PolicyKind, RunMode, Schedule, WakeMode};
+
+    const MAP: &str = "gen:house:seed=5:size=120x120";
+
+    fn run_both(cfg: &RunConfig) -> (EpisodeOutputs, EpisodeOutputs) {
+        let ev = RunConfig {
+            wake: WakeMode::Event,
+            ..cfg.clone()
+        };
+        let et = RunConfig {
+            wake: WakeMode::EveryTick,
+            ..cfg.clone()
+        };
+        (
+            run_in_process(&ev).expect("event run").0,
+            run_in_process(&et).expect("every-tick run").0,
+        )
+    }
+
+    fn same(a: &EpisodeOutputs, b: &EpisodeOutputs, what: &str) {
+        assert_eq!(a.trails, b.trails, "{what}: trajectories differ");
+        let strip = |r: &EpisodeResult| {
+            let mut v = comparable(r);
+            let o = v.as_object_mut().expect("object");
+            o.remove("wake_phases");
+            o["config"].as_object_mut().expect("config").remove("wake");
+            v
+        };
+        assert_eq!(strip(&a.result), strip(&b.result), "{what}: results differ");
+    }
+
+    #[test]
+    fn event_wake_ups_equal_every_tick_lockstep_across_configurations() {
+        let base = RunConfig {
+            map: MAP.into(),
+            max_ticks: 3000,
+            ..RunConfig::default()
+        };
+        let cases = [
+            (
+                "nf-sector cc full",
+                RunConfig {
+                    policy: PolicyKind::NfSector,
+                    comm: CommModel::Cc,
+                    ..base.clone()
+                },
+            ),
+            (
+                "nf nc",
+                RunConfig {
+                    comm: CommModel::Nc,
+                    ..base.clone()
+                },
+            ),
+            (
+                "utility lc delta period 1",
+                RunConfig {
+                    policy: PolicyKind::Utility,
+                    map_encoding: MapEncoding::Delta,
+                    comm_period: 1,
+                    ..base.clone()
+                },
+            ),
+            (
+                "rf rounds",
+                RunConfig {
+                    policy: PolicyKind::Rf,
+                    schedule: Schedule::Rounds,
+                    seed: 3,
+                    ..base.clone()
+                },
+            ),
+            (
+                "nf rounds cc",
+                RunConfig {
+                    schedule: Schedule::Rounds,
+                    comm: CommModel::Cc,
+                    ..base.clone()
+                },
+            ),
+            (
+                "nf noise",
+                RunConfig {
+                    sensor: shared::sensor::SensorConfig {
+                        noise_std: 1.5,
+                        ..Default::default()
+                    },
+                    ..base.clone()
+                },
+            ),
+            (
+                "nf los dropout 5 robots",
+                RunConfig {
+                    los: true,
+                    dropout: 0.3,
+                    robots: 5,
+                    ..base.clone()
+                },
+            ),
+        ];
+        for (what, cfg) in cases {
+            let (a, b) = run_both(&cfg);
+            same(&a, &b, what);
+            assert!(a.result.wake_phases <= b.result.wake_phases, "{what}");
+        }
+    }
+
+    #[test]
+    fn a_learned_policy_is_deterministic_and_wake_mode_independent() {
+        let ckpt = crate::cmd::explore::shipped_checkpoint(PolicyKind::Maddpg).expect("path");
+        let cfg = RunConfig {
+            map: MAP.into(),
+            policy: PolicyKind::Maddpg,
+            schedule: Schedule::Rounds,
+            checkpoint: Some(ckpt),
+            ..RunConfig::default()
+        };
+        let (a, b) = run_both(&cfg);
+        same(&a, &b, "maddpg rounds");
+        let (c, _) = run_in_process(&cfg).expect("again");
+        same(&a, &c, "maddpg twice");
+    }
+
+    #[test]
+    fn a_training_episode_ends_on_the_terminal_record_without_an_extra_round() {
+        let ckpt = crate::cmd::explore::shipped_checkpoint(PolicyKind::Maddpg).expect("path");
+        let cfg = RunConfig {
+            map: MAP.into(),
+            policy: PolicyKind::Maddpg,
+            schedule: Schedule::Rounds,
+            mode: RunMode::Explore,
+            checkpoint: Some(ckpt),
+            ..RunConfig::default()
+        };
+        // Explore mode records nothing; Train mode (weights from the checkpoint) records one
+        // segment per decision plus a final one.
+        let map = shared::map::load(&cfg.map).expect("map");
+        let world = World::new(
+            map,
+            RunConfig {
+                mode: RunMode::Train,
+                epsilon: 0.0,
+                ..cfg.clone()
+            },
+        )
+        .expect("world");
+        let mut lb = Loopback::new(&cfg).expect("agents");
+        let out = world.run(&mut lb).expect("runs");
+        assert!(out.result.reached_95);
+        for steps in &lb.traj {
+            let last = steps.last().expect("segments");
+            assert_eq!(last.done, 1, "the final segment is terminal");
+            assert_eq!(last.step.action, u8::MAX);
+            assert!(steps[..steps.len() - 1].iter().all(|s| s.done == 0));
+            // One decision per round played, plus the final observation.
+            assert_eq!(steps.len() as u32, last.round + 1);
+            assert_eq!(last.round, out.result.decisions as u32 / cfg.robots);
+        }
+    }
 }

@@ -13,15 +13,15 @@
 //! Algorithm 1 moves along the whole path), and the robot waits for the next round. Each commitment carries a watch list (the target, its 4-neighbours and
 //! the path cells, with their current states), so the server knows when to call again.
 //!
-//! Communication: when the robot decides, and on every communication tick, it sends to each
-//! linked peer a map message (if the link allows maps) or a position message (if it allows
-//! positions), but at most one message per peer per communication period, so the bytes
-//! sent do not grow with the decision rate. Messages carry the sender's phase number and are consumed only by a later
+//! Communication: when the robot decides, it sends to each linked peer a map message (if the
+//! link allows maps) or a position message (if it allows positions); on communication ticks
+//! it sends too, but periodic sends go at most once per communication period and peer, so
+//! the bytes sent do not grow with the tick rate (design section 5). Messages carry the sender's phase number and are consumed only by a later
 //! phase, in (phase, sender) order, which keeps runs deterministic.
 
 use crate::policy::{
-    Choice, CostUtility, DecisionCtx, EpisodeStart, NearestFrontier, Policy, RandomFrontier,
-    SectorGreedy, StepOut, Teammate,
+    Choice, CostUtility, DecisionCtx, DecisionView, EpisodeStart, NearestFrontier, Policy,
+    RandomFrontier, Scratch, SectorGreedy, StepOut, Teammate,
 };
 use rand_chacha::ChaCha8Rng;
 use shared::config::{Fault, MapEncoding, PlanMode, PolicyKind, RunConfig, Schedule};
@@ -271,7 +271,7 @@ impl Agent {
             mode: self.mode,
             robot: self.robot,
             seed: self.cfg.seed,
-            epsilon: self.cfg.epsilon,
+            epsilon: f64::from(start.epsilon),
         });
         self.belief = Grid::new(width, height, Belief::Unknown);
         self.stamp = vec![0; self.belief.len()];
@@ -375,7 +375,7 @@ impl Agent {
         let mut sent_mask = 0u64;
         if decide || header.flags & WAKE_FLAG_COMM_DUE != 0 {
             for link in &view.links {
-                if let Some(bit) = self.send(seq, link.peer as usize, link.flags, out) {
+                if let Some(bit) = self.send(seq, link.peer as usize, link.flags, decide, out) {
                     sent_mask |= bit;
                 }
             }
@@ -453,18 +453,22 @@ impl Agent {
             ..
         } = self;
         let mut ctx = DecisionCtx::new(
-            *robot,
-            belief,
-            pose,
-            frontiers,
-            teammates,
-            cfg.sensor.range,
-            *tick,
-            rng,
-            traversal,
-            planner,
-            field,
-            candidates,
+            DecisionView {
+                robot: *robot,
+                belief,
+                pose,
+                frontiers,
+                teammates,
+                sensor_range: cfg.sensor.range,
+                tick: *tick,
+                rng,
+                traversal,
+            },
+            Scratch {
+                planner,
+                field,
+                reachable: candidates,
+            },
         );
         f(policy.as_mut(), &mut ctx)
     }
@@ -602,7 +606,16 @@ impl Agent {
     }
 
     /// Sends to `peer` what the link allows; returns the peer's bit if anything was sent.
-    fn send(&mut self, seq: u64, peer: usize, link: u32, out: &mut Vec<PeerMsg>) -> Option<u64> {
+    /// A robot always sends when it has just decided; periodic sends go at most once per
+    /// communication period and peer (design section 5).
+    fn send(
+        &mut self,
+        seq: u64,
+        peer: usize,
+        link: u32,
+        decided: bool,
+        out: &mut Vec<PeerMsg>,
+    ) -> Option<u64> {
         if peer >= self.n_robots || peer == self.robot {
             return None;
         }
@@ -615,8 +628,8 @@ impl Agent {
         };
         let state = &mut self.peers[peer];
         let period = u64::from(self.cfg.comm_period);
-        if state.last_sent_tick.is_some_and(|t| self.tick < t + period) {
-            // At most one message per peer per communication period.
+        if !decided && state.last_sent_tick.is_some_and(|t| self.tick < t + period) {
+            // Periodic sends: at most one message per peer per communication period.
             return None;
         }
         state.last_sent_tick = Some(self.tick);

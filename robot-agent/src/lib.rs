@@ -78,8 +78,11 @@ fn ensure_weights(
     want: u32,
 ) -> Result<()> {
     let t0 = Instant::now();
-    while *loaded < want {
+    while *loaded != want {
         if let Some((h, flat)) = train.receive_weights()? {
+            if h.version > want {
+                bail!("got weights version {} while waiting for {want}", h.version);
+            }
             if let Some(actor) = agent.policy_mut().actor_mut() {
                 if h.layout_hash != actor.layout_hash() {
                     bail!(

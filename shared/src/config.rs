@@ -230,6 +230,8 @@ pub struct RunConfig {
 pub const DEFAULT_D1: f64 = 20.0;
 /// Default position radius D2 (cells), as the reference.
 pub const DEFAULT_D2: f64 = 60.0;
+/// Shortest agent timeout accepted, milliseconds.
+pub const MIN_AGENT_TIMEOUT_MS: u64 = 100;
 /// Default ticks between periodic exchanges.
 pub const DEFAULT_COMM_PERIOD: u32 = 20;
 
@@ -402,6 +404,12 @@ pub enum ConfigError {
     /// Zero tick limit.
     #[error("--max-ticks must be at least 1")]
     MaxTicks,
+    /// Zero round limit.
+    #[error("--max-rounds must be at least 1")]
+    MaxRounds,
+    /// Agent timeout too short to ever get an answer.
+    #[error("--agent-timeout-ms {0} is too short (at least {MIN_AGENT_TIMEOUT_MS} ms)")]
+    AgentTimeout(u64),
     /// A fault for a robot that does not exist.
     #[error("fault injected into robot {0}, but the run has {1} robots")]
     FaultRobot(u32, u32),
@@ -497,6 +505,12 @@ impl RunConfig {
         }
         if self.max_ticks == 0 {
             return Err(ConfigError::MaxTicks);
+        }
+        if self.max_rounds == 0 {
+            return Err(ConfigError::MaxRounds);
+        }
+        if self.agent_timeout_ms < MIN_AGENT_TIMEOUT_MS {
+            return Err(ConfigError::AgentTimeout(self.agent_timeout_ms));
         }
         if let Some(f) = self.fault
             && f.robot >= self.robots

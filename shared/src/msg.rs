@@ -112,7 +112,8 @@ impl WakeKind {
 pub const WAKE_FLAG_REJECTED: u32 = 1;
 /// Wake flag: this tick is a communication tick (`tick % comm_period == 0`).
 pub const WAKE_FLAG_COMM_DUE: u32 = 2;
-/// Wake flag (on `End`): the episode reached its coverage target (a terminal state).
+/// Wake flag (on `End`): the episode ended in a terminal state (coverage target reached, or
+/// no robot has anything left to explore).
 pub const WAKE_FLAG_TERMINAL: u32 = 4;
 
 /// Header of a server -> agent wake-up.
@@ -123,7 +124,7 @@ pub const WAKE_FLAG_TERMINAL: u32 = 4;
 /// what its own earlier scans reported); then `n_links` link records `[peer, dist_bits,
 /// link_flags]` for the links at `tick` (see [`LINK_MAP`], [`LINK_POSITION`]).
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[type_name("dme::WakeHeader.v2")]
+#[type_name("dme::WakeHeader.v3")]
 #[repr(C)]
 pub struct WakeHeader {
     /// Phase sequence number, strictly increasing over the episode (`2 * tick + phase`).
@@ -162,6 +163,8 @@ pub struct StartInfo {
     pub mode: u32,
     /// Learned policies: the actor weights version to act with (0: the checkpoint).
     pub weights_version: u32,
+    /// Training episodes: probability of a uniformly random valid action.
+    pub epsilon: f32,
 }
 
 /// What an episode is for; learned policies act differently in each.
@@ -189,7 +192,7 @@ impl EpisodeMode {
 
 impl StartInfo {
     /// Number of `u32` words this occupies in a slice.
-    pub const WORDS: usize = 7;
+    pub const WORDS: usize = 8;
 
     /// Appends the words.
     pub fn write(&self, out: &mut Vec<u32>) {
@@ -201,6 +204,7 @@ impl StartInfo {
             self.episode,
             self.mode,
             self.weights_version,
+            self.epsilon.to_bits(),
         ]);
     }
 
@@ -215,6 +219,7 @@ impl StartInfo {
             episode: w[4],
             mode: w[5],
             weights_version: w[6],
+            epsilon: f32::from_bits(w[7]),
         })
     }
 }
@@ -600,6 +605,7 @@ mod tests {
             episode: 7,
             mode: EpisodeMode::Train as u32,
             weights_version: 2,
+            epsilon: 0.25,
         };
         start.write(&mut w.words);
         w.push_record(1, Cell::new(5, 6), &[pack_cell(10, Belief::Free)]);

@@ -4,8 +4,9 @@
 //! service of the run, with explicit QoS sized for the lockstep protocol (the defaults are
 //! tiny and drop silently), before any agent opens them:
 //! - `wake/<i>` and `intent/<i>`: one sample in flight per direction per phase; buffers of 4;
-//! - `peer/<j>`: every teammate may publish to robot j's inbox in the same phase, so the
-//!   buffer holds `n + 2` samples; safe overflow stays on so that a crashed robot's full
+//! - `peer/<j>`: every teammate may publish to robot j's inbox in a phase, and robot j
+//!   drains it at its next wake-up (at most two phases later), so the buffer holds `2n + 2`
+//!   samples; safe overflow stays on so that a crashed robot's full
 //!   inbox can never block a live sender, and receivers count sequence gaps;
 //! - events: one notifier per agent on the shared reply event.
 
@@ -41,6 +42,8 @@ pub struct ServerPorts {
     reply: Listener<ipc::Service>,
     pids: Vec<u32>,
     timeout: Duration,
+    last_liveness: Instant,
+    declared_dead: Vec<bool>,
 }
 
 impl ServerPorts {
@@ -115,7 +118,7 @@ impl ServerPorts {
                 .max_publishers(n.max(2))
                 .max_subscribers(2)
                 .max_nodes(nodes)
-                .subscriber_max_buffer_size(n + 2)
+                .subscriber_max_buffer_size(2 * n + 2)
                 .history_size(0)
                 .enable_safe_overflow(true)
                 .create()
@@ -149,6 +152,8 @@ impl ServerPorts {
             reply,
             pids: vec![0; n],
             timeout: agent_timeout,
+            last_liveness: Instant::now(),
+            declared_dead: vec![false; n],
         })
     }
 
@@ -214,7 +219,30 @@ fn process_alive(pid: u32) -> bool {
     pid != 0 && nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), None).is_ok()
 }
 
+impl ServerPorts {
+    /// Robots whose process died, checked at most every [`LIVENESS_PERIOD`].
+    fn dead_robots(&mut self) -> Vec<usize> {
+        if self.last_liveness.elapsed() < LIVENESS_PERIOD {
+            return Vec::new();
+        }
+        self.last_liveness = Instant::now();
+        let dead: Vec<usize> = (0..self.pids.len())
+            .filter(|&i| {
+                !self.declared_dead[i] && self.pids[i] != 0 && !process_alive(self.pids[i])
+            })
+            .collect();
+        for &i in &dead {
+            self.declared_dead[i] = true;
+        }
+        dead
+    }
+}
+
 impl Transport for ServerPorts {
+    fn failed(&mut self) -> Vec<usize> {
+        self.dead_robots()
+    }
+
     fn exchange(&mut self, wakes: &[Wake<'_>], answers: &mut Vec<(usize, Answer)>) -> Result<()> {
         let n = self.intent.len();
         let mut expected: Vec<Option<u64>> = vec![None; n];

@@ -57,9 +57,9 @@ pub fn run(args: &ServerArgs) -> Result<()> {
         world.set_pid(i, pid);
     }
     let outputs = world.run(&mut ports)?;
+    output::write_all(&output_dir(&cfg, &args.run_id), &outputs)?;
     let live: Vec<usize> = (0..n)
         .filter(|&i| !outputs.result.per_robot[i].failed)
         .collect();
-    ports.shutdown(&live, u64::MAX)?;
-    output::write_all(&output_dir(&cfg, &args.run_id), &outputs)
+    ports.shutdown(&live, u64::MAX)
 }

@@ -22,9 +22,9 @@ use shared::grid::{Belief, BeliefGrid, Cell, Grid, Truth, step_allowed};
 use shared::map::WorldMap;
 use shared::metrics::{EndReason, EpisodeResult, MapInfo, Percentiles, RobotResult, Timing};
 use shared::msg::{
-    INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader, IntentKind, LINK_MAP, LINK_POSITION,
-    Link, StartInfo, WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED, WAKE_FLAG_TERMINAL, WakeHeader,
-    WakeKind, WakeWriter, pack_cell, unpack_cell,
+    INTENT_FLAG_DECIDED, INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader, IntentKind,
+    LINK_MAP, LINK_POSITION, Link, StartInfo, WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED,
+    WAKE_FLAG_TERMINAL, WakeHeader, WakeKind, WakeWriter, pack_cell, unpack_cell,
 };
 use shared::rng::{Stream, hash_unit, rng_for};
 use shared::sensor::Sensor;
@@ -68,6 +68,12 @@ pub trait Transport {
         wakes: &[Wake<'_>],
         answers: &mut Vec<(usize, Answer)>,
     ) -> anyhow::Result<()>;
+
+    /// Robots whose process is known to have died since the last call (checked every
+    /// tick, so a robot that dies while walking is not moved on after its death).
+    fn failed(&mut self) -> Vec<usize> {
+        Vec::new()
+    }
 }
 
 /// Why the world could not be set up.
@@ -168,6 +174,10 @@ pub struct World {
     frames: Vec<Frame>,
     gif_interval: u64,
     idle_ticks: u64,
+    /// A robot decided or sent a message in this tick's phases.
+    activity: bool,
+    /// The episode ended in a terminal state (set before the End phase).
+    terminal: bool,
 }
 
 impl World {
@@ -227,6 +237,8 @@ impl World {
             frames: Vec::new(),
             gif_interval: GIF_FIRST_INTERVAL,
             idle_ticks: 0,
+            activity: false,
+            terminal: false,
             map,
             cfg,
         })
@@ -253,6 +265,9 @@ impl World {
                 break reason;
             }
             self.tick += 1;
+            for i in transport.failed() {
+                self.fail(i);
+            }
             for i in 0..self.robots.len() {
                 if self.robots[i].alive {
                     self.advance(i);
@@ -261,6 +276,12 @@ impl World {
             self.coverage_log.push(self.coverage.team_fraction());
             self.compute_links();
             self.capture_frame();
+            // The moves of this tick may have finished the episode: end before anyone
+            // decides or talks again.
+            if let Some(reason) = self.end_reason() {
+                break reason;
+            }
+            self.activity = false;
             let woken: Vec<usize> = (0..self.robots.len())
                 .filter(|&i| self.should_wake(i))
                 .collect();
@@ -279,11 +300,15 @@ impl World {
                     break EndReason::Stalled;
                 }
             }
-            let busy = self.robots.iter().any(|r| r.alive && !r.idle);
+            let busy = self.activity || self.robots.iter().any(|r| r.alive && !r.idle);
             self.idle_ticks = if busy { 0 } else { self.idle_ticks + 1 };
         };
+        // Reaching the coverage target, or a state in which no robot can ever gain anything
+        // again, is terminal for learning; a tick or round limit only truncates.
+        self.terminal = matches!(end, EndReason::Coverage | EndReason::Stalled);
         let live = self.live();
-        self.phase(transport, &live, 0, WakeKind::End)?;
+        // The End phase gets the next tick's first sequence number, above every earlier one.
+        self.phase(transport, &live, 2, WakeKind::End)?;
         let wall = started.elapsed().as_secs_f64();
         Ok(self.finish(end, wall))
     }
@@ -304,8 +329,8 @@ impl World {
         if self.tick >= self.cfg.max_ticks {
             return Some(EndReason::TickLimit);
         }
-        // Nobody has moved or been called on for two communication periods: nothing can
-        // change any more.
+        // For two communication periods no robot had a path, decided or sent anything:
+        // nothing can change any more.
         if self.idle_ticks > 2 * u64::from(self.cfg.comm_period) {
             return Some(EndReason::Stalled);
         }
@@ -484,6 +509,7 @@ impl World {
                     episode: self.cfg.episode,
                     mode: self.cfg.mode.code(),
                     weights_version: self.cfg.weights_version,
+                    epsilon: self.cfg.epsilon as f32,
                 }
                 .write(&mut w.words);
             }
@@ -501,7 +527,7 @@ impl World {
             if comm_due {
                 flags |= WAKE_FLAG_COMM_DUE;
             }
-            if kind == WakeKind::End && self.coverage.team_fraction() >= self.cfg.coverage_target {
+            if kind == WakeKind::End && self.terminal {
                 flags |= WAKE_FLAG_TERMINAL;
             }
             r.reasons = 0;
@@ -586,6 +612,9 @@ impl World {
                 // woken again; call on the agent next tick.
                 r.reasons |= REASON_ARRIVED;
             }
+        }
+        if h.sent_mask != 0 || h.flags & INTENT_FLAG_DECIDED != 0 {
+            self.activity = true;
         }
         let mut mask = h.sent_mask;
         while mask != 0 {

@@ -514,7 +514,12 @@ pub fn resume_setup(dir: &Path, episodes: Option<u32>) -> Result<TrainSetup> {
     if let Some(total) = episodes {
         setup.plan.episodes = total;
     }
-    let ckpt = dir.join(CHECKPOINT_DIR);
+    // An interruption while a new checkpoint was being swapped in leaves the previous one
+    // under checkpoint.prev.
+    let mut ckpt = dir.join(CHECKPOINT_DIR);
+    if !ckpt.exists() {
+        ckpt = dir.join(format!("{CHECKPOINT_DIR}.prev"));
+    }
     let meta = trainer::checkpoint::read_meta(&ckpt)
         .with_context(|| format!("--resume {}: no checkpoint", dir.display()))?;
     if meta.episode >= u64::from(setup.plan.episodes) {

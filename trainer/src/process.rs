@@ -295,19 +295,32 @@ impl Loop {
         Ok((mean, due, ups, ret))
     }
 
+    /// Writes a complete checkpoint into a fresh directory and swaps it in for the
+    /// previous one, so an interruption never leaves a mix of two checkpoints.
     fn checkpoint(&self, episodes_done: u32) -> Result<()> {
         let dir = self.out.join(CHECKPOINT_DIR);
+        let tmp = self.out.join(format!("{CHECKPOINT_DIR}.tmp"));
+        let prev = self.out.join(format!("{CHECKPOINT_DIR}.prev"));
+        let _ = std::fs::remove_dir_all(&tmp);
         self.maddpg.save(
-            &dir,
+            &tmp,
             &CheckpointExtra {
                 episode: u64::from(episodes_done),
                 command: &self.plan.command,
                 replay: Some(&self.replay),
             },
         )?;
-        let path = dir.join(LOOP_STATE_FILE);
+        let path = tmp.join(LOOP_STATE_FILE);
         std::fs::write(&path, serde_json::to_string_pretty(&self.state)?)
-            .with_context(|| format!("writing {}", path.display()))
+            .with_context(|| format!("writing {}", path.display()))?;
+        let _ = std::fs::remove_dir_all(&prev);
+        if dir.exists() {
+            std::fs::rename(&dir, &prev)
+                .with_context(|| format!("moving {} aside", dir.display()))?;
+        }
+        std::fs::rename(&tmp, &dir).with_context(|| format!("installing {}", dir.display()))?;
+        let _ = std::fs::remove_dir_all(&prev);
+        Ok(())
     }
 
     fn progress(&self, done: u32) -> Result<()> {

@@ -27,6 +27,7 @@ fn start_wake(pose: Cell, known: &[Cell], episode: u32) -> (WakeHeader, Vec<u32>
         episode,
         mode: EpisodeMode::Explore as u32,
         weights_version: 0,
+        epsilon: 0.0,
     }
     .write(&mut w.words);
     let cells: Vec<u32> = known

@@ -174,3 +174,53 @@ impl Policy for LearnedPolicy {
         Some(&mut self.actor)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::actor::{LearnedKind, NetConfig};
+
+    fn policy(mode: EpisodeMode, epsilon: f64) -> LearnedPolicy {
+        let actor = ActorRuntime::new(&NetConfig::new(LearnedKind::Maddpg), 1).expect("actor");
+        let mut p = LearnedPolicy::new(actor);
+        p.start_episode(&EpisodeStart {
+            episode: 0,
+            mode,
+            robot: 0,
+            seed: 9,
+            epsilon,
+        });
+        p
+    }
+
+    fn picks(p: &mut LearnedPolicy) -> Vec<usize> {
+        let mut logits = [0.0f32; N_SECTORS];
+        logits[3] = 50.0;
+        let mut mask = [true; N_SECTORS];
+        mask[0] = false;
+        (0..400).filter_map(|_| p.pick(&logits, &mask)).collect()
+    }
+
+    #[test]
+    fn greedy_modes_take_the_best_valid_sector() {
+        for mode in [EpisodeMode::Explore, EpisodeMode::Eval] {
+            assert!(picks(&mut policy(mode, 1.0)).iter().all(|&k| k == 3));
+        }
+    }
+
+    #[test]
+    fn training_with_epsilon_explores_uniformly_over_valid_sectors() {
+        let got = picks(&mut policy(EpisodeMode::Train, 1.0));
+        assert!(got.iter().all(|&k| k != 0), "a masked sector was chosen");
+        for k in 1..N_SECTORS {
+            let n = got.iter().filter(|&&g| g == k).count();
+            assert!(n > 20, "sector {k} chosen {n} times of 400");
+        }
+        // Without epsilon, Gumbel noise cannot beat a 50-logit margin.
+        assert!(
+            picks(&mut policy(EpisodeMode::Train, 0.0))
+                .iter()
+                .all(|&k| k == 3)
+        );
+    }
+}

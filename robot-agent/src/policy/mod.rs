@@ -59,40 +59,55 @@ pub struct DecisionCtx<'a> {
     found: Option<Path>,
 }
 
+/// What a decision looks at (the public fields of [`DecisionCtx`]).
+pub struct DecisionView<'a> {
+    /// This robot's index.
+    pub robot: usize,
+    /// This robot's belief map.
+    pub belief: &'a BeliefGrid,
+    /// This robot's cell.
+    pub pose: Cell,
+    /// Frontier cells other than the robot's own cell, row-major.
+    pub frontiers: &'a [Cell],
+    /// What this robot heard of each teammate.
+    pub teammates: &'a [Teammate],
+    /// Sensor range in cells.
+    pub sensor_range: u32,
+    /// The decision tick.
+    pub tick: u64,
+    /// This robot's policy RNG.
+    pub rng: &'a mut ChaCha8Rng,
+    /// Planner traversal mode.
+    pub traversal: Traversal,
+}
+
+/// The search buffers a decision context borrows (kept by the agent between decisions).
+pub struct Scratch<'a> {
+    /// A* and nearest-frontier searches.
+    pub planner: &'a mut Planner,
+    /// The distance field.
+    pub field: &'a mut DistanceField,
+    /// The reachable frontier cells.
+    pub reachable: &'a mut Vec<Cell>,
+}
+
 impl<'a> DecisionCtx<'a> {
-    /// A context over the given state and scratch buffers.
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "a plain bundle of borrowed state"
-    )]
-    pub fn new(
-        robot: usize,
-        belief: &'a BeliefGrid,
-        pose: Cell,
-        frontiers: &'a [Cell],
-        teammates: &'a [Teammate],
-        sensor_range: u32,
-        tick: u64,
-        rng: &'a mut ChaCha8Rng,
-        traversal: Traversal,
-        planner: &'a mut Planner,
-        field: &'a mut DistanceField,
-        reachable: &'a mut Vec<Cell>,
-    ) -> Self {
+    /// A context whose public fields are `view`'s, over the agent's `scratch` buffers.
+    pub fn new(view: DecisionView<'a>, scratch: Scratch<'a>) -> Self {
         Self {
-            robot,
-            belief,
-            pose,
-            frontiers,
-            teammates,
-            sensor_range,
-            tick,
-            rng,
-            traversal,
-            planner,
-            field,
+            robot: view.robot,
+            belief: view.belief,
+            pose: view.pose,
+            frontiers: view.frontiers,
+            teammates: view.teammates,
+            sensor_range: view.sensor_range,
+            tick: view.tick,
+            rng: view.rng,
+            traversal: view.traversal,
+            planner: scratch.planner,
+            field: scratch.field,
             field_ready: false,
-            reachable,
+            reachable: scratch.reachable,
             found: None,
         }
     }
