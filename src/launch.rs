@@ -282,13 +282,14 @@ impl Run {
         started
     }
 
-    /// Process ids: server, robots, trainer.
-    pub fn pids(&self) -> (u32, Vec<u32>, Option<u32>) {
-        (
-            self.server.child.id(),
-            self.agents.iter().map(|a| a.child.id()).collect(),
-            self.trainer.as_ref().map(|t| t.child.id()),
-        )
+    /// Process ids of the roles (the launcher's own included).
+    pub fn pids(&self) -> shared::metrics::Pids {
+        shared::metrics::Pids {
+            launcher: std::process::id(),
+            server: self.server.child.id(),
+            agents: self.agents.iter().map(|a| a.child.id()).collect(),
+            trainer: self.trainer.as_ref().map(|t| t.child.id()),
+        }
     }
 
     fn all_mut(&mut self) -> impl Iterator<Item = &mut RoleProcess> {

@@ -263,7 +263,7 @@ pub fn run_episode(cfg: &RunConfig, out_dir: &Path, run_id: Option<&str>) -> Res
     launch::install_interrupt_handler()?;
     let mut run = Run::start(&run_id, &cfg, false)?;
     let end = run.supervise();
-    let (server_pid, agent_pids, _) = run.pids();
+    let pids = run.pids();
     run.cleanup();
     match end? {
         RunEnd::Interrupted => bail!(
@@ -275,9 +275,7 @@ pub fn run_episode(cfg: &RunConfig, out_dir: &Path, run_id: Option<&str>) -> Res
         .with_context(|| format!("reading {}", result_path.display()))?;
     let mut result: EpisodeResult = serde_json::from_str(&text)
         .with_context(|| format!("parsing {}", result_path.display()))?;
-    result.pids.launcher = std::process::id();
-    result.pids.server = server_pid;
-    result.pids.agents = agent_pids;
+    result.pids = pids;
     result.timing.launcher_wall_time_s = t0.elapsed().as_secs_f64();
     std::fs::write(&result_path, serde_json::to_string_pretty(&result)?)
         .with_context(|| format!("writing {}", result_path.display()))?;

@@ -149,6 +149,18 @@ impl Assembly {
     }
 }
 
+/// What training on one episode did.
+struct EpisodeTraining {
+    /// Mean losses over the episode's updates.
+    stats: UpdateStats,
+    /// Updates run.
+    updates: u64,
+    /// Their rate.
+    updates_per_sec: f64,
+    /// The episode's return, mean over robots.
+    episodic_return: f64,
+}
+
 struct Loop {
     ports: TrainerPorts,
     maddpg: Maddpg,
@@ -254,7 +266,7 @@ impl Loop {
         }
     }
 
-    fn train_on(&mut self, record: Option<EpisodeRecord>) -> Result<(UpdateStats, u64, f64, f64)> {
+    fn train_on(&mut self, record: Option<EpisodeRecord>) -> Result<EpisodeTraining> {
         let mut ret = 0.0;
         if let Some(rec) = record {
             let t = rec.rounds.len().saturating_sub(1) as u64;
@@ -292,7 +304,12 @@ impl Loop {
             mean.q_mean /= k;
         }
         let ups = if secs > 0.0 { due as f64 / secs } else { 0.0 };
-        Ok((mean, due, ups, ret))
+        Ok(EpisodeTraining {
+            stats: mean,
+            updates: due,
+            updates_per_sec: ups,
+            episodic_return: ret,
+        })
     }
 
     /// Writes a complete checkpoint into a fresh directory and swaps it in for the
@@ -410,7 +427,12 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
     lp.publish(lp.plan.start_episode)?;
     for e in lp.plan.start_episode..lp.plan.episodes {
         let (record, summary) = lp.collect(e)?;
-        let (stats, due, ups, ret) = lp.train_on(record)?;
+        let EpisodeTraining {
+            stats,
+            updates: due,
+            updates_per_sec: ups,
+            episodic_return: ret,
+        } = lp.train_on(record)?;
         lp.version += 1;
         let done = e + 1;
         let (map, _) = lp.plan.train_maps.spec_for(cfg.seed, e);

@@ -16,6 +16,16 @@ use shared::msg::EpisodeMode;
 use shared::rng::{Stream, rng_for};
 use std::collections::VecDeque;
 
+/// One encoded observation.
+struct Observation {
+    /// `K` frames, oldest first (empty without frames).
+    frames: Vec<f32>,
+    /// The aux (or raw) vector.
+    vector: Vec<f32>,
+    /// Per-sector frontier summary (mask, nearest cells).
+    sectors: SectorFeatures,
+}
+
 /// A learned sector policy around an actor network.
 pub struct LearnedPolicy {
     actor: ActorRuntime,
@@ -47,8 +57,8 @@ impl LearnedPolicy {
         &self.actor
     }
 
-    /// Encodes the current observation; returns `(frames, vector, sectors)`.
-    fn observe(&mut self, ctx: &mut DecisionCtx<'_>) -> (Vec<f32>, Vec<f32>, SectorFeatures) {
+    /// Encodes the current observation.
+    fn observe(&mut self, ctx: &mut DecisionCtx<'_>) -> Observation {
         let sectors = SectorFeatures::compute(ctx);
         let mut vector = vec![0.0; self.net.vector_len()];
         encode_aux(ctx.belief, ctx.pose, &sectors, &mut vector[..AUX_DIM]);
@@ -59,7 +69,11 @@ impl LearnedPolicy {
                 ctx.sensor_range,
                 &mut vector[AUX_DIM..AUX_DIM + LASER_BEAMS],
             );
-            return (Vec::new(), vector, sectors);
+            return Observation {
+                frames: Vec::new(),
+                vector,
+                sectors,
+            };
         }
         let len = self.net.obs.frame_len();
         let mut frame = vec![0.0; len];
@@ -82,7 +96,11 @@ impl LearnedPolicy {
         for (i, f) in self.history.iter().enumerate() {
             frames[(missing + i) * len..(missing + i + 1) * len].copy_from_slice(f);
         }
-        (frames, vector, sectors)
+        Observation {
+            frames,
+            vector,
+            sectors,
+        }
     }
 
     fn pick(&mut self, logits: &[f32], mask: &[bool; N_SECTORS]) -> Option<usize> {
@@ -124,7 +142,11 @@ impl Policy for LearnedPolicy {
     }
 
     fn choose(&mut self, ctx: &mut DecisionCtx<'_>) -> Option<Choice> {
-        let (frames, vector, sectors) = self.observe(ctx);
+        let Observation {
+            frames,
+            vector,
+            sectors,
+        } = self.observe(ctx);
         let action = match self.actor.logits(&frames, &vector, &sectors.mask) {
             Ok(logits) => self.pick(&logits, &sectors.mask),
             // An actor that cannot run (it should not happen with a validated checkpoint)
@@ -152,7 +174,9 @@ impl Policy for LearnedPolicy {
     }
 
     fn final_observation(&mut self, ctx: &mut DecisionCtx<'_>) -> Option<StepOut> {
-        let (_, vector, sectors) = self.observe(ctx);
+        let Observation {
+            vector, sectors, ..
+        } = self.observe(ctx);
         let frame = if self.net.uses_frames() {
             self.history.back().cloned().unwrap_or_default()
         } else {
