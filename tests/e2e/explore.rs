@@ -145,3 +145,15 @@ fn each_repository_map_explores() {
         }
     }
 }
+
+#[test]
+fn the_shipped_checkpoints_reach_95_percent_on_the_default_map() {
+    for policy in ["dme-drl", "maddpg"] {
+        for schedule in ["async", "rounds"] {
+            let run = TestRun::new("ship");
+            let r = run.explore_ok(&["--policy", policy, "--schedule", schedule]);
+            assert!(r.reached_95, "{policy}/{schedule}: coverage {}", r.explored_fraction);
+            assert_eq!(r.config.policy.name(), policy);
+        }
+    }
+}
