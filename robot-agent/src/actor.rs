@@ -225,27 +225,37 @@ pub fn mask_logits(logits: &Tensor, mask: &Tensor) -> Result<Tensor> {
     (logits * mask)? + neg
 }
 
+/// Every variable of `vm` with its name, sorted by name (the order every flat export,
+/// reseeding and optimiser uses).
+pub fn sorted_vars(vm: &VarMap) -> Result<Vec<(String, candle_core::Var)>> {
+    let data = vm
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?;
+    let mut vars: Vec<(String, candle_core::Var)> =
+        data.iter().map(|(n, v)| (n.clone(), v.clone())).collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    Ok(vars)
+}
+
 /// Re-initialises every variable of `vm` from a ChaCha RNG seeded with `seed`, in sorted
 /// name order: weights uniform in `+-1/sqrt(fan_in)` (PyTorch's default for linear layers),
 /// biases likewise with the fan-in of their weight. Makes initialisation reproducible
 /// (candle's CPU RNG cannot be seeded).
 pub fn reseed(vm: &VarMap, seed: u64) -> Result<()> {
-    let data = vm
-        .data()
-        .lock()
-        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?;
-    let mut names: Vec<&String> = data.keys().collect();
-    names.sort();
+    let vars = sorted_vars(vm)?;
+    let dims_of = |name: &str| {
+        vars.iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.dims().to_vec())
+    };
     let mut rng = shared::rng::rng_for(seed, shared::rng::Stream::NetInit, 0);
-    for name in names {
-        let var = &data[name];
+    for (name, var) in &vars {
         let weight_name = name
             .replace("bias_ih", "weight_ih")
             .replace("bias_hh", "weight_hh")
             .replace("bias", "weight");
-        let dims = data
-            .get(&weight_name)
-            .map_or_else(|| var.dims().to_vec(), |w| w.dims().to_vec());
+        let dims = dims_of(&weight_name).unwrap_or_else(|| var.dims().to_vec());
         let fan_in: usize = if dims.len() > 1 {
             dims[1..].iter().product()
         } else {
@@ -262,18 +272,12 @@ pub fn reseed(vm: &VarMap, seed: u64) -> Result<()> {
 
 /// A stable hash of the variables' names and shapes, to refuse weights of another layout.
 pub fn layout_hash(vm: &VarMap) -> Result<u64> {
-    let data = vm
-        .data()
-        .lock()
-        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?;
-    let mut names: Vec<&String> = data.keys().collect();
-    names.sort();
     let mut h = 0x9E37_79B9_7F4A_7C15u64;
-    for n in names {
+    for (n, v) in sorted_vars(vm)? {
         for b in n.bytes() {
             h = shared::rng::splitmix64(h ^ u64::from(b));
         }
-        for &d in data[n].dims() {
+        for &d in v.dims() {
             h = shared::rng::splitmix64(h ^ d as u64);
         }
     }
@@ -282,28 +286,17 @@ pub fn layout_hash(vm: &VarMap) -> Result<u64> {
 
 /// Every parameter flattened in sorted-name order (for publishing weights over iceoryx2).
 pub fn flat_params(vm: &VarMap) -> Result<Vec<f32>> {
-    let data = vm
-        .data()
-        .lock()
-        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?;
-    let mut names: Vec<&String> = data.keys().collect();
-    names.sort();
     let mut out = Vec::new();
-    for n in names {
-        out.extend(data[n].as_tensor().flatten_all()?.to_vec1::<f32>()?);
+    for (_, v) in sorted_vars(vm)? {
+        out.extend(v.as_tensor().flatten_all()?.to_vec1::<f32>()?);
     }
     Ok(out)
 }
 
 /// Loads parameters written by [`flat_params`].
 pub fn load_flat(vm: &VarMap, flat: &[f32]) -> Result<()> {
-    let data = vm
-        .data()
-        .lock()
-        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?;
-    let mut names: Vec<&String> = data.keys().collect();
-    names.sort();
-    let total: usize = names.iter().map(|n| data[*n].elem_count()).sum();
+    let vars = sorted_vars(vm)?;
+    let total: usize = vars.iter().map(|(_, v)| v.elem_count()).sum();
     if total != flat.len() {
         candle_core::bail!(
             "weights hold {} values, the actor needs {total}",
@@ -311,8 +304,7 @@ pub fn load_flat(vm: &VarMap, flat: &[f32]) -> Result<()> {
         );
     }
     let mut off = 0;
-    for n in names {
-        let v = &data[n];
+    for (_, v) in vars {
         let k = v.elem_count();
         v.set(&Tensor::from_slice(
             &flat[off..off + k],

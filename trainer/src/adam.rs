@@ -37,17 +37,7 @@ impl Default for AdamParams {
     }
 }
 
-/// The variables of `vm` with their names, sorted by name (the order every loop over
-/// parameters uses, so that results never depend on `HashMap` order).
-pub fn sorted_vars(vm: &VarMap) -> Result<Vec<(String, Var)>> {
-    let data = vm
-        .data()
-        .lock()
-        .map_err(|_| candle_core::Error::Msg("var map lock poisoned".into()))?;
-    let mut vars: Vec<(String, Var)> = data.iter().map(|(n, v)| (n.clone(), v.clone())).collect();
-    vars.sort_by(|a, b| a.0.cmp(&b.0));
-    Ok(vars)
-}
+pub use robot_agent::actor::sorted_vars;
 
 /// Adam over a fixed, name-sorted set of variables.
 #[derive(Debug)]

@@ -16,7 +16,7 @@ impl Policy for RandomFrontier {
         if n == 0 {
             return None;
         }
-        let k = ctx.rng.random_range(0..n);
+        let k = ctx.rng().random_range(0..n);
         let target = ctx.reachable_frontiers()[k];
         Some(Choice {
             target,

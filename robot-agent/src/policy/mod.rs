@@ -29,10 +29,9 @@ pub struct Teammate {
     pub heard_at: Option<u64>,
 }
 
-/// Everything a policy may look at when it decides. Path costs are computed on demand:
-/// [`DecisionCtx::nearest`] stops at the first frontier it reaches, while
-/// [`DecisionCtx::field`] settles every reachable cell once per decision.
-pub struct DecisionCtx<'a> {
+/// What a decision looks at; a [`DecisionCtx`] derefs to it, so policies read
+/// `ctx.belief`, `ctx.pose`, ... directly.
+pub struct DecisionView<'a> {
     /// This robot's index.
     pub robot: usize,
     /// This robot's belief map.
@@ -51,34 +50,6 @@ pub struct DecisionCtx<'a> {
     pub rng: &'a mut ChaCha8Rng,
     /// Planner traversal mode.
     pub traversal: Traversal,
-    planner: &'a mut Planner,
-    field: &'a mut DistanceField,
-    field_ready: bool,
-    reachable: &'a mut Vec<Cell>,
-    /// A path found by [`DecisionCtx::nearest`], reused if that target is chosen.
-    found: Option<Path>,
-}
-
-/// What a decision looks at (the public fields of [`DecisionCtx`]).
-pub struct DecisionView<'a> {
-    /// This robot's index.
-    pub robot: usize,
-    /// This robot's belief map.
-    pub belief: &'a BeliefGrid,
-    /// This robot's cell.
-    pub pose: Cell,
-    /// Frontier cells other than the robot's own cell, row-major.
-    pub frontiers: &'a [Cell],
-    /// What this robot heard of each teammate.
-    pub teammates: &'a [Teammate],
-    /// Sensor range in cells.
-    pub sensor_range: u32,
-    /// The decision tick.
-    pub tick: u64,
-    /// This robot's policy RNG.
-    pub rng: &'a mut ChaCha8Rng,
-    /// Planner traversal mode.
-    pub traversal: Traversal,
 }
 
 /// The search buffers a decision context borrows (kept by the agent between decisions).
@@ -91,56 +62,72 @@ pub struct Scratch<'a> {
     pub reachable: &'a mut Vec<Cell>,
 }
 
+/// Everything a policy may look at when it decides. Path costs are computed on demand:
+/// [`DecisionCtx::nearest`] stops at the first frontier it reaches, while
+/// [`DecisionCtx::field`] settles every reachable cell once per decision.
+pub struct DecisionCtx<'a> {
+    view: DecisionView<'a>,
+    scratch: Scratch<'a>,
+    field_ready: bool,
+    /// A path found by [`DecisionCtx::nearest`], reused if that target is chosen.
+    found: Option<Path>,
+}
+
+impl<'a> std::ops::Deref for DecisionCtx<'a> {
+    type Target = DecisionView<'a>;
+    fn deref(&self) -> &DecisionView<'a> {
+        &self.view
+    }
+}
+
 impl<'a> DecisionCtx<'a> {
-    /// A context whose public fields are `view`'s, over the agent's `scratch` buffers.
+    /// A context over `view`, using the agent's `scratch` buffers.
     pub fn new(view: DecisionView<'a>, scratch: Scratch<'a>) -> Self {
         Self {
-            robot: view.robot,
-            belief: view.belief,
-            pose: view.pose,
-            frontiers: view.frontiers,
-            teammates: view.teammates,
-            sensor_range: view.sensor_range,
-            tick: view.tick,
-            rng: view.rng,
-            traversal: view.traversal,
-            planner: scratch.planner,
-            field: scratch.field,
+            view,
+            scratch,
             field_ready: false,
-            reachable: scratch.reachable,
             found: None,
         }
+    }
+
+    /// The policy RNG.
+    pub fn rng(&mut self) -> &mut ChaCha8Rng {
+        self.view.rng
     }
 
     /// Path costs from the robot's cell to every reachable cell (computed once).
     pub fn field(&mut self) -> &DistanceField {
         if !self.field_ready {
-            self.field.compute(self.belief, self.pose, self.traversal);
-            self.reachable.clear();
-            let field = &*self.field;
-            self.reachable.extend(
-                self.frontiers
+            let v = &self.view;
+            self.scratch.field.compute(v.belief, v.pose, v.traversal);
+            self.scratch.reachable.clear();
+            let field = &*self.scratch.field;
+            self.scratch.reachable.extend(
+                v.frontiers
                     .iter()
                     .copied()
                     .filter(|&c| field.dist(c).is_some()),
             );
             self.field_ready = true;
         }
-        self.field
+        self.scratch.field
     }
 
     /// The reachable frontier cells, row-major.
     pub fn reachable_frontiers(&mut self) -> &[Cell] {
         self.field();
-        self.reachable
+        self.scratch.reachable
     }
 
     /// The frontier cell with the smallest path cost (ties: smallest row-major index),
     /// found by a search that stops there.
     pub fn nearest(&mut self) -> Option<Cell> {
+        let v = &self.view;
         let path = self
+            .scratch
             .planner
-            .nearest(self.belief, self.pose, self.traversal, self.frontiers)?;
+            .nearest(v.belief, v.pose, v.traversal, v.frontiers)?;
         let target = *path.cells.last()?;
         self.found = Some(path);
         Some(target)
@@ -155,10 +142,12 @@ impl<'a> DecisionCtx<'a> {
             return Some(p);
         }
         if self.field_ready {
-            return self.field.path_to(target);
+            return self.scratch.field.path_to(target);
         }
-        self.planner
-            .astar(self.belief, self.pose, target, self.traversal)
+        let v = &self.view;
+        self.scratch
+            .planner
+            .astar(v.belief, v.pose, target, v.traversal)
     }
 }
 
