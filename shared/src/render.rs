@@ -144,6 +144,21 @@ pub fn draw_marker(img: &mut RgbImage, cell: Cell, scale: u32, colour: Rgb<u8>) 
     }
 }
 
+/// Draws a hollow square centred on `cell` (a robot's start). `scale` must be the
+/// resolved scale the image was rendered with.
+pub fn draw_start(img: &mut RgbImage, cell: Cell, scale: u32, colour: Rgb<u8>) {
+    let scale = scale.max(1);
+    let half = i64::from((MARKER_RADIUS_CELLS * scale).max(MIN_MARKER_RADIUS_PX));
+    let s = i64::from(scale);
+    let (cx, cy) = (i64::from(cell.x) * s + s / 2, i64::from(cell.y) * s + s / 2);
+    for d in -half..=half {
+        for t in [-half, -half + 1, half - 1, half] {
+            put_pixel(img, cx + d, cy + t, colour);
+            put_pixel(img, cx + t, cy + d, colour);
+        }
+    }
+}
+
 /// Writes `img` as a PNG file.
 pub fn save_png(img: &RgbImage, path: &Path) -> Result<(), RenderError> {
     img.save_with_format(path, image::ImageFormat::Png)

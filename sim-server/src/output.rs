@@ -60,7 +60,8 @@ fn write_trajectory(path: &Path, out: &EpisodeOutputs) -> Result<()> {
         .with_context(|| format!("writing {}", path.display()))
 }
 
-/// The explored map with each robot's path up to `upto` ticks and a marker at its position.
+/// The explored map with each robot's path up to `upto` ticks, a hollow square at its
+/// start and a disc at its position.
 pub fn picture(team: &BeliefGrid, trails: &[Vec<Cell>], upto: usize) -> RgbImage {
     let scale = render::resolve_scale(team.width(), team.height(), 0);
     let mut img = render::render_belief(team, scale);
@@ -68,6 +69,9 @@ pub fn picture(team: &BeliefGrid, trails: &[Vec<Cell>], upto: usize) -> RgbImage
         let end = trail.len().min(upto.saturating_add(1));
         let colour = render::robot_colour(i);
         render::draw_path(&mut img, &trail[..end], scale, colour);
+        if let Some(&first) = trail.first() {
+            render::draw_start(&mut img, first, scale, colour);
+        }
         if let Some(&last) = trail[..end].last() {
             render::draw_marker(&mut img, last, scale, colour);
         }
