@@ -26,8 +26,6 @@ const TERM_GRACE: Duration = Duration::from_secs(2);
 const EXIT_GRACE: Duration = Duration::from_secs(10);
 /// Supervision poll period.
 const POLL: Duration = Duration::from_millis(5);
-/// A run directory without owner file older than this is considered abandoned.
-const ABANDONED_AFTER: Duration = Duration::from_secs(60);
 
 /// glibc malloc settings for the trainer process (see the candle notes in docs/maddpg.md).
 const TRAINER_MALLOC_TUNABLES: &str =
@@ -129,15 +127,8 @@ pub fn clean_stale_runs() -> Vec<String> {
         let owner = std::fs::read_to_string(e.path().join(OWNER_FILE))
             .ok()
             .and_then(|s| s.trim().parse::<i32>().ok());
-        let stale = match owner {
-            Some(pid) => !pid_alive(pid),
-            None => e
-                .metadata()
-                .and_then(|m| m.modified())
-                .ok()
-                .and_then(|t| t.elapsed().ok())
-                .is_some_and(|age| age > ABANDONED_AFTER),
-        };
+        // Only runs a launcher owned: a run started by hand (no owner file) is left alone.
+        let stale = owner.is_some_and(|pid| !pid_alive(pid));
         if stale {
             cleanup_run(&id);
             removed.push(id);

@@ -105,6 +105,9 @@ pub struct Agent {
     belief: BeliefGrid,
     /// Phase at which each cell last changed in this robot's belief.
     stamp: Vec<u64>,
+    /// Who made each cell's last change: 0 this robot's own scan, `j + 1` a map from robot
+    /// `j` (delta messages do not send a peer's own cells back to it).
+    source: Vec<u8>,
     pose: Cell,
     path: VecDeque<Cell>,
     target: Option<Cell>,
@@ -178,6 +181,7 @@ impl Agent {
             n_robots,
             belief: Grid::new(0, 0, Belief::Unknown),
             stamp: Vec::new(),
+            source: Vec::new(),
             pose: Cell::default(),
             path: VecDeque::new(),
             target: None,
@@ -275,6 +279,7 @@ impl Agent {
         });
         self.belief = Grid::new(width, height, Belief::Unknown);
         self.stamp = vec![0; self.belief.len()];
+        self.source = vec![0; self.belief.len()];
         self.path.clear();
         self.target = None;
         self.idle = false;
@@ -327,6 +332,7 @@ impl Agent {
                     }
                     self.belief[idx] = b;
                     self.stamp[idx] = seq;
+                    self.source[idx] = 0;
                     self.dirty = true;
                 }
             }
@@ -586,11 +592,15 @@ impl Agent {
         }
         let belief = &mut self.belief;
         let stamp = &mut self.stamp;
+        let source = &mut self.source;
+        // Robot indices are below MAX_ROBOTS (64), so `from + 1` fits a byte.
+        let from = (h.from as u8).saturating_add(1);
         let mut changed = false;
         let sink = |idx: usize, b: Belief| {
             if b.is_known() && belief[idx] == Belief::Unknown {
                 belief[idx] = b;
                 stamp[idx] = seq;
+                source[idx] = from;
                 changed = true;
             }
         };
@@ -659,9 +669,11 @@ impl Agent {
                     let since = state.sent_upto;
                     let belief = &self.belief;
                     let stamp = &self.stamp;
+                    let source = &self.source;
+                    let peer_tag = (peer as u8).saturating_add(1);
                     encode_delta(
                         belief,
-                        |i| stamp[i] >= since && belief[i].is_known(),
+                        |i| stamp[i] >= since && belief[i].is_known() && source[i] != peer_tag,
                         &mut payload,
                     );
                 }

@@ -775,8 +775,9 @@ fn start_poses(map: &WorldMap, cfg: &RunConfig) -> Vec<Cell> {
         .collect()
 }
 
-/// True if the straight segment between the two cell centres crosses no occupied cell
-/// (every cell a supercover walk passes through is free).
+/// True if the straight segment between the two cell centres crosses no occupied cell, as
+/// sampled at half-cell steps along it (a segment grazing the shared corner of two walls
+/// can slip through).
 pub fn line_of_sight(truth: &Grid<Truth>, a: Cell, b: Cell) -> bool {
     let steps = (a.x - b.x).abs().max((a.y - b.y).abs()) * 2;
     if steps == 0 {
