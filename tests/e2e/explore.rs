@@ -152,7 +152,11 @@ fn the_shipped_checkpoints_reach_95_percent_on_the_default_map() {
         for schedule in ["async", "rounds"] {
             let run = TestRun::new("ship");
             let r = run.explore_ok(&["--policy", policy, "--schedule", schedule]);
-            assert!(r.reached_95, "{policy}/{schedule}: coverage {}", r.explored_fraction);
+            assert!(
+                r.reached_95,
+                "{policy}/{schedule}: coverage {}",
+                r.explored_fraction
+            );
             assert_eq!(r.config.policy.name(), policy);
         }
     }
