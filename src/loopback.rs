@@ -92,8 +92,8 @@ pub fn run_in_process(cfg: &RunConfig) -> anyhow::Result<(EpisodeOutputs, Loopba
 
 /// The parts of a result that must not depend on the machine or the transport: everything
 /// but timing, pids and the output directory.
-pub fn comparable(r: &EpisodeResult) -> serde_json::Value {
-    let mut v = serde_json::to_value(r).unwrap_or_default();
+pub fn comparable(r: &EpisodeResult) -> serde_json::Result<serde_json::Value> {
+    let mut v = serde_json::to_value(r)?;
     if let Some(o) = v.as_object_mut() {
         o.remove("timing");
         o.remove("pids");
@@ -103,7 +103,7 @@ pub fn comparable(r: &EpisodeResult) -> serde_json::Value {
             c.remove("result_only");
         }
     }
-    v
+    Ok(v)
 }
 
 #[cfg(test)]
@@ -131,7 +131,7 @@ mod tests {
     fn same(a: &EpisodeOutputs, b: &EpisodeOutputs, what: &str) {
         assert_eq!(a.trails, b.trails, "{what}: trajectories differ");
         let strip = |r: &EpisodeResult| {
-            let mut v = comparable(r);
+            let mut v = comparable(r).expect("serialises");
             let o = v.as_object_mut().expect("object");
             o.remove("wake_phases");
             o["config"].as_object_mut().expect("config").remove("wake");

@@ -83,8 +83,9 @@ pub struct EpisodeArgs {
     /// Milliseconds the server waits for a robot before declaring it failed.
     #[arg(long, default_value_t = 10_000)]
     pub agent_timeout_ms: u64,
-    /// Actor checkpoint directory for learned policies (default: the shipped one in
-    /// assets/checkpoints/).
+    /// Actor checkpoint directory for learned policies (default: the shipped one,
+    /// assets/checkpoints/POLICY under the current directory, else in the source tree the
+    /// binary was built from).
     #[arg(long)]
     pub checkpoint: Option<String>,
     /// Episode index: with the seed, it selects the robots' start configuration (evaluation
@@ -231,13 +232,21 @@ pub fn preflight(cfg: &RunConfig) -> Result<shared::map::WorldMap> {
     Ok(map)
 }
 
-/// Where the shipped checkpoint of a learned policy lives.
+/// Where the shipped checkpoint of a learned policy lives: `assets/checkpoints/POLICY`
+/// under the current directory if it is there (a binary copied out of the build tree and
+/// run from a checkout), else in the source tree the binary was built from.
 pub fn shipped_checkpoint(policy: PolicyKind) -> Option<String> {
     let dir = match policy {
         PolicyKind::DmeDrl => "dme-drl",
         PolicyKind::Maddpg => "maddpg",
         _ => return None,
     };
+    let local = format!("assets/checkpoints/{dir}");
+    if Path::new(&local).join("meta.json").is_file()
+        && let Ok(abs) = std::fs::canonicalize(&local)
+    {
+        return Some(abs.display().to_string());
+    }
     Some(format!(
         "{}/assets/checkpoints/{dir}",
         env!("CARGO_MANIFEST_DIR")

@@ -15,7 +15,8 @@ pub enum MapsCommand {
     /// List the floor-plan generator families and the supported map file formats.
     List,
     /// Render a map to a PNG: reachable free space white, walls black, unreachable free
-    /// space light grey.
+    /// space light grey. A ROS map's unknown cells are walls of the world and drawn black;
+    /// unknown (mid grey) appears in belief maps, e.g. an explore run's final.png.
     Show {
         /// Map spec: `gen:FAMILY[:seed=N][:size=WxH][:resolution=R]`, or a ROS map `.yaml`
         /// or HouseExpo `.json` path with optional `:resolution=R` and `:margin=M`.

@@ -20,12 +20,38 @@ pub const DEFAULT_EPISODES: u32 = 2000;
 /// First map seed of the held-out evaluation maps; training seed ranges must stay below.
 pub const EVAL_SEED_BASE: u64 = 1_000_000;
 
+/// The policies `dme train` can train.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TrainPolicy {
+    /// DME-DRL: CNN per frame, GRU over the last K frames, MLP head over 8 sectors.
+    DmeDrl,
+    /// Raw MADDPG: an MLP over per-sector frontier distances and laser ranges.
+    Maddpg,
+}
+
+impl TrainPolicy {
+    /// The policy the robots run.
+    pub fn kind(self) -> PolicyKind {
+        match self {
+            Self::DmeDrl => PolicyKind::DmeDrl,
+            Self::Maddpg => PolicyKind::Maddpg,
+        }
+    }
+}
+
+/// The schedules `dme train` accepts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TrainSchedule {
+    /// The paper's Algorithm 1: all robots decide together; one round is one RL timestep.
+    Rounds,
+}
+
 /// Arguments of `dme train`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrainArgs {
     /// Learned policy to train.
-    #[arg(long, value_enum, default_value_t = PolicyKind::DmeDrl)]
-    pub policy: PolicyKind,
+    #[arg(long, value_enum, default_value_t = TrainPolicy::DmeDrl)]
+    pub policy: TrainPolicy,
     /// Robots in the team (one process each).
     #[arg(long, default_value_t = 3)]
     pub robots: u32,
@@ -47,16 +73,16 @@ pub struct TrainArgs {
     /// D2, the position radius, in cells.
     #[arg(long, default_value_t = DEFAULT_D2)]
     pub d2: f64,
-    /// Decision schedule; training uses the paper's rounds (Algorithm 1).
-    #[arg(long, value_enum, default_value_t = Schedule::Rounds)]
-    pub schedule: Schedule,
+    /// Decision schedule; training uses the paper's rounds (Algorithm 1, the only choice).
+    #[arg(long, value_enum, default_value_t = TrainSchedule::Rounds)]
+    pub schedule: TrainSchedule,
     /// Rounds per episode (T; paper 50).
     #[arg(long, default_value_t = 50)]
     pub max_rounds: u32,
     /// Seed of the run: maps, start poses, weights, noise, minibatches.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Output directory: metrics.csv, eval.csv, checkpoints/ (default
+    /// Output directory: metrics.csv, eval.csv, checkpoint/ (default
     /// `runs/train__POLICY__SEED__UNIXTIME`).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -322,24 +348,16 @@ fn command_line() -> String {
 
 impl TrainArgs {
     fn setup(&self, out: &Path) -> Result<TrainSetup> {
-        if !self.policy.is_learned() {
-            bail!(
-                "--policy {} is not a learned policy: dme train trains dme-drl or maddpg",
-                self.policy.name()
-            );
-        }
-        if self.schedule != Schedule::Rounds {
-            bail!("training needs --schedule rounds (one round is one RL timestep)");
-        }
+        let TrainSchedule::Rounds = self.schedule;
         let dist = parse_maps(&self.maps)?;
         let run = RunConfig {
             map: dist.spec_for(self.seed, 0).0,
             robots: self.robots,
-            policy: self.policy,
+            policy: self.policy.kind(),
             comm: self.comm,
             d1: self.d1,
             d2: self.d2,
-            schedule: self.schedule,
+            schedule: Schedule::Rounds,
             seed: self.seed,
             max_rounds: self.max_rounds,
             mode: RunMode::Train,
@@ -348,10 +366,9 @@ impl TrainArgs {
             ..RunConfig::default()
         };
         run.validate()?;
-        let kind = if self.policy == PolicyKind::DmeDrl {
-            LearnedKind::DmeDrl
-        } else {
-            LearnedKind::Maddpg
+        let kind = match self.policy {
+            TrainPolicy::DmeDrl => LearnedKind::DmeDrl,
+            TrainPolicy::Maddpg => LearnedKind::Maddpg,
         };
         let mut net = NetConfig::new(kind);
         net.obs.size = self.obs_size;
@@ -491,7 +508,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         let out = args.out.clone().unwrap_or_else(|| {
             PathBuf::from(format!(
                 "runs/train__{}__{}__{unix}",
-                args.policy.name(),
+                args.policy.kind().name(),
                 args.seed
             ))
         });

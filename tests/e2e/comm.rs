@@ -45,6 +45,8 @@ fn layered_sends_fewer_bytes_than_complete_and_delta_fewer_than_full() {
     assert_eq!(full.bytes_map, full.messages_map * (cells + header));
 }
 
+/// Runs in process (the loopback oracle, which the oracle-equivalence test shows gives the
+/// same result as the real processes) so that it can read every agent's belief map.
 #[test]
 fn merged_maps_never_contain_cells_that_no_robot_sensed() {
     for (comm, coding) in [
@@ -61,8 +63,10 @@ fn merged_maps_never_contain_cells_that_no_robot_sensed() {
         };
         let (out, team) = run_in_process(&cfg).expect("runs");
         assert!(out.result.bytes_map > 0);
+        // Generated maps have no unreachable free cell, so a robot's own sensing accounts
+        // for exactly `sensed_free` of its free cells; anything beyond came from a peer.
         let mut merged_somewhere = false;
-        for agent in team.agents() {
+        for (r, agent) in team.agents().iter().enumerate() {
             for (i, &b) in agent.belief().cells().iter().enumerate() {
                 if b.is_known() {
                     // The team map is the union of what the robots sensed themselves.
@@ -72,13 +76,18 @@ fn merged_maps_never_contain_cells_that_no_robot_sensed() {
                     );
                 }
             }
-            let known = agent
+            let known_free = agent
                 .belief()
                 .cells()
                 .iter()
-                .filter(|b| **b != Belief::Unknown)
+                .filter(|b| **b == Belief::Free)
                 .count();
-            merged_somewhere |= known > out.result.per_robot[0].sensed_free.min(known);
+            let own = out.result.per_robot[r].sensed_free;
+            assert!(
+                known_free >= own,
+                "{comm:?}/{coding:?}: robot {r} lost cells"
+            );
+            merged_somewhere |= known_free > own;
         }
         assert!(merged_somewhere);
     }

@@ -64,7 +64,10 @@ fn same_command_twice_gives_identical_results() {
     ];
     let a = TestRun::new("detA").explore_ok(&args);
     let b = TestRun::new("detB").explore_ok(&args);
-    assert_eq!(comparable(&a), comparable(&b));
+    assert_eq!(
+        comparable(&a).expect("serialises"),
+        comparable(&b).expect("serialises")
+    );
     assert_ne!(a.pids.server, b.pids.server);
 }
 
@@ -83,8 +86,8 @@ fn waking_on_events_gives_the_same_result_as_every_tick_lockstep() {
         ];
         let ev = TestRun::new("ev").explore_ok(&[&base[..], &["--wake", "event"]].concat());
         let et = TestRun::new("et").explore_ok(&[&base[..], &["--wake", "every-tick"]].concat());
-        let mut a = comparable(&ev);
-        let mut b = comparable(&et);
+        let mut a = comparable(&ev).expect("serialises");
+        let mut b = comparable(&et).expect("serialises");
         for v in [&mut a, &mut b] {
             let o = v.as_object_mut().expect("object");
             o.remove("wake_phases");
@@ -107,8 +110,8 @@ fn multi_process_run_matches_the_in_process_oracle() {
     let run = TestRun::new("oracle");
     let r = run.explore_ok(&["--map", SMALL, "--policy", "utility", "--seed", "9"]);
     let (out, _) = dme::loopback::run_in_process(&r.config).expect("in-process run");
-    let mut a = comparable(&r);
-    let mut b = comparable(&out.result);
+    let mut a = comparable(&r).expect("serialises");
+    let mut b = comparable(&out.result).expect("serialises");
     for v in [&mut a, &mut b] {
         v.as_object_mut().expect("object").remove("config");
     }

@@ -136,9 +136,13 @@ fn wait_running(run_id: &str) {
         shared::msg::run_dir(run_id),
         sim_server::RUNNING_FILE
     );
-    let t0 = Instant::now();
+    // A watchdog against a hung test, not a timing assertion: a healthy start takes well
+    // under a second.
+    let watchdog = Instant::now() + Duration::from_secs(300);
     while !std::path::Path::new(&path).exists() {
-        assert!(t0.elapsed() < Duration::from_secs(60), "run never started");
+        if Instant::now() > watchdog {
+            panic!("run {run_id} never started (no {path})");
+        }
         std::thread::sleep(Duration::from_millis(10));
     }
 }
@@ -206,8 +210,14 @@ fn two_runs_at_once_do_not_interfere() {
     });
     let solo_a = TestRun::new("soloA").explore_ok(&args_a);
     let solo_b = TestRun::new("soloB").explore_ok(&args_b);
-    assert_eq!(comparable(&ra), comparable(&solo_a));
-    assert_eq!(comparable(&rb), comparable(&solo_b));
+    assert_eq!(
+        comparable(&ra).expect("serialises"),
+        comparable(&solo_a).expect("serialises")
+    );
+    assert_eq!(
+        comparable(&rb).expect("serialises"),
+        comparable(&solo_b).expect("serialises")
+    );
 }
 
 #[test]
