@@ -61,6 +61,38 @@ fn service(run_id: &str, group: &str, name: &str) -> Result<ServiceName> {
     Ok(svc(run_id, &format!("bench/{group}/{name}"))?)
 }
 
+/// A peer process's listener on the event service `name`, which the bench process created.
+fn open_listener(
+    node: &Node<ipc::Service>,
+    run_id: &str,
+    group: &str,
+    name: &str,
+) -> Result<Listener<ipc::Service>> {
+    let name = service(run_id, group, name)?;
+    open_with_retry(&name.to_string(), || {
+        node.service_builder(&name).event().open()
+    })?
+    .listener_builder()
+    .create()
+    .with_context(|| format!("creating the listener of {name}"))
+}
+
+/// A peer process's notifier on the event service `name`, which the bench process created.
+fn open_notifier(
+    node: &Node<ipc::Service>,
+    run_id: &str,
+    group: &str,
+    name: &str,
+) -> Result<Notifier<ipc::Service>> {
+    let name = service(run_id, group, name)?;
+    open_with_retry(&name.to_string(), || {
+        node.service_builder(&name).event().open()
+    })?
+    .notifier_builder()
+    .create()
+    .with_context(|| format!("creating the notifier of {name}"))
+}
+
 /// The benchmark process's iceoryx2 node, shared by every row of a run.
 pub struct Endpoint {
     node: Node<ipc::Service>,
@@ -339,13 +371,12 @@ pub fn tick_agent(args: &BenchPeerArgs) -> Result<()> {
     .subscriber_builder()
     .create()
     .context("creating the wake-up subscriber")?;
-    let name = service(run_id, group, &format!("{}/{robot}", names::WAKE_EVENT))?;
-    let listener = open_with_retry(&name.to_string(), || {
-        node.service_builder(&name).event().open()
-    })?
-    .listener_builder()
-    .create()
-    .context("creating the wake-up listener")?;
+    let listener = open_listener(
+        &node,
+        run_id,
+        group,
+        &format!("{}/{robot}", names::WAKE_EVENT),
+    )?;
     let name = service(run_id, group, &format!("{}/{robot}", names::INTENT))?;
     let intent: IntentPub = open_with_retry(&name.to_string(), || {
         node.service_builder(&name)
@@ -358,13 +389,7 @@ pub fn tick_agent(args: &BenchPeerArgs) -> Result<()> {
     .allocation_strategy(AllocationStrategy::PowerOfTwo)
     .create()
     .context("creating the intent publisher")?;
-    let name = service(run_id, group, names::REPLY_EVENT)?;
-    let reply = open_with_retry(&name.to_string(), || {
-        node.service_builder(&name).event().open()
-    })?
-    .notifier_builder()
-    .create()
-    .context("creating the reply notifier")?;
+    let reply = open_notifier(&node, run_id, group, names::REPLY_EVENT)?;
 
     let mut path = intent_words(robot);
     let mut hello = intent
@@ -606,13 +631,7 @@ pub fn map_receiver(args: &BenchPeerArgs) -> Result<()> {
     .subscriber_builder()
     .create()
     .context("creating the map subscriber")?;
-    let name = service(run_id, group, names::MAP_EVENT)?;
-    let listener = open_with_retry(&name.to_string(), || {
-        node.service_builder(&name).event().open()
-    })?
-    .listener_builder()
-    .create()
-    .context("creating the map listener")?;
+    let listener = open_listener(&node, run_id, group, names::MAP_EVENT)?;
     let name = service(run_id, group, names::ACK)?;
     let ack: AckPub = open_with_retry(&name.to_string(), || {
         node.service_builder(&name)
@@ -624,13 +643,7 @@ pub fn map_receiver(args: &BenchPeerArgs) -> Result<()> {
     .allocation_strategy(AllocationStrategy::PowerOfTwo)
     .create()
     .context("creating the ack publisher")?;
-    let name = service(run_id, group, names::ACK_EVENT)?;
-    let ack_evt = open_with_retry(&name.to_string(), || {
-        node.service_builder(&name).event().open()
-    })?
-    .notifier_builder()
-    .create()
-    .context("creating the ack notifier")?;
+    let ack_evt = open_notifier(&node, run_id, group, names::ACK_EVENT)?;
 
     ack.loan_slice_uninit(ACK_WORDS)
         .context("loaning the hello")?
