@@ -29,6 +29,45 @@ pub struct Sample {
     pub missing: usize,
 }
 
+/// One start configuration's value of a metric.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum StartValue {
+    /// No row yet.
+    Missing,
+    /// The episode failed with an error.
+    Failed,
+    /// The episode does not qualify.
+    Excluded,
+    /// The value.
+    Value(f64),
+}
+
+impl StartValue {
+    fn value(self) -> Option<f64> {
+        match self {
+            Self::Value(v) => Some(v),
+            _ => None,
+        }
+    }
+}
+
+/// A method against nearest frontier over the same episodes (same maps, same starts).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Paired {
+    /// `nf - method` per episode pair, in metres: positive when the method walks less.
+    pub saved: Summary,
+    /// nf's mean over the same pairs, the base of the percentages.
+    pub nf_mean: f64,
+}
+
+impl Paired {
+    /// The mean saving as a percentage of nf's mean, and its 95 % CI half-width.
+    pub fn percent(&self) -> (f64, Option<f64>) {
+        let scale = 100.0 / self.nf_mean;
+        (self.saved.mean * scale, self.saved.ci95.map(|h| h * scale))
+    }
+}
+
 /// Which episodes of one experiment a sample draws from.
 #[derive(Debug, Clone, Copy)]
 struct Selection<'s> {
@@ -50,30 +89,45 @@ impl<'a> Lookup<'a> {
     /// returns `None` for an episode that does not qualify.
     fn sample(&self, sel: Selection<'_>, metric: impl Fn(&Metrics) -> Option<f64>) -> Sample {
         let mut sample = Sample::default();
-        for start in 0..self.plan.input.sizes.starts {
-            let key = RowKey {
-                experiment: sel.experiment,
-                run: RunKey {
-                    map: sel.map.to_string(),
-                    policy: sel.policy,
-                    comm: sel.comm,
-                    encoding: sel.encoding,
-                    robots: sel.robots,
-                    start,
-                },
-            };
-            match self.rows.get(&key) {
-                None => sample.missing += 1,
-                Some(row) => match row.metrics() {
-                    None => sample.failed += 1,
-                    Some(m) => match metric(m) {
-                        Some(v) => sample.values.push(v),
-                        None => sample.excluded += 1,
-                    },
-                },
+        for value in self.by_start(sel, metric) {
+            match value {
+                StartValue::Missing => sample.missing += 1,
+                StartValue::Failed => sample.failed += 1,
+                StartValue::Excluded => sample.excluded += 1,
+                StartValue::Value(v) => sample.values.push(v),
             }
         }
         sample
+    }
+
+    /// What `metric` gives for each start configuration of `sel`, in start order.
+    fn by_start(
+        &self,
+        sel: Selection<'_>,
+        metric: impl Fn(&Metrics) -> Option<f64>,
+    ) -> Vec<StartValue> {
+        (0..self.plan.input.sizes.starts)
+            .map(|start| {
+                let key = RowKey {
+                    experiment: sel.experiment,
+                    run: RunKey {
+                        map: sel.map.to_string(),
+                        policy: sel.policy,
+                        comm: sel.comm,
+                        encoding: sel.encoding,
+                        robots: sel.robots,
+                        start,
+                    },
+                };
+                match self.rows.get(&key) {
+                    None => StartValue::Missing,
+                    Some(row) => match row.metrics() {
+                        None => StartValue::Failed,
+                        Some(m) => metric(m).map_or(StartValue::Excluded, StartValue::Value),
+                    },
+                }
+            })
+            .collect()
     }
 
     /// How many episodes of `sel` reached 95 %.
@@ -300,6 +354,9 @@ pub struct ScalingResults {
     pub per_robot: Vec<Vec<Option<Summary>>>,
     /// `reached[count][method]`: episodes that reached 95 %.
     pub reached: Vec<Vec<Reached>>,
+    /// `vs_nf[count][method]`: the method against nf over the (map, start) pairs where both
+    /// have a result; `None` for nf itself, or when nf is not among the methods.
+    pub vs_nf: Vec<Vec<Option<Paired>>>,
     /// Episodes that failed.
     pub failed: usize,
 }
@@ -523,11 +580,14 @@ fn scaling(lookup: &Lookup<'_>) -> ScalingResults {
     let mut cells = Vec::new();
     let mut per_robot = Vec::new();
     let mut reached = Vec::new();
+    let mut vs_nf = Vec::new();
     for &robots in &robot_counts {
         let mut cell_row = Vec::new();
         let mut per_robot_row = Vec::new();
         let mut reached_row = Vec::new();
+        let mut vs_nf_row = Vec::new();
         for &p in &policies {
+            vs_nf_row.push(paired_with_nf(lookup, maps, p, robots));
             let mut values = Vec::new();
             let mut counts = Reached::default();
             for map in maps {
@@ -545,6 +605,7 @@ fn scaling(lookup: &Lookup<'_>) -> ScalingResults {
         cells.push(cell_row);
         per_robot.push(per_robot_row);
         reached.push(reached_row);
+        vs_nf.push(vs_nf_row);
     }
     ScalingResults {
         robot_counts,
@@ -552,6 +613,41 @@ fn scaling(lookup: &Lookup<'_>) -> ScalingResults {
         cells,
         per_robot,
         reached,
+        vs_nf,
         failed,
     }
+}
+
+/// Method `p` against nf with `robots` robots over the scaling maps, paired by (map, start).
+fn paired_with_nf(
+    lookup: &Lookup<'_>,
+    maps: &[MapEntry],
+    p: PolicyKind,
+    robots: u32,
+) -> Option<Paired> {
+    if p == PolicyKind::Nf || !lookup.plan.input.policies.contains(&PolicyKind::Nf) {
+        return None;
+    }
+    let mut saved = Vec::new();
+    let mut nf_values = Vec::new();
+    for map in maps {
+        let method = lookup.by_start(
+            lc_full(Experiment::Scaling, &map.spec, p, robots),
+            distance_m,
+        );
+        let nf = lookup.by_start(
+            lc_full(Experiment::Scaling, &map.spec, PolicyKind::Nf, robots),
+            distance_m,
+        );
+        for (m, n) in method.iter().zip(&nf) {
+            if let (Some(m), Some(n)) = (m.value(), n.value()) {
+                saved.push(n - m);
+                nf_values.push(n);
+            }
+        }
+    }
+    Some(Paired {
+        saved: Summary::of(&saved)?,
+        nf_mean: mean(&nf_values)?,
+    })
 }

@@ -462,6 +462,33 @@ fn scaling_table(s: &ScalingResults, cells: &[Vec<Option<Summary>>]) -> String {
     markdown_table(&policy_header(&["Robots"], &s.policies), &rows)
 }
 
+/// The paired comparison with nf: a row per team size, a column per method but nf.
+fn vs_nf_table(s: &ScalingResults) -> String {
+    let columns: Vec<usize> = (0..s.policies.len())
+        .filter(|&j| s.vs_nf.iter().any(|row| row[j].is_some()))
+        .collect();
+    let policies: Vec<PolicyKind> = columns.iter().map(|&j| s.policies[j]).collect();
+    let rows: Vec<Vec<TableCell>> = s
+        .robot_counts
+        .iter()
+        .zip(&s.vs_nf)
+        .map(|(robots, row)| {
+            let mut cells = vec![TableCell::plain(robots.to_string())];
+            cells.extend(columns.iter().map(|&j| {
+                TableCell::plain(row[j].map_or_else(
+                    || "-".to_string(),
+                    |p| match p.percent() {
+                        (m, Some(h)) => format!("{m:.1} ± {h:.1} %"),
+                        (m, None) => format!("{m:.1} %"),
+                    },
+                ))
+            }));
+            cells
+        })
+        .collect();
+    markdown_table(&policy_header(&["Robots"], &policies), &rows)
+}
+
 /// Experiment 4's tables (the body of `scaling.md`).
 pub fn scaling_section(s: &ScalingResults, n_maps: usize, ctx: TableContext<'_>) -> String {
     let mut out = String::new();
@@ -484,6 +511,16 @@ pub fn scaling_section(s: &ScalingResults, n_maps: usize, ctx: TableContext<'_>)
          travelled\" may mean this):\n"
     );
     out.push_str(&scaling_table(s, &s.per_robot));
+    if s.vs_nf.iter().flatten().any(Option::is_some) {
+        let _ = writeln!(
+            out,
+            "\nDistance saved against nf, paired by (map, start configuration): the mean of \
+             nf's distance minus the method's over the same episodes, ± its 95 % CI, as a \
+             percentage of nf's mean (positive: the method walks less; a CI that does not \
+             contain 0 is a difference the sample resolves):\n"
+        );
+        out.push_str(&vs_nf_table(s));
+    }
     if s.reached.iter().flatten().any(Reached::incomplete) {
         let _ = writeln!(out, "\n{REACHED_NOTE}");
     }

@@ -491,3 +491,56 @@ fn fnv1a64_matches_the_reference_test_vectors() {
     assert_eq!(super::fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
     assert_eq!(super::fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
 }
+
+#[test]
+fn methods_are_compared_with_nf_over_the_same_episodes_only() {
+    let plan = Plan::build(input(
+        PlanSizes::quick(),
+        &[PolicyKind::Nf, PolicyKind::Rf],
+        &[],
+    ));
+    let map = plan.maps[&Experiment::Scaling][0].spec.clone();
+    let row = |policy, start, d| {
+        ok_row(
+            Experiment::Scaling,
+            run_key(&map, policy, start),
+            metrics(d, 100, true, 0),
+        )
+    };
+    // rf has no result for start 1, so only start 0 pairs: nf 10 m, rf 8 m.
+    let rows = vec![
+        row(PolicyKind::Nf, 0, 10.0),
+        row(PolicyKind::Nf, 1, 20.0),
+        row(PolicyKind::Rf, 0, 8.0),
+    ];
+    let lookup = Lookup::new(&plan, rows::latest_by_key(&rows));
+    let s = Results::compute(&lookup).scaling;
+    let three = s
+        .robot_counts
+        .iter()
+        .position(|&n| n == 3)
+        .expect("the quick plan has 3 robots");
+    assert!(
+        s.vs_nf[three][0].is_none(),
+        "nf is not compared with itself"
+    );
+    let rf = s.vs_nf[three][1].expect("one pair");
+    assert_eq!(rf.saved.n, 1);
+    check_close(rf.nf_mean, 10.0);
+    let (pct, ci) = rf.percent();
+    check_close(pct, 20.0);
+    assert!(ci.is_none());
+    // Two pairs: savings 2 and 6 m over nf's 10 and 20 m.
+    let rows = vec![
+        row(PolicyKind::Nf, 0, 10.0),
+        row(PolicyKind::Nf, 1, 20.0),
+        row(PolicyKind::Rf, 0, 8.0),
+        row(PolicyKind::Rf, 1, 14.0),
+    ];
+    let lookup = Lookup::new(&plan, rows::latest_by_key(&rows));
+    let rf = Results::compute(&lookup).scaling.vs_nf[three][1].expect("two pairs");
+    let (pct, ci) = rf.percent();
+    check_close(pct, 4.0 / 15.0 * 100.0);
+    let half = t_975(1) * 8f64.sqrt() / 2f64.sqrt();
+    check_close(ci.expect("two pairs"), half / 15.0 * 100.0);
+}
