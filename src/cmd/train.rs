@@ -19,6 +19,11 @@ pub const DEFAULT_EPISODES: u32 = 2000;
 
 /// First map seed of the held-out evaluation maps; training seed ranges must stay below.
 pub const EVAL_SEED_BASE: u64 = 1_000_000;
+/// First map seed of the validation maps that `dme train` evaluates on: above every
+/// training seed and disjoint from the held-out maps `dme eval` reports on
+/// (`EVAL_SEED_BASE + k` for small `k`), so picking the best checkpoint by them does not
+/// bias the evaluation.
+pub const VALIDATION_SEED_BASE: u64 = 1_900_000;
 
 /// The policies `dme train` can train.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -82,7 +87,8 @@ pub struct TrainArgs {
     /// Seed of the run: maps, start poses, weights, noise, minibatches.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Output directory: metrics.csv, eval.csv, checkpoint/ (default
+    /// Output directory: metrics.csv, eval.csv, curve.png, checkpoint/ (the latest, to
+    /// resume from), best/ (the best evaluation's actor) (default
     /// `runs/train__POLICY__SEED__UNIXTIME`).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -90,10 +96,13 @@ pub struct TrainArgs {
     /// latest checkpoint, with the configuration it was started with).
     #[arg(long)]
     pub resume: Option<PathBuf>,
-    /// Evaluate on the held-out maps every this many episodes (0: never).
+    /// Evaluate greedily on the validation maps every this many episodes (0: never), against
+    /// nearest frontier on the same maps (eval.csv); the best evaluation's actor is kept in
+    /// best/.
     #[arg(long, default_value_t = 100)]
     pub eval_every: u32,
-    /// Number of held-out generated evaluation maps.
+    /// Number of validation maps: generated floor plans of the training families with seeds
+    /// 1900000 and up, disjoint from training and from `dme eval`'s held-out maps.
     #[arg(long, default_value_t = 5)]
     pub eval_maps: u32,
     /// Write a checkpoint every this many episodes (and always at the end).
@@ -222,14 +231,8 @@ pub fn write_curve(dir: &Path) -> Result<PathBuf> {
     Ok(path)
 }
 
-/// Files of a training output directory.
-pub const METRICS_FILE: &str = "metrics.csv";
-/// Evaluation rows.
-pub const EVAL_FILE: &str = "eval.csv";
-/// Progress written by the trainer after each episode.
-pub const PROGRESS_FILE: &str = "progress.json";
-/// Checkpoints (the latest one).
-pub const CHECKPOINT_DIR: &str = "checkpoint";
+/// Files of a training output directory, as the trainer process writes them.
+pub use trainer::process::{BEST_DIR, CHECKPOINT_DIR, EVAL_FILE, METRICS_FILE, PROGRESS_FILE};
 /// The configuration of the run, to resume it.
 pub const RUN_FILE: &str = "train-config.json";
 
@@ -304,13 +307,13 @@ pub fn parse_maps(s: &str) -> Result<MapDistribution> {
     })
 }
 
-/// The held-out evaluation map specs: `n` maps of the training families with seeds from
-/// [`EVAL_SEED_BASE`] (never drawn in training).
+/// The validation map specs: `n` maps of the training families with seeds from
+/// [`VALIDATION_SEED_BASE`] (never drawn in training, never reported by `dme eval`).
 pub fn eval_specs(dist: &MapDistribution, n: u32) -> Vec<String> {
     (0..n)
         .map(|k| {
             let family = &dist.families[k as usize % dist.families.len()];
-            let mut spec = format!("gen:{family}:seed={}", EVAL_SEED_BASE + u64::from(k));
+            let mut spec = format!("gen:{family}:seed={}", VALIDATION_SEED_BASE + u64::from(k));
             if let Some((w, h)) = dist.size {
                 spec.push_str(&format!(":size={w}x{h}"));
             }
@@ -393,7 +396,7 @@ impl TrainArgs {
         train.validate()?;
         let eval_maps = eval_specs(&dist, self.eval_maps);
         eprintln!(
-            "dme train: computing the nearest-frontier baseline on {} held-out maps",
+            "dme train: computing the nearest-frontier baseline on {} validation maps",
             eval_maps.len()
         );
         let eval_reference = eval_reference(&run, &eval_maps)?;
@@ -565,10 +568,21 @@ fn print_summary(setup: &TrainSetup, wall: Duration) -> Result<()> {
     println!("  evaluations  {}", out.join(EVAL_FILE).display());
     println!("  curve        {}", out.join(CURVE_FILE).display());
     println!(
-        "  checkpoint   {} (use: dme explore --policy {} --checkpoint {})",
+        "  checkpoint   {} (latest; use: dme explore --policy {} --checkpoint {})",
         out.join(CHECKPOINT_DIR).display(),
         setup.run.policy.name(),
         out.join(CHECKPOINT_DIR).display()
     );
+    let best = out.join(BEST_DIR);
+    match trainer::checkpoint::read_meta(&best) {
+        Ok(meta) => println!(
+            "  best         {} (the actor after episode {}: the shortest validation distance)",
+            best.display(),
+            meta.episode
+        ),
+        Err(_) => println!(
+            "  best         none (no evaluation explored every validation map to the target)"
+        ),
+    }
     Ok(())
 }

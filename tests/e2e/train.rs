@@ -78,6 +78,31 @@ fn a_short_training_run_writes_a_checkpoint_that_explore_can_use() {
         .expect("updates");
     assert!(updates_total > 0, "no MADDPG update ran: {last}");
     assert!(out.join("checkpoint/actor.safetensors").exists());
+    // best/ holds the actor of the evaluation round with the shortest total distance among
+    // those that reached the target on every validation map (the first on ties); with one
+    // validation map a round is one row.
+    let rounds: Vec<(u64, f64)> = eval
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[7] == "1").then(|| (c[0].parse().expect("episode"), c[4].parse().expect("dist")))
+        })
+        .collect();
+    let want = rounds
+        .iter()
+        .fold(None::<(u64, f64)>, |best, &(e, d)| match best {
+            Some((_, bd)) if bd <= d => best,
+            _ => Some((e, d)),
+        })
+        .expect("an evaluation that reached 95 %")
+        .0;
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("best/meta.json")).expect("best/meta.json"),
+    )
+    .expect("json");
+    assert_eq!(meta["episode"].as_u64(), Some(want), "{eval}");
+    assert!(!tensors(&out.join("best/actor.safetensors")).is_empty());
     let explore = TestRun::new("useck");
     let ckpt = out.join("checkpoint");
     let r = explore.explore_ok(&[
@@ -112,6 +137,11 @@ fn resuming_continues_bit_for_bit() {
     for (name, va) in &a {
         assert_eq!(Some(va), b.get(name), "tensor {name} differs after resume");
     }
+    assert_eq!(
+        tensors(&straight.join("best/actor.safetensors")),
+        tensors(&split.join("best/actor.safetensors")),
+        "the best actor differs after resume"
+    );
     let strip = |p: &Path| -> Vec<String> {
         std::fs::read_to_string(p)
             .expect("csv")

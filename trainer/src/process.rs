@@ -33,6 +33,9 @@ pub const EVAL_FILE: &str = "eval.csv";
 pub const PROGRESS_FILE: &str = "progress.json";
 /// Latest checkpoint directory inside the output directory.
 pub const CHECKPOINT_DIR: &str = "checkpoint";
+/// The actor of the best evaluation round so far (shortest total distance over the
+/// validation maps, every one explored to the target), inside the output directory.
+pub const BEST_DIR: &str = "best";
 /// Loop state saved beside a checkpoint.
 const LOOP_STATE_FILE: &str = "loop-state.json";
 /// How long to wait for missing segments once an episode's summary arrived.
@@ -56,6 +59,65 @@ struct LoopState {
     transitions_seen: u64,
     segments_lost: u64,
     episodes_dropped: u64,
+}
+
+/// An evaluation round's score: the total distance over the validation maps, counted only
+/// when the policy reached the coverage target on every one of them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BestEval {
+    /// Training episodes done before the evaluation.
+    episode: u32,
+    /// Total distance in cells over the validation maps.
+    distance_cells: f64,
+}
+
+/// The evaluation rounds in progress: per training episode, the distance so far, the
+/// maps reported and whether all of them reached the target.
+#[derive(Debug, Default)]
+struct EvalRound {
+    distance_cells: f64,
+    maps: usize,
+    all_reached: bool,
+}
+
+/// The best complete evaluation round in an `eval.csv`: the smallest total distance among
+/// the rounds with a row for each of the `n_maps` maps, all of which reached the target;
+/// the earliest on ties, as during the run.
+fn best_in_eval_csv(path: &Path, n_maps: usize) -> Result<Option<BestEval>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut rounds: BTreeMap<u32, EvalRound> = BTreeMap::new();
+    for line in text.lines().skip(1) {
+        let cols: Vec<&str> = line.split(',').collect();
+        let parsed = (
+            cols.first().and_then(|v| v.parse::<u32>().ok()),
+            cols.get(4).and_then(|v| v.parse::<f64>().ok()),
+            cols.get(7).map(|v| *v == "1"),
+        );
+        let (Some(episode), Some(distance), Some(reached)) = parsed else {
+            bail!("{}: malformed row {line:?}", path.display());
+        };
+        let round = rounds.entry(episode).or_insert(EvalRound {
+            all_reached: true,
+            ..EvalRound::default()
+        });
+        round.distance_cells += distance;
+        round.maps += 1;
+        round.all_reached &= reached;
+    }
+    let mut best: Option<BestEval> = None;
+    for (episode, r) in rounds {
+        if r.maps == n_maps
+            && r.all_reached
+            && best.is_none_or(|b| r.distance_cells < b.distance_cells)
+        {
+            best = Some(BestEval {
+                episode,
+                distance_cells: r.distance_cells,
+            });
+        }
+    }
+    Ok(best)
 }
 
 /// Metrics header (CleanRL-style names; defined in docs/maddpg.md).
@@ -173,6 +235,8 @@ struct Loop {
     metrics: std::fs::File,
     eval: std::fs::File,
     assemblies: BTreeMap<u32, Assembly>,
+    eval_rounds: BTreeMap<u32, EvalRound>,
+    best: Option<BestEval>,
     version: u32,
     started: Instant,
     ended: bool,
@@ -223,10 +287,67 @@ impl Loop {
                 u32::from(nr)
             )?;
             self.eval.flush()?;
-            return Ok(());
+            return self.score_eval(&s);
         }
         self.assemblies.entry(s.episode).or_default().summary = Some((s, Instant::now()));
         Ok(())
+    }
+
+    /// Adds one evaluation episode to its round; when the round is complete and beats the
+    /// best so far, saves the evaluated actor as the best checkpoint.
+    fn score_eval(&mut self, s: &EpisodeSummary) -> Result<()> {
+        let round = self.eval_rounds.entry(s.episode).or_insert(EvalRound {
+            all_reached: true,
+            ..EvalRound::default()
+        });
+        // Score the distance as eval.csv records it (3 decimals), so that a resumed run,
+        // which rebuilds the earlier rounds from that file, compares the same numbers.
+        let recorded: f64 = format!("{:.3}", s.distance_cells)
+            .parse()
+            .context("formatting a distance")?;
+        round.distance_cells += recorded;
+        round.maps += 1;
+        round.all_reached &= s.reached != 0;
+        if round.maps < self.plan.eval_maps.len() {
+            return Ok(());
+        }
+        let Some(round) = self.eval_rounds.remove(&s.episode) else {
+            return Ok(());
+        };
+        // The server evaluates the weights it waited for after this training episode, and
+        // the trainer trains on nothing until the next training episode arrives, so the
+        // current actor is the one evaluated.
+        if s.weights_version != self.version || !round.all_reached {
+            return Ok(());
+        }
+        let better = self
+            .best
+            .is_none_or(|b| round.distance_cells < b.distance_cells);
+        if better {
+            self.best = Some(BestEval {
+                episode: s.episode,
+                distance_cells: round.distance_cells,
+            });
+            self.save_best(s.episode)?;
+        }
+        Ok(())
+    }
+
+    /// Writes the current actor (and trainer state, without replay) to `best/`.
+    fn save_best(&self, episodes_done: u32) -> Result<()> {
+        let dir = self.out.join(BEST_DIR);
+        let tmp = self.out.join(format!("{BEST_DIR}.tmp"));
+        let _ = std::fs::remove_dir_all(&tmp);
+        self.maddpg.save(
+            &tmp,
+            &CheckpointExtra {
+                episode: u64::from(episodes_done),
+                command: &self.plan.command,
+                replay: None,
+            },
+        )?;
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::rename(&tmp, &dir).with_context(|| format!("installing {}", dir.display()))
     }
 
     fn poll(&mut self) -> Result<()> {
@@ -401,6 +522,8 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let metrics = prepare_csv(&out.join(METRICS_FILE), METRICS_HEADER, plan.start_episode)?;
     let eval = prepare_csv(&out.join(EVAL_FILE), EVAL_HEADER, plan.start_episode + 1)?;
+    // A resumed run continues the selection from the rounds evaluated before its start.
+    let best = best_in_eval_csv(&out.join(EVAL_FILE), plan.eval_maps.len())?;
     let n_params = maddpg.actor_weights()?.len();
     let ports = TrainerPorts::open(&args.run_id, n_params)?;
     ports.wait_for_robots(n, ROBOTS_TIMEOUT)?;
@@ -419,6 +542,8 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
         metrics,
         eval,
         assemblies: BTreeMap::new(),
+        eval_rounds: BTreeMap::new(),
+        best,
         version: plan.start_episode + 1,
         started: Instant::now(),
         ended: false,
@@ -466,4 +591,49 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
         lp.poll()?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_best_round_is_complete_fully_reached_shortest_and_earliest_on_ties() {
+        let dir = std::env::temp_dir().join(format!("dme-best-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join(EVAL_FILE);
+        let row = |e: u32, k: u32, d: f64, reached: u32| {
+            format!("{e},{k},gen:office:seed={k},dme-drl,{d:.3},100,0.95,{reached},1.0,1,1\n")
+        };
+        let mut text = format!("{EVAL_HEADER}\n");
+        for r in [
+            row(2, 0, 10.0, 1),
+            row(2, 1, 20.0, 1),
+            // Shorter, but one map was not explored to the target.
+            row(4, 0, 5.0, 1),
+            row(4, 1, 5.0, 0),
+            // Shorter, but incomplete (the run stopped mid-round).
+            row(6, 0, 1.0, 1),
+            // As short as episode 2: the earlier one stays.
+            row(8, 0, 15.0, 1),
+            row(8, 1, 15.0, 1),
+        ] {
+            text.push_str(&r);
+        }
+        std::fs::write(&path, text).expect("write");
+        let best = best_in_eval_csv(&path, 2).expect("parses");
+        assert_eq!(
+            best,
+            Some(BestEval {
+                episode: 2,
+                distance_cells: 30.0
+            })
+        );
+        std::fs::write(&path, format!("{EVAL_HEADER}\n2,0,x\n")).expect("write");
+        assert!(
+            best_in_eval_csv(&path, 2).is_err(),
+            "a malformed row is an error"
+        );
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
 }
