@@ -468,7 +468,7 @@ pub fn training_figure(c: &TrainingCurve, title: &str, path: &Path) -> Result<()
         bottom
             .configure_mesh()
             .x_desc("training episode")
-            .y_desc("held-out distance to 95 % (m)")
+            .y_desc("validation distance to 95 % (m)")
             .axis_desc_style((FONT, AXIS_DESC_PX))
             .label_style((FONT, LABEL_PX))
             .bold_line_style(GRID_GREY)
