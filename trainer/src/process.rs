@@ -335,19 +335,7 @@ impl Loop {
 
     /// Writes the current actor (and trainer state, without replay) to `best/`.
     fn save_best(&self, episodes_done: u32) -> Result<()> {
-        let dir = self.out.join(BEST_DIR);
-        let tmp = self.out.join(format!("{BEST_DIR}.tmp"));
-        let _ = std::fs::remove_dir_all(&tmp);
-        self.maddpg.save(
-            &tmp,
-            &CheckpointExtra {
-                episode: u64::from(episodes_done),
-                command: &self.plan.command,
-                replay: None,
-            },
-        )?;
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::rename(&tmp, &dir).with_context(|| format!("installing {}", dir.display()))
+        self.save_swapped(BEST_DIR, episodes_done, false)
     }
 
     fn poll(&mut self) -> Result<()> {
@@ -433,24 +421,32 @@ impl Loop {
         })
     }
 
-    /// Writes a complete checkpoint into a fresh directory and swaps it in for the
-    /// previous one, so an interruption never leaves a mix of two checkpoints.
+    /// Writes a complete checkpoint (with the replay snapshot and the loop state).
     fn checkpoint(&self, episodes_done: u32) -> Result<()> {
-        let dir = self.out.join(CHECKPOINT_DIR);
-        let tmp = self.out.join(format!("{CHECKPOINT_DIR}.tmp"));
-        let prev = self.out.join(format!("{CHECKPOINT_DIR}.prev"));
+        self.save_swapped(CHECKPOINT_DIR, episodes_done, true)
+    }
+
+    /// Writes a checkpoint into a fresh directory and swaps it in for the previous one
+    /// named `name`, so an interruption never leaves a mix of two. `full` adds the replay
+    /// snapshot and the loop state that resuming needs.
+    fn save_swapped(&self, name: &str, episodes_done: u32, full: bool) -> Result<()> {
+        let dir = self.out.join(name);
+        let tmp = self.out.join(format!("{name}.tmp"));
+        let prev = self.out.join(format!("{name}.prev"));
         let _ = std::fs::remove_dir_all(&tmp);
         self.maddpg.save(
             &tmp,
             &CheckpointExtra {
                 episode: u64::from(episodes_done),
                 command: &self.plan.command,
-                replay: Some(&self.replay),
+                replay: full.then_some(&self.replay),
             },
         )?;
-        let path = tmp.join(LOOP_STATE_FILE);
-        std::fs::write(&path, serde_json::to_string_pretty(&self.state)?)
-            .with_context(|| format!("writing {}", path.display()))?;
+        if full {
+            let path = tmp.join(LOOP_STATE_FILE);
+            std::fs::write(&path, serde_json::to_string_pretty(&self.state)?)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
         let _ = std::fs::remove_dir_all(&prev);
         if dir.exists() {
             std::fs::rename(&dir, &prev)
