@@ -73,11 +73,30 @@ struct BestEval {
 
 /// The evaluation rounds in progress: per training episode, the distance so far, the
 /// maps reported and whether all of them reached the target.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct EvalRound {
     distance_cells: f64,
     maps: usize,
     all_reached: bool,
+}
+
+impl Default for EvalRound {
+    fn default() -> Self {
+        Self {
+            distance_cells: 0.0,
+            maps: 0,
+            all_reached: true,
+        }
+    }
+}
+
+impl EvalRound {
+    /// Counts one validation map's episode.
+    fn add(&mut self, distance_cells: f64, reached: bool) {
+        self.distance_cells += distance_cells;
+        self.maps += 1;
+        self.all_reached &= reached;
+    }
 }
 
 /// The best complete evaluation round in an `eval.csv`: the smallest total distance among
@@ -97,13 +116,7 @@ fn best_in_eval_csv(path: &Path, n_maps: usize) -> Result<Option<BestEval>> {
         let (Some(episode), Some(distance), Some(reached)) = parsed else {
             bail!("{}: malformed row {line:?}", path.display());
         };
-        let round = rounds.entry(episode).or_insert(EvalRound {
-            all_reached: true,
-            ..EvalRound::default()
-        });
-        round.distance_cells += distance;
-        round.maps += 1;
-        round.all_reached &= reached;
+        rounds.entry(episode).or_default().add(distance, reached);
     }
     let mut best: Option<BestEval> = None;
     for (episode, r) in rounds {
@@ -296,18 +309,13 @@ impl Loop {
     /// Adds one evaluation episode to its round; when the round is complete and beats the
     /// best so far, saves the evaluated actor as the best checkpoint.
     fn score_eval(&mut self, s: &EpisodeSummary) -> Result<()> {
-        let round = self.eval_rounds.entry(s.episode).or_insert(EvalRound {
-            all_reached: true,
-            ..EvalRound::default()
-        });
         // Score the distance as eval.csv records it (3 decimals), so that a resumed run,
         // which rebuilds the earlier rounds from that file, compares the same numbers.
         let recorded: f64 = format!("{:.3}", s.distance_cells)
             .parse()
             .context("formatting a distance")?;
-        round.distance_cells += recorded;
-        round.maps += 1;
-        round.all_reached &= s.reached != 0;
+        let round = self.eval_rounds.entry(s.episode).or_default();
+        round.add(recorded, s.reached != 0);
         if round.maps < self.plan.eval_maps.len() {
             return Ok(());
         }

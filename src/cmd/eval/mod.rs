@@ -54,7 +54,7 @@ const SETTINGS_FORMAT: u32 = 1;
 const COVERAGE_TARGET: f64 = 0.95;
 
 /// The policies evaluated by default: the paper's four methods, then two more baselines.
-const DEFAULT_POLICIES: [PolicyKind; 6] = [
+pub(super) const DEFAULT_POLICIES: [PolicyKind; 6] = [
     PolicyKind::DmeDrl,
     PolicyKind::Maddpg,
     PolicyKind::Rf,

@@ -106,6 +106,38 @@ pub fn policy_colour(policy: PolicyKind) -> RGBColor {
 }
 
 /// Maps a plotters drawing error into anyhow.
+/// One panel of a training curve: episodes on x from 0 to `x_max`, `y` with `y_decimals`
+/// decimals on its labels, the shared fonts and grid.
+fn curve_panel<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    x_max: f64,
+    y: std::ops::Range<f64>,
+    y_desc: &str,
+    y_decimals: usize,
+) -> Result<ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
+    let mut chart = drawing(
+        ChartBuilder::on(area)
+            .margin(CHART_MARGIN_PX)
+            .x_label_area_size(X_LABEL_AREA_PX)
+            .y_label_area_size(Y_LABEL_AREA_PX)
+            .build_cartesian_2d(0.0..x_max, y),
+    )?;
+    drawing(
+        chart
+            .configure_mesh()
+            .x_desc("training episode")
+            .y_desc(y_desc)
+            .axis_desc_style((FONT, AXIS_DESC_PX))
+            .label_style((FONT, LABEL_PX))
+            .bold_line_style(GRID_GREY)
+            .light_line_style(TRANSPARENT)
+            .y_label_formatter(&|v| format!("{v:.y_decimals$}"))
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .draw(),
+    )?;
+    Ok(chart)
+}
+
 fn drawing<T, E: std::fmt::Display>(r: std::result::Result<T, E>) -> Result<T> {
     r.map_err(|e| anyhow!("drawing: {e}"))
 }
@@ -401,24 +433,12 @@ pub fn training_figure(c: &TrainingCurve, title: &str, path: &Path) -> Result<()
     } else {
         (0.0, 1.0)
     };
-    let mut top = drawing(
-        ChartBuilder::on(&panels[0])
-            .margin(CHART_MARGIN_PX)
-            .x_label_area_size(X_LABEL_AREA_PX)
-            .y_label_area_size(Y_LABEL_AREA_PX)
-            .build_cartesian_2d(0.0..x_max, r_lo..r_hi),
-    )?;
-    drawing(
-        top.configure_mesh()
-            .x_desc("training episode")
-            .y_desc("episodic return (mean over robots)")
-            .axis_desc_style((FONT, AXIS_DESC_PX))
-            .label_style((FONT, LABEL_PX))
-            .bold_line_style(GRID_GREY)
-            .light_line_style(TRANSPARENT)
-            .y_label_formatter(&|y| format!("{y:.1}"))
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .draw(),
+    let mut top = curve_panel(
+        &panels[0],
+        x_max,
+        r_lo..r_hi,
+        "episodic return (mean over robots)",
+        1,
     )?;
     drawing(
         top.draw_series(
@@ -457,25 +477,12 @@ pub fn training_figure(c: &TrainingCurve, title: &str, path: &Path) -> Result<()
         .chain(c.nf_reference)
         .fold(1.0, f64::max)
         * HEADROOM;
-    let mut bottom = drawing(
-        ChartBuilder::on(&panels[1])
-            .margin(CHART_MARGIN_PX)
-            .x_label_area_size(X_LABEL_AREA_PX)
-            .y_label_area_size(Y_LABEL_AREA_PX)
-            .build_cartesian_2d(0.0..x_max, 0.0..d_hi),
-    )?;
-    drawing(
-        bottom
-            .configure_mesh()
-            .x_desc("training episode")
-            .y_desc("validation distance to 95 % (m)")
-            .axis_desc_style((FONT, AXIS_DESC_PX))
-            .label_style((FONT, LABEL_PX))
-            .bold_line_style(GRID_GREY)
-            .light_line_style(TRANSPARENT)
-            .y_label_formatter(&|y| format!("{y:.0}"))
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .draw(),
+    let mut bottom = curve_panel(
+        &panels[1],
+        x_max,
+        0.0..d_hi,
+        "validation distance to 95 % (m)",
+        0,
     )?;
     drawing(bottom.draw_series(
         LineSeries::new(c.eval.clone(), colour.stroke_width(LINE_WIDTH_PX)).point_size(5),

@@ -14,14 +14,7 @@ const BASELINES: [PolicyKind; 4] = [
     PolicyKind::Utility,
     PolicyKind::NfSector,
 ];
-const ALL_SIX: [PolicyKind; 6] = [
-    PolicyKind::DmeDrl,
-    PolicyKind::Maddpg,
-    PolicyKind::Rf,
-    PolicyKind::Nf,
-    PolicyKind::Utility,
-    PolicyKind::NfSector,
-];
+const ALL_SIX: [PolicyKind; 6] = super::DEFAULT_POLICIES;
 
 fn input(sizes: PlanSizes, policies: &[PolicyKind], comm: &[PolicyKind]) -> PlanInput {
     PlanInput {
