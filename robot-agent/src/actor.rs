@@ -6,18 +6,24 @@
 //! - [`LearnedKind::Maddpg`]: the raw-MADDPG baseline, an MLP over the raw vector
 //!   (aux + laser ranges): no map, no history.
 //!
-//! The CNN is built from "patchify" convolutions whose stride equals their kernel, so each
-//! is a reshape plus a matmul: on this CPU candle's conv backward is about 10x slower than
-//! PyTorch's while its matmul is competitive (design section 6).
+//! [`NetConfig`] switches the parts independently (`map`, `laser`, the frame spec), which
+//! is how the ablations are built.
 //!
-//! Shapes: frames `(B, K, C, S, S)`, aux `(B, AUX_DIM)` or raw `(B, RAW_DIM)`, mask `(B, 8)`
-//! with 1 for sectors holding a reachable frontier; logits `(B, 8)`, masked sectors set to
-//! [`MASKED_LOGIT`].
+//! The CNN is built from "patchify" convolutions whose stride equals their kernel, so each
+//! is a gather plus a matmul. The encoder and the GRU run as fused kernels with
+//! hand-written backward passes (`crate::kernels`); the plain candle composition of the
+//! same function is kept as `forward_reference`, the oracle of their tests.
+//!
+//! Shapes: frames `(B, K, C, H, W)` (see `ObsSpec::frame_dims`), vector `(B, vector_len)`,
+//! mask `(B, 8)` with 1 for sectors holding a reachable frontier; logits `(B, 8)`, masked
+//! sectors set to [`MASKED_LOGIT`].
 //!
 //! candle's CPU RNG cannot be seeded, so every network is re-initialised from a seeded
 //! ChaCha RNG after construction ([`reseed`]).
 
-use crate::obs::{AUX_DIM, CHANNELS, ObsSpec, RAW_DIM};
+use crate::kernels::encoder::{EncoderShape, PATCH1, PATCH2, encode};
+use crate::kernels::gru::{GruShape, gru_last};
+use crate::obs::{AUX_DIM, LASER_BEAMS, ObsSpec};
 use candle_core::{D, DType, Device, Module, Result, Tensor};
 use candle_nn::{GRU, GRUConfig, Linear, RNN, VarBuilder, VarMap, linear};
 use rand::Rng;
@@ -26,10 +32,6 @@ use shared::frontier::N_SECTORS;
 
 /// Logit given to masked (empty) sectors.
 pub const MASKED_LOGIT: f64 = -1e9;
-/// Patch side of the first patchify layer.
-const PATCH1: usize = 4;
-/// Patch side of the second patchify layer.
-const PATCH2: usize = 2;
 
 /// Which learned policy a network belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -41,13 +43,18 @@ pub enum LearnedKind {
     Maddpg,
 }
 
-/// Network sizes.
+/// Network sizes and inputs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct NetConfig {
     /// Which policy.
     pub kind: LearnedKind,
-    /// Observation shape (frames and history length).
+    /// Observation shape (views, channels and history length).
     pub obs: ObsSpec,
+    /// Whether the actor reads map frames through the CNN and the GRU (DME-DRL; off in
+    /// the "no CNN" ablation and in raw MADDPG).
+    pub map: bool,
+    /// Whether the vector ends with the laser ranges (raw MADDPG).
+    pub laser: bool,
     /// Channels after the first patchify layer.
     pub enc1: usize,
     /// Channels after the second patchify layer.
@@ -64,6 +71,8 @@ impl NetConfig {
         Self {
             kind,
             obs: ObsSpec::default(),
+            map: kind == LearnedKind::DmeDrl,
+            laser: kind == LearnedKind::Maddpg,
             enc1: 16,
             enc2: 32,
             embed: 128,
@@ -71,77 +80,176 @@ impl NetConfig {
         }
     }
 
-    /// Length of the scalar input vector (aux or raw).
+    /// Length of the scalar input vector (aux, plus the laser ranges if any).
     pub fn vector_len(&self) -> usize {
-        match self.kind {
-            LearnedKind::DmeDrl => AUX_DIM,
-            LearnedKind::Maddpg => RAW_DIM,
-        }
+        AUX_DIM + if self.laser { LASER_BEAMS } else { 0 }
     }
 
     /// True if the policy reads map frames.
     pub fn uses_frames(&self) -> bool {
-        self.kind == LearnedKind::DmeDrl
+        self.map
+    }
+
+    /// The frame encoder's shapes.
+    pub fn encoder_shape(&self) -> EncoderShape {
+        let (channels, height, width) = self.obs.frame_dims();
+        EncoderShape {
+            channels,
+            height,
+            width,
+            enc1: self.enc1,
+            enc2: self.enc2,
+            embed: self.embed,
+        }
     }
 }
 
-/// Per-frame encoder: two patchify convolutions and a linear layer.
+/// Per-frame encoder: two patchify convolutions and a linear layer, each with a ReLU.
+/// [`forward`](Self::forward) runs the fused kernel (`crate::kernels::encoder`);
+/// [`forward_reference`](Self::forward_reference) the same function as plain candle ops.
 #[derive(Debug, Clone)]
 pub struct FrameEncoder {
     p1: Linear,
     p2: Linear,
     fc: Linear,
-    size: usize,
-    enc1: usize,
+    shape: EncoderShape,
 }
 
 impl FrameEncoder {
     /// Builds the encoder for frames of `cfg.obs`.
     pub fn new(cfg: &NetConfig, vb: VarBuilder) -> Result<Self> {
-        let s = cfg.obs.size;
-        if !s.is_multiple_of(PATCH1 * PATCH2) {
+        let shape = cfg.encoder_shape();
+        if !shape.is_valid() {
             candle_core::bail!(
-                "observation size {s} must be a multiple of {}",
+                "frames of {}x{} cells do not divide into {}x{} patches",
+                shape.height,
+                shape.width,
+                PATCH1 * PATCH2,
                 PATCH1 * PATCH2
             );
         }
-        let cells2 = (s / (PATCH1 * PATCH2)).pow(2);
         Ok(Self {
-            p1: linear(CHANNELS * PATCH1 * PATCH1, cfg.enc1, vb.pp("p1"))?,
+            p1: linear(shape.channels * PATCH1 * PATCH1, cfg.enc1, vb.pp("p1"))?,
             p2: linear(cfg.enc1 * PATCH2 * PATCH2, cfg.enc2, vb.pp("p2"))?,
-            fc: linear(cells2 * cfg.enc2, cfg.embed, vb.pp("fc"))?,
-            size: s,
-            enc1: cfg.enc1,
+            fc: linear(shape.fc_inputs(), cfg.embed, vb.pp("fc"))?,
+            shape,
         })
     }
 
-    /// `(B, C, S, S)` -> `(B, embed)`.
+    /// The encoder's shapes.
+    pub fn shape(&self) -> &EncoderShape {
+        &self.shape
+    }
+
+    /// All parameters as one flat tensor, in the fused kernel's order.
+    fn flat_params(&self) -> Result<Tensor> {
+        let mut parts = Vec::with_capacity(6);
+        for layer in [&self.p1, &self.p2, &self.fc] {
+            parts.push(layer.weight().flatten_all()?);
+            let bias = layer
+                .bias()
+                .ok_or_else(|| candle_core::Error::Msg("encoder layer without bias".into()))?;
+            parts.push(bias.clone());
+        }
+        Tensor::cat(&parts, 0)
+    }
+
+    /// `(B, C, H, W)` -> `(B, embed)`, with the fused kernel.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        encode(x, &self.flat_params()?, self.shape)
+    }
+
+    /// The same as [`forward`](Self::forward) without building a backward pass.
+    pub fn forward_no_grad(&self, x: &Tensor) -> Result<Tensor> {
+        encode(x, &self.flat_params()?.detach(), self.shape)
+    }
+
+    /// `(B, C, H, W)` -> `(B, embed)` as plain candle ops (the reference of the kernel).
+    pub fn forward_reference(&self, x: &Tensor) -> Result<Tensor> {
         let b = x.dim(0)?;
-        let (s, g1, g2) = (self.size, self.size / PATCH1, self.size / (PATCH1 * PATCH2));
-        // (B, C, g1, P1, g1, P1) -> (B, g1, g1, C, P1, P1) -> (B, g1*g1, C*P1*P1)
+        let s = &self.shape;
+        let (c, g1y, g1x) = (s.channels, s.height / PATCH1, s.width / PATCH1);
+        let (g2y, g2x) = (g1y / PATCH2, g1x / PATCH2);
+        // (B, C, g1y, P1, g1x, P1) -> (B, g1y, g1x, C, P1, P1) -> (B, g1y*g1x, C*P1*P1)
         let h = x
-            .reshape(vec![b, CHANNELS, g1, PATCH1, g1, PATCH1])?
+            .reshape(vec![b, c, g1y, PATCH1, g1x, PATCH1])?
             .permute((0, 2, 4, 1, 3, 5))?
             .contiguous()?
-            .reshape((b, g1 * g1, CHANNELS * PATCH1 * PATCH1))?;
-        debug_assert_eq!(g1 * PATCH1, s);
+            .reshape((b, g1y * g1x, c * PATCH1 * PATCH1))?;
         let h = self.p1.forward(&h)?.relu()?;
-        // (B, g1, g1, E1) = (B, g2, P2, g2, P2, E1) -> (B, g2, g2, P2, P2, E1)
+        // (B, g1y, g1x, E1) = (B, g2y, P2, g2x, P2, E1) -> (B, g2y, g2x, P2, P2, E1)
         let h = h
-            .reshape(vec![b, g2, PATCH2, g2, PATCH2, self.enc1])?
+            .reshape(vec![b, g2y, PATCH2, g2x, PATCH2, s.enc1])?
             .permute((0, 1, 3, 2, 4, 5))?
             .contiguous()?
-            .reshape((b, g2 * g2, PATCH2 * PATCH2 * self.enc1))?;
+            .reshape((b, g2y * g2x, PATCH2 * PATCH2 * s.enc1))?;
         let h = self.p2.forward(&h)?.relu()?;
         self.fc.forward(&h.flatten_from(1)?)?.relu()
+    }
+}
+
+/// The GRU over a frame history: candle's `GRU` (the reference) and the same variables as
+/// one flat tensor for the fused kernel (`crate::kernels::gru`).
+#[derive(Debug, Clone)]
+struct HistoryGru {
+    gru: GRU,
+    params: [Tensor; 4],
+    shape: GruShape,
+}
+
+impl HistoryGru {
+    fn new(input: usize, hidden: usize, vb: VarBuilder) -> Result<Self> {
+        let gru = candle_nn::gru(input, hidden, GRUConfig::default(), vb.clone())?;
+        // The variables candle's GRU just created, fetched by name.
+        let g = 3 * hidden;
+        let params = [
+            vb.get((g, input), "weight_ih_l0")?,
+            vb.get((g, hidden), "weight_hh_l0")?,
+            vb.get(g, "bias_ih_l0")?,
+            vb.get(g, "bias_hh_l0")?,
+        ];
+        Ok(Self {
+            gru,
+            params,
+            shape: GruShape { input, hidden },
+        })
+    }
+
+    fn flat_params(&self) -> Result<Tensor> {
+        let parts = self
+            .params
+            .iter()
+            .map(|p| p.flatten_all())
+            .collect::<Result<Vec<_>>>()?;
+        Tensor::cat(&parts, 0)
+    }
+
+    /// Last hidden state `(B, H)` of `x` `(B, K, E)` from a zero state.
+    fn last(&self, x: &Tensor, grad: bool) -> Result<Tensor> {
+        let params = self.flat_params()?;
+        if grad {
+            gru_last(x, &params, self.shape)
+        } else {
+            gru_last(&x.detach(), &params.detach(), self.shape)
+        }
+    }
+
+    /// The same with candle's GRU step by step (the reference of the kernel).
+    fn last_reference(&self, x: &Tensor) -> Result<Tensor> {
+        let (b, k) = (x.dim(0)?, x.dim(1)?);
+        // Zero initial state (the reference code drew it at random on every pass).
+        let mut state = self.gru.zero_state(b)?;
+        for t in 0..k {
+            state = self.gru.step(&x.narrow(1, t, 1)?.squeeze(1)?, &state)?;
+        }
+        Ok(state.h().clone())
     }
 }
 
 /// A batch of actor inputs.
 #[derive(Debug, Clone)]
 pub struct ActorInput {
-    /// `(B, K, C, S, S)` frames, oldest first (DME-DRL only).
+    /// `(B, K, C, H, W)` frames, oldest first (DME-DRL only).
     pub frames: Option<Tensor>,
     /// `(B, vector_len)` aux or raw vector.
     pub vector: Tensor,
@@ -149,12 +257,23 @@ pub struct ActorInput {
     pub mask: Tensor,
 }
 
+/// How [`Actor`] computes its map branch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Path {
+    /// Fused kernels, with a backward pass.
+    Fused,
+    /// Fused kernels, forward only.
+    FusedNoGrad,
+    /// Plain candle ops (the reference).
+    Reference,
+}
+
 /// An actor network (either kind).
 #[derive(Debug, Clone)]
 pub struct Actor {
     cfg: NetConfig,
     enc: Option<FrameEncoder>,
-    gru: Option<GRU>,
+    gru: Option<HistoryGru>,
     h1: Linear,
     h2: Linear,
     out: Linear,
@@ -166,12 +285,7 @@ impl Actor {
         let (enc, gru, head_in) = if cfg.uses_frames() {
             (
                 Some(FrameEncoder::new(cfg, vb.pp("enc"))?),
-                Some(candle_nn::gru(
-                    cfg.embed,
-                    cfg.hidden,
-                    GRUConfig::default(),
-                    vb.pp("gru"),
-                )?),
+                Some(HistoryGru::new(cfg.embed, cfg.hidden, vb.pp("gru"))?),
                 cfg.hidden + cfg.vector_len(),
             )
         } else {
@@ -192,21 +306,41 @@ impl Actor {
         &self.cfg
     }
 
-    /// Masked logits `(B, 8)`.
+    /// Masked logits `(B, 8)` (fused kernels, differentiable).
     pub fn forward(&self, input: &ActorInput) -> Result<Tensor> {
+        self.forward_with(input, Path::Fused)
+    }
+
+    /// Masked logits `(B, 8)` without building a backward pass through the map branch
+    /// (acting, target networks).
+    pub fn forward_no_grad(&self, input: &ActorInput) -> Result<Tensor> {
+        Ok(self.forward_with(input, Path::FusedNoGrad)?.detach())
+    }
+
+    /// Masked logits `(B, 8)` with the plain candle composition, the reference the fused
+    /// kernels are tested against.
+    pub fn forward_reference(&self, input: &ActorInput) -> Result<Tensor> {
+        self.forward_with(input, Path::Reference)
+    }
+
+    fn forward_with(&self, input: &ActorInput, path: Path) -> Result<Tensor> {
         let x = match (&self.enc, &self.gru, &input.frames) {
             (Some(enc), Some(gru), Some(frames)) => {
                 let (b, k) = (frames.dim(0)?, frames.dim(1)?);
-                let s = self.cfg.obs.size;
-                let e = enc
-                    .forward(&frames.reshape((b * k, CHANNELS, s, s))?)?
-                    .reshape((b, k, self.cfg.embed))?;
-                // Zero initial state (the reference drew it at random on every pass).
-                let mut state = gru.zero_state(b)?;
-                for t in 0..k {
-                    state = gru.step(&e.narrow(1, t, 1)?.squeeze(1)?, &state)?;
+                let s = enc.shape();
+                let flat = frames.reshape((b * k, s.channels, s.height, s.width))?;
+                let e = match path {
+                    Path::Fused => enc.forward(&flat)?,
+                    Path::FusedNoGrad => enc.forward_no_grad(&flat)?,
+                    Path::Reference => enc.forward_reference(&flat)?,
                 }
-                Tensor::cat(&[state.h(), &input.vector], D::Minus1)?
+                .reshape((b, k, self.cfg.embed))?;
+                let h = match path {
+                    Path::Fused => gru.last(&e, true)?,
+                    Path::FusedNoGrad => gru.last(&e, false)?,
+                    Path::Reference => gru.last_reference(&e)?,
+                };
+                Tensor::cat(&[&h, &input.vector], D::Minus1)?
             }
             (None, None, _) => input.vector.clone(),
             _ => candle_core::bail!("DME-DRL actor needs frames"),
@@ -367,10 +501,10 @@ impl ActorRuntime {
         let cfg = self.actor.config();
         let dev = Device::Cpu;
         let frames = if cfg.uses_frames() {
-            let s = cfg.obs.size;
+            let (c, h, w) = cfg.obs.frame_dims();
             Some(Tensor::from_slice(
                 frames,
-                (1, cfg.obs.frames, CHANNELS, s, s),
+                (1, cfg.obs.frames, c, h, w),
                 &dev,
             )?)
         } else {
@@ -382,7 +516,10 @@ impl ActorRuntime {
             vector: Tensor::from_slice(vector, (1, vector.len()), &dev)?,
             mask: Tensor::from_vec(mask, (1, N_SECTORS), &dev)?,
         };
-        self.actor.forward(&input)?.squeeze(0)?.to_vec1::<f32>()
+        self.actor
+            .forward_no_grad(&input)?
+            .squeeze(0)?
+            .to_vec1::<f32>()
     }
 }
 

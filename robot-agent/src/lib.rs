@@ -7,6 +7,7 @@ pub mod actor;
 pub mod agent;
 pub mod checkpoint;
 pub mod ipc;
+pub mod kernels;
 pub mod obs;
 pub mod policy;
 
@@ -83,15 +84,10 @@ fn ensure_weights(
             if h.version > want {
                 bail!("got weights version {} while waiting for {want}", h.version);
             }
-            if let Some(actor) = agent.policy_mut().actor_mut() {
-                if h.layout_hash != actor.layout_hash() {
-                    bail!(
-                        "weights version {} do not fit this actor (layout differs)",
-                        h.version
-                    );
-                }
-                actor::load_flat(actor.var_map(), &flat)?;
-            }
+            agent
+                .policy_mut()
+                .load_weights(h.layout_hash, &flat)
+                .with_context(|| format!("weights version {}", h.version))?;
             *loaded = h.version;
             continue;
         }

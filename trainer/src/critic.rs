@@ -11,11 +11,16 @@
 //! per-robot features are computed once, `(B, N, F)`, permuted into the `N` self-first
 //! orders, `(B, N, N, F)`, and flattened into `B * N` rows (row `b * N + i` is `Q_i` of
 //! transition `b`).
+//!
+//! The actor's expected-Q gradient needs `Q_i` at each of the 8 own actions
+//! ([`Critic::q_every_own_action`]). Only the own one-hot block of the first layer's input
+//! changes between them, so the first layer is evaluated once per row and the 8 variants
+//! add one weight column each: `fc1(x + e_k) = fc1(x) + W1[:, own_k]`. That is 8 times
+//! less work in the widest layer than running `8 * B * N` full rows.
 
 use candle_core::{D, Module, Result, Tensor};
 use candle_nn::{Linear, VarBuilder, linear};
 use robot_agent::actor::{FrameEncoder, NetConfig};
-use robot_agent::obs::CHANNELS;
 use shared::frontier::N_SECTORS;
 
 /// Default hidden width of the critic MLP.
@@ -96,17 +101,38 @@ impl Critic {
     }
 
     /// Per-robot observation features `(B, N, F)`: `[encoder(latest frame), vector]`
-    /// (DME-DRL) or the vector itself. `latest_frames` is `(B, N, C, S, S)`, `vector`
+    /// (DME-DRL) or the vector itself. `latest_frames` is `(B, N, C, H, W)`, `vector`
     /// `(B, N, V)`.
     pub fn features(&self, latest_frames: Option<&Tensor>, vector: &Tensor) -> Result<Tensor> {
+        self.features_with(latest_frames, vector, true)
+    }
+
+    /// [`features`](Self::features) as constants (no backward pass).
+    pub fn features_no_grad(
+        &self,
+        latest_frames: Option<&Tensor>,
+        vector: &Tensor,
+    ) -> Result<Tensor> {
+        Ok(self.features_with(latest_frames, vector, false)?.detach())
+    }
+
+    fn features_with(
+        &self,
+        latest_frames: Option<&Tensor>,
+        vector: &Tensor,
+        grad: bool,
+    ) -> Result<Tensor> {
         let (b, n, _) = vector.dims3()?;
         match (&self.enc, latest_frames) {
             (Some(enc), Some(frames)) => {
-                let s = self.net.obs.size;
-                let e = enc
-                    .forward(&frames.reshape((b * n, CHANNELS, s, s))?)?
-                    .reshape((b, n, self.net.embed))?;
-                Tensor::cat(&[&e, vector], D::Minus1)
+                let s = enc.shape();
+                let flat = frames.reshape((b * n, s.channels, s.height, s.width))?;
+                let e = if grad {
+                    enc.forward(&flat)?
+                } else {
+                    enc.forward_no_grad(&flat)?
+                };
+                Tensor::cat(&[&e.reshape((b, n, self.net.embed))?, vector], D::Minus1)
             }
             (None, _) => Ok(vector.clone()),
             (Some(_), None) => candle_core::bail!("the DME-DRL critic needs frames"),
@@ -135,6 +161,50 @@ impl Critic {
         self.q_rows(&self_first(&f)?, &self_first(action)?)
     }
 
+    /// [`q_all`](Self::q_all) as constants, without a backward pass (target critic).
+    pub fn q_all_no_grad(
+        &self,
+        latest_frames: Option<&Tensor>,
+        vector: &Tensor,
+        action: &Tensor,
+    ) -> Result<Tensor> {
+        let f = self.features_no_grad(latest_frames, vector)?;
+        Ok(self
+            .q_rows(&self_first(&f)?, &self_first(action)?)?
+            .detach())
+    }
+
+    /// `Q_i` with robot `i`'s own action replaced by each of the 8 one-hot actions and the
+    /// others' actions kept, `(B * N, 8)` (column k: own action `e_k`), as constants.
+    /// `features` `(B, N, N, F)` and `actions` `(B, N, N, 8)` are self-first; slot 0's
+    /// action is ignored.
+    pub fn q_every_own_action(&self, features: &Tensor, actions: &Tensor) -> Result<Tensor> {
+        let (b, n, _, f) = features.dims4()?;
+        let rows = b * n;
+        let own_zero = actions.narrow(2, 0, 1)?.zeros_like()?;
+        let actions = if n > 1 {
+            Tensor::cat(&[&own_zero, &actions.narrow(2, 1, n - 1)?], 2)?
+        } else {
+            own_zero
+        };
+        let x = Tensor::cat(&[features, &actions], D::Minus1)?
+            .reshape((rows, n * (f + N_SECTORS)))?
+            .detach();
+        let base = self.fc1.forward(&x)?.detach(); // (rows, hidden)
+        let w1 = self.fc1.weight().detach(); // (hidden, n * (F + 8))
+        // Row k: the first-layer weights of own action k, (8, hidden).
+        let own = w1.narrow(1, f, N_SECTORS)?.t()?.contiguous()?;
+        let hidden = base.dim(1)?;
+        let pre = base
+            .unsqueeze(0)?
+            .broadcast_add(&own.unsqueeze(1)?)?
+            .reshape((N_SECTORS * rows, hidden))?; // row k * rows + r
+        let h = pre.relu()?;
+        let h = self.fc2.forward(&h)?.relu()?;
+        let q = self.out.forward(&h)?; // (8 * rows, 1)
+        Ok(q.reshape((N_SECTORS, rows))?.t()?.contiguous()?.detach())
+    }
+
     /// `Q` of robot 0 of the given inputs, `(B, 1)`: the inputs must already be ordered
     /// self-first (the robot being evaluated in slot 0). Shapes as in [`q_all`](Self::q_all).
     pub fn forward(
@@ -158,7 +228,7 @@ impl Critic {
     }
 }
 
-/// The latest frame of each history: `(B, N, K, C, S, S)` -> `(B, N, C, S, S)`.
+/// The latest frame of each history: `(B, N, K, C, H, W)` -> `(B, N, C, H, W)`.
 pub fn latest_frames(frames: &Tensor) -> Result<Tensor> {
     let k = frames.dim(2)?;
     frames.narrow(2, k - 1, 1)?.squeeze(2)

@@ -33,7 +33,6 @@ use candle_nn::{VarBuilder, VarMap};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use robot_agent::actor::{Actor, ActorInput, NetConfig, flat_params, reseed};
-use robot_agent::obs::CHANNELS;
 use shared::frontier::N_SECTORS;
 use shared::rng::{Stream, derive_seed, rng_for};
 use std::time::Instant;
@@ -208,8 +207,8 @@ fn actor_rows(
     let rows = b * n;
     let frames = match frames {
         Some(f) => {
-            let s = net.obs.size;
-            Some(f.reshape((rows, net.obs.frames, CHANNELS, s, s))?)
+            let (c, h, w) = net.obs.frame_dims();
+            Some(f.reshape(vec![rows, net.obs.frames, c, h, w])?)
         }
         None => None,
     };
@@ -339,6 +338,46 @@ impl Maddpg {
             .context("sampling a minibatch")
     }
 
+    /// Runs `count` updates with minibatches drawn from `replay`, building each next
+    /// minibatch (dequantising its frames) on a second thread while the current update
+    /// runs. The sampling RNG is drawn in the same order as `count` calls of
+    /// [`sample_batch`](Self::sample_batch) + [`update`](Self::update), so the result is
+    /// bit-identical to that loop.
+    pub fn run_updates(
+        &mut self,
+        replay: &ReplayBuffer,
+        count: u64,
+    ) -> anyhow::Result<Vec<UpdateStats>> {
+        let mut out = Vec::with_capacity(count as usize);
+        if count == 0 {
+            return Ok(out);
+        }
+        let batch_size = self.cfg.batch_size;
+        std::thread::scope(|scope| -> anyhow::Result<()> {
+            let refs = replay
+                .sample_refs(batch_size, &mut self.sample_rng)
+                .context("sampling a minibatch")?;
+            let mut pending = Some(scope.spawn(move || replay.batch(&refs)));
+            for u in 0..count {
+                let batch = pending
+                    .take()
+                    .context("no minibatch under way")?
+                    .join()
+                    .map_err(|_| anyhow::anyhow!("the minibatch thread panicked"))?
+                    .context("building a minibatch")?;
+                if u + 1 < count {
+                    let refs = replay
+                        .sample_refs(batch_size, &mut self.sample_rng)
+                        .context("sampling a minibatch")?;
+                    pending = Some(scope.spawn(move || replay.batch(&refs)));
+                }
+                out.push(self.update(&batch)?);
+            }
+            Ok(())
+        })?;
+        Ok(out)
+    }
+
     /// The TD targets `y` `(B * N, 1)` of `batch` from the target networks.
     fn targets(&mut self, batch: &Batch) -> Result<Tensor> {
         let (b, n, _) = batch.vector.dims3()?;
@@ -349,15 +388,16 @@ impl Maddpg {
             &batch.next_mask,
             &self.net,
         )?;
-        let next_logits = self.target_actor.forward(&next_in)?.detach();
+        let next_logits = self.target_actor.forward_no_grad(&next_in)?;
         let next_act = gumbel_softmax_st(&next_logits, self.cfg.gumbel_temperature, &mut self.rng)?
             .detach()
             .reshape((b, n, N_SECTORS))?;
         let next_latest = batch.next_frames.as_ref().map(latest_frames).transpose()?;
-        let q_next = self
-            .target_critic
-            .q_all(next_latest.as_ref(), &batch.next_vector, &next_act)?
-            .detach();
+        let q_next = self.target_critic.q_all_no_grad(
+            next_latest.as_ref(),
+            &batch.next_vector,
+            &next_act,
+        )?;
         let reward = batch.reward.reshape((rows, 1))?;
         let terminal = batch
             .terminal
@@ -388,8 +428,7 @@ impl Maddpg {
         let features = self_first(
             &self
                 .critic
-                .features(latest.as_ref(), &batch.vector)?
-                .detach(),
+                .features_no_grad(latest.as_ref(), &batch.vector)?,
         )?; // (B, N, N, F)
         let buffer = self_first(&batch.action)?; // (B, N, N, 8), slot 0 = self
         // Self-first actions with `own` (B, N, 1, 8) in slot 0, the buffer's elsewhere.
@@ -408,33 +447,8 @@ impl Maddpg {
                 q.mean_all()?.neg()?
             }
             ActorGradient::ExpectedQ => {
-                // Q_i with a_i = e_k for every k in one pass of 8 * B rows.
-                let k = N_SECTORS;
-                let eye = Tensor::eye(k, DType::F32, &Device::Cpu)?
-                    .reshape((k, 1, 1, 1, k))?
-                    .broadcast_as((k, b, n, 1, k))?
-                    .reshape((k * b, n, 1, k))?;
-                let f = features.dims4()?.3;
-                let feats = features
-                    .unsqueeze(0)?
-                    .broadcast_as((k, b, n, n, f))?
-                    .reshape((k * b, n, n, f))?;
-                let buffer_k = buffer
-                    .unsqueeze(0)?
-                    .broadcast_as((k, b, n, n, k))?
-                    .reshape((k * b, n, n, k))?;
-                let acts = if n > 1 {
-                    Tensor::cat(&[&eye, &buffer_k.narrow(2, 1, n - 1)?], 2)?
-                } else {
-                    eye
-                };
-                // (8*B*N, 1) -> (8, B*N) -> (B*N, 8), constants for the actor.
-                let q = self
-                    .critic
-                    .q_rows(&feats, &acts)?
-                    .reshape((k, b * n))?
-                    .t()?
-                    .detach();
+                // Q_i with a_i = e_k for every k, constants for the actor: (B*N, 8).
+                let q = self.critic.q_every_own_action(&features, &buffer)?;
                 let probs =
                     candle_nn::ops::softmax(&(&logits / self.cfg.gumbel_temperature)?, D::Minus1)?;
                 (probs * q)?.sum(D::Minus1)?.mean_all()?.neg()?

@@ -406,9 +406,7 @@ impl Loop {
             .saturating_sub(self.maddpg.updates());
         let mut mean = UpdateStats::default();
         let t0 = Instant::now();
-        for _ in 0..due {
-            let batch = self.maddpg.sample_batch(&self.replay)?;
-            let s = self.maddpg.update(&batch)?;
+        for s in self.maddpg.run_updates(&self.replay, due)? {
             mean.critic_loss += s.critic_loss;
             mean.actor_loss += s.actor_loss;
             mean.q_mean += s.q_mean;

@@ -24,7 +24,6 @@ use bincode::{Decode, Encode};
 use candle_core::{Device, Tensor};
 use rand::Rng;
 use robot_agent::actor::NetConfig;
-use robot_agent::obs::CHANNELS;
 use shared::frontier::N_SECTORS;
 use std::collections::VecDeque;
 use std::io::{BufReader, BufWriter, Write};
@@ -40,7 +39,7 @@ const QUANT: f32 = 255.0;
 /// One robot's record of one round, as produced by the robot processes.
 #[derive(Debug, Clone, PartialEq, Encode, Decode)]
 pub struct StepRecord {
-    /// The observation frame `(CHANNELS, S, S)`, values in `[0, 1]` (DME-DRL only; empty
+    /// The observation frame `(C, H, W)`, values in `[0, 1]` (DME-DRL only; empty
     /// for the raw-MADDPG baseline).
     pub frame: Vec<f32>,
     /// The aux vector (DME-DRL) or the raw vector (MADDPG).
@@ -142,8 +141,8 @@ pub struct ReplaySpec {
     pub n_robots: usize,
     /// True if records carry frames (DME-DRL).
     pub uses_frames: bool,
-    /// Frame side `S`.
-    pub size: usize,
+    /// Frame `(channels, height, width)` (see `ObsSpec::frame_dims`).
+    pub frame_dims: (usize, usize, usize),
     /// History length `K`.
     pub history: usize,
     /// Vector length `V`.
@@ -156,7 +155,7 @@ impl ReplaySpec {
         Self {
             n_robots,
             uses_frames: net.uses_frames(),
-            size: net.obs.size,
+            frame_dims: net.obs.frame_dims(),
             history: net.obs.frames.max(1),
             vector_len: net.vector_len(),
         }
@@ -165,7 +164,8 @@ impl ReplaySpec {
     /// Values in one frame (0 without frames).
     pub fn frame_len(&self) -> usize {
         if self.uses_frames {
-            CHANNELS * self.size * self.size
+            let (c, h, w) = self.frame_dims;
+            c * h * w
         } else {
             0
         }
@@ -560,10 +560,11 @@ impl ReplayBuffer {
             });
         }
         let dev = Device::Cpu;
-        let frame_shape = (b, n, k, CHANNELS, spec.size, spec.size);
+        let (c, h, w) = spec.frame_dims;
+        let frame_shape = vec![b, n, k, c, h, w];
         let (frames, next_frames) = if spec.uses_frames {
             (
-                Some(Tensor::from_vec(frames, frame_shape, &dev)?),
+                Some(Tensor::from_vec(frames, frame_shape.clone(), &dev)?),
                 Some(Tensor::from_vec(next_frames, frame_shape, &dev)?),
             )
         } else {

@@ -10,15 +10,21 @@ use robot_agent::actor::{LearnedKind, NetConfig};
 use robot_agent::obs::ObsSpec;
 use std::path::{Path, PathBuf};
 
-/// Small networks of `kind` (S = 8, K = 3) so that tests run fast.
+/// Small networks of `kind` (S = 8 with a 16-cell local view, K = 3) so that tests run
+/// fast.
 pub fn tiny_net(kind: LearnedKind) -> NetConfig {
     NetConfig {
-        kind,
-        obs: ObsSpec { size: 8, frames: 3 },
+        obs: ObsSpec {
+            size: 8,
+            frames: 3,
+            local_window: 16,
+            mates_channel: true,
+        },
         enc1: 4,
         enc2: 8,
         embed: 16,
         hidden: 16,
+        ..NetConfig::new(kind)
     }
 }
 

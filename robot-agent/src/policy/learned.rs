@@ -6,9 +6,12 @@
 //! sector, otherwise the argmax of the logits plus Gumbel noise, all from a seeded RNG) and
 //! records what it saw and did, for the trainer; otherwise it acts greedily.
 
-use super::{Choice, DecisionCtx, EpisodeStart, Policy, StepOut};
-use crate::actor::{ActorRuntime, NetConfig};
-use crate::obs::{AUX_DIM, LASER_BEAMS, SectorFeatures, encode_aux, encode_frame, encode_laser};
+use super::{Choice, DecisionCtx, EpisodeStart, Policy, StepOut, WeightsError};
+use crate::actor::{ActorRuntime, NetConfig, load_flat};
+use crate::obs::{
+    AUX_DIM, CostedFrontier, FeatureScratch, LASER_BEAMS, MateView, SectorFeatures, encode_aux,
+    encode_frame, encode_laser,
+};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use shared::frontier::N_SECTORS;
@@ -35,6 +38,7 @@ pub struct LearnedPolicy {
     epsilon: f64,
     rng: ChaCha8Rng,
     record: Option<StepOut>,
+    scratch: FeatureScratch,
 }
 
 impl LearnedPolicy {
@@ -49,6 +53,7 @@ impl LearnedPolicy {
             epsilon: 0.0,
             rng: rng_for(0, Stream::Exploration, 0),
             record: None,
+            scratch: FeatureScratch::default(),
         }
     }
 
@@ -57,18 +62,45 @@ impl LearnedPolicy {
         &self.actor
     }
 
-    /// Encodes the current observation.
+    /// Encodes the current observation: gathers the reachable frontier cells with their
+    /// path costs and what the robot heard of its teammates, then the obs encoders.
     fn observe(&mut self, ctx: &mut DecisionCtx<'_>) -> Observation {
-        let sectors = SectorFeatures::compute(ctx);
+        let cells = ctx.reachable_frontiers().to_vec();
+        let field = ctx.field();
+        let costed: Vec<CostedFrontier> = cells
+            .iter()
+            .filter_map(|&cell| field.dist(cell).map(|cost| CostedFrontier { cell, cost }))
+            .collect();
+        let mates: Vec<MateView> = ctx
+            .teammates
+            .iter()
+            .enumerate()
+            .filter(|&(j, _)| j != ctx.robot)
+            .map(|(_, m)| MateView {
+                pose: m.pose,
+                target: m.target,
+            })
+            .collect();
+        let range = ctx.sensor_range;
+        let sectors = SectorFeatures::compute(
+            ctx.belief,
+            ctx.pose,
+            &costed,
+            &mates,
+            range,
+            &mut self.scratch,
+        );
         let mut vector = vec![0.0; self.net.vector_len()];
-        encode_aux(ctx.belief, ctx.pose, &sectors, &mut vector[..AUX_DIM]);
-        if !self.net.uses_frames() {
+        encode_aux(&sectors, range, &mut vector[..AUX_DIM]);
+        if self.net.laser {
             encode_laser(
                 ctx.belief,
                 ctx.pose,
-                ctx.sensor_range,
+                range,
                 &mut vector[AUX_DIM..AUX_DIM + LASER_BEAMS],
             );
+        }
+        if !self.net.uses_frames() {
             return Observation {
                 frames: Vec::new(),
                 vector,
@@ -77,14 +109,7 @@ impl LearnedPolicy {
         }
         let len = self.net.obs.frame_len();
         let mut frame = vec![0.0; len];
-        encode_frame(
-            ctx.belief,
-            ctx.pose,
-            ctx.teammates,
-            ctx.robot,
-            self.net.obs.size,
-            &mut frame,
-        );
+        encode_frame(ctx.belief, ctx.pose, &mates, &self.net.obs, &mut frame);
         self.history.push_back(frame);
         while self.history.len() > self.net.obs.frames {
             self.history.pop_front();
@@ -194,8 +219,14 @@ impl Policy for LearnedPolicy {
         self.record.take()
     }
 
-    fn actor_mut(&mut self) -> Option<&mut ActorRuntime> {
-        Some(&mut self.actor)
+    fn load_weights(&mut self, layout_hash: u64, weights: &[f32]) -> Result<(), WeightsError> {
+        if layout_hash != self.actor.layout_hash() {
+            return Err(WeightsError::Layout {
+                got: layout_hash,
+                want: self.actor.layout_hash(),
+            });
+        }
+        load_flat(self.actor.var_map(), weights).map_err(|e| WeightsError::Load(e.to_string()))
     }
 }
 

@@ -206,8 +206,25 @@ pub trait Policy {
         None
     }
 
-    /// The actor, for policies that have one (to load new weights).
-    fn actor_mut(&mut self) -> Option<&mut crate::actor::ActorRuntime> {
-        None
+    /// Loads actor weights published by the trainer (flat, in sorted-name order, for an
+    /// actor whose layout hash is `layout_hash`); policies without an actor ignore them.
+    fn load_weights(&mut self, _layout_hash: u64, _weights: &[f32]) -> Result<(), WeightsError> {
+        Ok(())
     }
+}
+
+/// Why a policy refused new weights.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum WeightsError {
+    /// The weights were made for another network layout.
+    #[error("the weights are for another network layout (hash {got:#x}, this actor {want:#x})")]
+    Layout {
+        /// Layout hash of the weights.
+        got: u64,
+        /// Layout hash of this policy's actor.
+        want: u64,
+    },
+    /// candle refused the values (wrong count).
+    #[error("loading the weights: {0}")]
+    Load(String),
 }

@@ -38,10 +38,8 @@ fn setup(kind: LearnedKind) -> (VarMap, Critic, Inputs) {
     let vb = candle_nn::VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
     let critic = Critic::with_hidden(&net, N, 32, vb.pp("critic")).expect("critic");
     reseed(&vm, 3).expect("reseed");
-    let s = net.obs.size;
-    let frames = net
-        .uses_frames()
-        .then(|| random(&[B, N, CHANNELS, s, s], 1));
+    let (c, h, w) = net.obs.frame_dims();
+    let frames = net.uses_frames().then(|| random(&[B, N, c, h, w], 1));
     let inputs = Inputs {
         frames,
         vector: random(&[B, N, net.vector_len()], 2),
@@ -165,4 +163,41 @@ fn latest_frames_takes_the_last_history_entry() {
         .squeeze(2)
         .expect("squeeze");
     assert_eq!(rows(&l), rows(&direct));
+}
+
+#[test]
+fn q_of_every_own_action_equals_full_rows_with_that_action() {
+    for kind in [LearnedKind::DmeDrl, LearnedKind::Maddpg] {
+        let (_vm, critic, x) = setup(kind);
+        let features = self_first(
+            &critic
+                .features_no_grad(x.frames.as_ref(), &x.vector)
+                .expect("features"),
+        )
+        .expect("self first");
+        let actions = self_first(&x.action).expect("self first");
+        let every = critic
+            .q_every_own_action(&features, &actions)
+            .expect("every action");
+        assert_eq!(every.dims(), &[B * N, N_SECTORS]);
+        let every = rows(&every);
+        for k in 0..N_SECTORS {
+            // Slot 0's action replaced by e_k, the others kept.
+            let own: Vec<f32> = (0..B * N * N_SECTORS)
+                .map(|i| if i % N_SECTORS == k { 1.0 } else { 0.0 })
+                .collect();
+            let own = Tensor::from_vec(own, (B, N, 1, N_SECTORS), &Device::Cpu).expect("own");
+            let acts =
+                Tensor::cat(&[&own, &actions.narrow(2, 1, N - 1).expect("rest")], 2).expect("cat");
+            let q = rows(&critic.q_rows(&features, &acts).expect("rows"));
+            for r in 0..B * N {
+                let got = every[r * N_SECTORS + k];
+                assert!(
+                    (got - q[r]).abs() <= 1e-5 * (1.0 + q[r].abs()),
+                    "{kind:?} row {r} action {k}: {got} vs {}",
+                    q[r]
+                );
+            }
+        }
+    }
 }

@@ -181,6 +181,45 @@ fn targets_start_as_copies_and_then_trail_the_online_nets_by_tau() {
 }
 
 #[test]
+fn prefetched_updates_equal_the_sequential_loop_bit_for_bit() {
+    for kind in [LearnedKind::DmeDrl, LearnedKind::Maddpg] {
+        let net = tiny_net(kind);
+        let replay = filled_replay(&net, 3, 5, 4);
+        let mut seq = Maddpg::new(net, 3, tiny_cfg(5)).expect("maddpg");
+        let seq_losses: Vec<f64> = (0..5)
+            .map(|_| {
+                let batch = seq.sample_batch(&replay).expect("batch");
+                seq.update(&batch).expect("update").critic_loss
+            })
+            .collect();
+        let mut pre = Maddpg::new(net, 3, tiny_cfg(5)).expect("maddpg");
+        let pre_losses: Vec<f64> = pre
+            .run_updates(&replay, 5)
+            .expect("updates")
+            .iter()
+            .map(|s| s.critic_loss)
+            .collect();
+        assert_eq!(seq_losses, pre_losses, "{kind:?}");
+        assert_eq!(all_params(&seq), all_params(&pre), "{kind:?}");
+        // The sampling RNG ended in the same state: the next minibatch is the same.
+        let a = seq.sample_batch(&replay).expect("batch");
+        let b = pre.sample_batch(&replay).expect("batch");
+        assert_eq!(
+            a.reward
+                .flatten_all()
+                .expect("flat")
+                .to_vec1::<f32>()
+                .expect("v"),
+            b.reward
+                .flatten_all()
+                .expect("flat")
+                .to_vec1::<f32>()
+                .expect("v")
+        );
+    }
+}
+
+#[test]
 fn the_same_seed_gives_bit_identical_losses_and_parameters() {
     let cases = [
         (LearnedKind::DmeDrl, ActorGradient::ExpectedQ),
@@ -338,7 +377,8 @@ fn a_small_maddpg_learns_a_one_step_task_well_above_chance() {
     };
     let mut m = Maddpg::new(net, n_robots, cfg).expect("maddpg");
     let before = accuracy(&m);
-    for _ in 0..800 {
+    // 1600 updates: the observation has 107 values, 99 of them noise here.
+    for _ in 0..1600 {
         let batch = m.sample_batch(&replay).expect("batch");
         m.update(&batch).expect("update");
     }

@@ -66,8 +66,8 @@ fn spec_for(frames: bool, n_robots: usize, history: usize) -> ReplaySpec {
     };
     let mut net = tiny_net(kind);
     net.obs = ObsSpec {
-        size: 8,
         frames: history,
+        ..net.obs
     };
     ReplaySpec::new(&net, n_robots)
 }
