@@ -324,8 +324,16 @@ pub struct TrainPlan {
     pub eval_every: u32,
     /// Held-out evaluation map specs (disjoint from the training distribution).
     pub eval_maps: Vec<String>,
-    /// The nearest-frontier baseline on each evaluation map: (distance in cells, ticks,
-    /// reached 95 %), computed once by the launcher with the same start poses.
+    /// Start configurations per evaluation map: validation episode `j` plays map
+    /// `eval_maps[j / eval_starts]` as episode `EVAL_EPISODE_BASE + j`.
+    #[serde(default = "one_start")]
+    pub eval_starts: u32,
+    /// Round limit of the validation episodes (0: the run's); training episodes keep the
+    /// paper's `T`, but a validation episode must be allowed to finish.
+    #[serde(default)]
+    pub eval_max_rounds: u32,
+    /// The nearest-frontier baseline on each validation episode `j`: (distance in cells,
+    /// ticks, reached 95 %), computed once by the launcher with the same start poses.
     pub eval_reference: Vec<(f64, u64, bool)>,
     /// Exploration probability at episode 0.
     pub epsilon_start: f64,
@@ -343,7 +351,23 @@ pub struct TrainPlan {
     pub command: String,
 }
 
+fn one_start() -> u32 {
+    1
+}
+
 impl TrainPlan {
+    /// Number of validation episodes in one evaluation round (maps x starts).
+    pub fn eval_episodes(&self) -> usize {
+        self.eval_maps.len() * self.eval_starts.max(1) as usize
+    }
+
+    /// The map spec of validation episode `j`.
+    pub fn eval_spec(&self, j: usize) -> Option<&str> {
+        self.eval_maps
+            .get(j / self.eval_starts.max(1) as usize)
+            .map(String::as_str)
+    }
+
     /// The exploration probability of episode `episode`.
     pub fn epsilon(&self, episode: u32) -> f64 {
         if self.epsilon_decay_episodes == 0 {

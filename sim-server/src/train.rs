@@ -78,19 +78,27 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
         let done = e + 1;
         let eval_due =
             plan.eval_every > 0 && (done % plan.eval_every == 0 || done == plan.episodes);
-        if eval_due && !plan.eval_maps.is_empty() {
+        if eval_due && plan.eval_episodes() > 0 {
             let version = train.wait_ready(done)?;
-            for (k, spec) in plan.eval_maps.iter().enumerate() {
+            for j in 0..plan.eval_episodes() {
+                let spec = plan
+                    .eval_spec(j)
+                    .context("validation episode without a map")?;
                 let ev_cfg = RunConfig {
-                    map: spec.clone(),
-                    episode: EVAL_EPISODE_BASE + k as u32,
+                    map: spec.to_string(),
+                    episode: EVAL_EPISODE_BASE + j as u32,
                     mode: RunMode::Eval,
                     weights_version: version,
                     epsilon: 0.0,
+                    max_rounds: if plan.eval_max_rounds > 0 {
+                        plan.eval_max_rounds
+                    } else {
+                        cfg.max_rounds
+                    },
                     ..cfg.clone()
                 };
                 let r = play(&mut ports, ev_cfg, spec)?;
-                train.send_summary(summary(done, EpisodeMode::Eval, k as u32, k as u64, &r))?;
+                train.send_summary(summary(done, EpisodeMode::Eval, j as u32, j as u64, &r))?;
             }
         }
     }

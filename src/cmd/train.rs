@@ -44,6 +44,34 @@ impl TrainPolicy {
     }
 }
 
+/// DME-DRL ablations: one part of the network or observation removed.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum Ablation {
+    /// The full network.
+    None,
+    /// No map frames: no CNN and no GRU; an MLP over the aux vector.
+    NoCnn,
+    /// One frame (K = 1): the recurrent layer sees no history.
+    NoGru,
+    /// Frames without the teammate channel.
+    NoMates,
+}
+
+impl Ablation {
+    /// Applies the ablation to the DME-DRL network `net`.
+    pub fn apply(self, net: &mut NetConfig) {
+        match self {
+            Self::None => {}
+            Self::NoCnn => net.map = false,
+            Self::NoGru => net.obs.frames = 1,
+            Self::NoMates => net.obs.mates_channel = false,
+        }
+    }
+}
+
 /// The schedules `dme train` accepts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum TrainSchedule {
@@ -101,10 +129,18 @@ pub struct TrainArgs {
     /// best/.
     #[arg(long, default_value_t = 100)]
     pub eval_every: u32,
-    /// Number of validation maps: generated floor plans of the training families with seeds
-    /// 1900000 and up, disjoint from training and from `dme eval`'s held-out maps.
-    #[arg(long, default_value_t = 5)]
+    /// Number of validation maps: generated floor plans spanning the training distribution
+    /// (families, sizes, resolutions, realism) with seeds 1900000 and up, disjoint from
+    /// training and from `dme eval`'s held-out maps.
+    #[arg(long, default_value_t = 10)]
     pub eval_maps: u32,
+    /// Start configurations per validation map (each a different set of start poses).
+    #[arg(long, default_value_t = 3)]
+    pub eval_starts: u32,
+    /// Round limit of a validation episode (training episodes keep --max-rounds): large
+    /// enough that every method finishes on the largest maps.
+    #[arg(long, default_value_t = 1000)]
+    pub eval_max_rounds: u32,
     /// Write a checkpoint every this many episodes (and always at the end).
     #[arg(long, default_value_t = 100)]
     pub checkpoint_every: u32,
@@ -161,6 +197,15 @@ pub struct TrainArgs {
     /// Hidden width of the actor's GRU and heads.
     #[arg(long, default_value_t = NetConfig::new(LearnedKind::DmeDrl).hidden)]
     pub hidden: usize,
+    /// Side of the egocentric local view in cells (a multiple of --obs-size; 0: the global
+    /// view only, as in the paper).
+    #[arg(long, default_value_t = NetConfig::new(LearnedKind::DmeDrl).obs.local_window)]
+    pub local_window: usize,
+    /// Train an ablation of DME-DRL: no-cnn (no map input: the actor is an MLP over the
+    /// aux vector), no-gru (one frame, K = 1), no-mates (frames without the teammate
+    /// channel).
+    #[arg(long, value_enum, default_value_t = Ablation::None)]
+    pub ablation: Ablation,
     /// Run id (selects the iceoryx2 prefix); defaults to a fresh unique id.
     #[arg(long)]
     pub run_id: Option<String>,
@@ -322,17 +367,21 @@ pub fn eval_specs(dist: &MapDistribution, n: u32) -> Vec<String> {
         .collect()
 }
 
-/// The nearest-frontier baseline on each evaluation map, with the evaluation's start poses.
-pub fn eval_reference(run: &RunConfig, specs: &[String]) -> Result<Vec<(f64, u64, bool)>> {
-    specs
-        .iter()
-        .enumerate()
-        .map(|(k, spec)| {
+/// The nearest-frontier baseline on each validation episode (map `j / starts`, start
+/// configuration `EVAL_EPISODE_BASE + j`), with the validation's start poses and limits.
+pub fn eval_reference(
+    run: &RunConfig,
+    specs: &[String],
+    starts: u32,
+) -> Result<Vec<(f64, u64, bool)>> {
+    let starts = starts.max(1) as usize;
+    (0..specs.len() * starts)
+        .map(|j| {
             let cfg = RunConfig {
-                map: spec.clone(),
+                map: specs[j / starts].clone(),
                 policy: PolicyKind::Nf,
                 mode: RunMode::Explore,
-                episode: EVAL_EPISODE_BASE + k as u32,
+                episode: EVAL_EPISODE_BASE + j as u32,
                 ..run.clone()
             };
             let (out, _) = run_in_process(&cfg)?;
@@ -376,10 +425,17 @@ impl TrainArgs {
         let mut net = NetConfig::new(kind);
         net.obs.size = self.obs_size;
         net.obs.frames = self.frames;
+        net.obs.local_window = self.local_window;
         net.hidden = self.hidden;
-        if !net.obs.size.is_multiple_of(8) || net.obs.size == 0 || net.obs.frames == 0 {
-            bail!("--obs-size must be a positive multiple of 8 and --frames at least 1");
+        if self.ablation != Ablation::None {
+            if kind != LearnedKind::DmeDrl {
+                bail!("--ablation applies to --policy dme-drl only");
+            }
+            self.ablation.apply(&mut net);
         }
+        net.obs
+            .validate()
+            .context("--obs-size, --frames and --local-window")?;
         let train = TrainConfig {
             seed: self.seed,
             gamma: self.gamma,
@@ -395,17 +451,24 @@ impl TrainArgs {
         };
         train.validate()?;
         let eval_maps = eval_specs(&dist, self.eval_maps);
+        let eval_starts = self.eval_starts.max(1);
         eprintln!(
-            "dme train: computing the nearest-frontier baseline on {} validation maps",
+            "dme train: computing the nearest-frontier baseline on {} validation maps x {eval_starts} starts",
             eval_maps.len()
         );
-        let eval_reference = eval_reference(&run, &eval_maps)?;
+        let eval_run = RunConfig {
+            max_rounds: self.eval_max_rounds,
+            ..run.clone()
+        };
+        let eval_reference = eval_reference(&eval_run, &eval_maps, eval_starts)?;
         let plan = TrainPlan {
             episodes: self.episodes.unwrap_or(DEFAULT_EPISODES),
             start_episode: 0,
             train_maps: dist,
             eval_every: self.eval_every,
             eval_maps,
+            eval_starts,
+            eval_max_rounds: self.eval_max_rounds,
             eval_reference,
             epsilon_start: self.epsilon_start,
             epsilon_end: self.epsilon_end,

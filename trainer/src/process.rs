@@ -33,8 +33,9 @@ pub const EVAL_FILE: &str = "eval.csv";
 pub const PROGRESS_FILE: &str = "progress.json";
 /// Latest checkpoint directory inside the output directory.
 pub const CHECKPOINT_DIR: &str = "checkpoint";
-/// The actor of the best evaluation round so far (shortest total distance over the
-/// validation maps, every one explored to the target), inside the output directory.
+/// The actor of the best evaluation round so far (lowest geometric mean distance ratio to
+/// nearest frontier over the validation episodes, every one explored to the target), inside
+/// the output directory.
 pub const BEST_DIR: &str = "best";
 /// Loop state saved beside a checkpoint.
 const LOOP_STATE_FILE: &str = "loop-state.json";
@@ -61,72 +62,101 @@ struct LoopState {
     episodes_dropped: u64,
 }
 
-/// An evaluation round's score: the total distance over the validation maps, counted only
-/// when the policy reached the coverage target on every one of them.
+/// An evaluation round's score: the geometric mean over the validation episodes of the
+/// policy's distance divided by nearest frontier's on the same episode (lower is better;
+/// a ratio rather than a total, so large maps do not outweigh small ones), counted only
+/// when the policy reached the coverage target in every episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct BestEval {
     /// Training episodes done before the evaluation.
     episode: u32,
-    /// Total distance in cells over the validation maps.
-    distance_cells: f64,
+    /// Geometric mean of the distance ratios to nearest frontier.
+    score: f64,
 }
 
-/// The evaluation rounds in progress: per training episode, the distance so far, the
-/// maps reported and whether all of them reached the target.
+/// The evaluation rounds in progress: per training episode, the log distance ratios so far,
+/// the episodes reported and whether all of them reached the target.
 #[derive(Debug)]
 struct EvalRound {
-    distance_cells: f64,
-    maps: usize,
+    log_ratio_sum: f64,
+    episodes: usize,
     all_reached: bool,
 }
 
 impl Default for EvalRound {
     fn default() -> Self {
         Self {
-            distance_cells: 0.0,
-            maps: 0,
+            log_ratio_sum: 0.0,
+            episodes: 0,
             all_reached: true,
         }
     }
 }
 
 impl EvalRound {
-    /// Counts one validation map's episode.
-    fn add(&mut self, distance_cells: f64, reached: bool) {
-        self.distance_cells += distance_cells;
-        self.maps += 1;
+    /// Counts one validation episode: the policy's distance, nearest frontier's, and whether
+    /// the policy reached the target.
+    fn add(&mut self, distance_cells: f64, nf_distance_cells: f64, reached: bool) {
+        self.log_ratio_sum += (distance_cells.max(1.0) / nf_distance_cells.max(1.0)).ln();
+        self.episodes += 1;
         self.all_reached &= reached;
+    }
+
+    /// The geometric mean distance ratio.
+    fn score(&self) -> f64 {
+        (self.log_ratio_sum / self.episodes.max(1) as f64).exp()
     }
 }
 
-/// The best complete evaluation round in an `eval.csv`: the smallest total distance among
-/// the rounds with a row for each of the `n_maps` maps, all of which reached the target;
-/// the earliest on ties, as during the run.
-fn best_in_eval_csv(path: &Path, n_maps: usize) -> Result<Option<BestEval>> {
+/// A distance as `eval.csv` records it (3 decimals), so that a resumed run, which rebuilds
+/// the earlier rounds from that file, scores the same numbers as the live run.
+fn as_recorded(v: f64) -> f64 {
+    format!("{v:.3}").parse().unwrap_or(v)
+}
+
+/// The best complete evaluation round in an `eval.csv`: the lowest score among the rounds
+/// with a row for each of the `n_episodes` validation episodes, all of which reached the
+/// target; the earliest on ties, as during the run. Columns are found by name.
+fn best_in_eval_csv(path: &Path, n_episodes: usize) -> Result<Option<BestEval>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .with_context(|| format!("{}: no column {name}", path.display()))
+    };
+    let (c_ep, c_dist, c_reached, c_nf) = (
+        col("episode")?,
+        col("distance_cells")?,
+        col("reached")?,
+        col("nf_distance_cells")?,
+    );
     let mut rounds: BTreeMap<u32, EvalRound> = BTreeMap::new();
-    for line in text.lines().skip(1) {
+    for line in lines {
         let cols: Vec<&str> = line.split(',').collect();
         let parsed = (
-            cols.first().and_then(|v| v.parse::<u32>().ok()),
-            cols.get(4).and_then(|v| v.parse::<f64>().ok()),
-            cols.get(7).map(|v| *v == "1"),
+            cols.get(c_ep).and_then(|v| v.parse::<u32>().ok()),
+            cols.get(c_dist).and_then(|v| v.parse::<f64>().ok()),
+            cols.get(c_reached).map(|v| *v == "1"),
+            cols.get(c_nf).and_then(|v| v.parse::<f64>().ok()),
         );
-        let (Some(episode), Some(distance), Some(reached)) = parsed else {
+        let (Some(episode), Some(distance), Some(reached), Some(nf)) = parsed else {
             bail!("{}: malformed row {line:?}", path.display());
         };
-        rounds.entry(episode).or_default().add(distance, reached);
+        rounds
+            .entry(episode)
+            .or_default()
+            .add(distance, nf, reached);
     }
     let mut best: Option<BestEval> = None;
     for (episode, r) in rounds {
-        if r.maps == n_maps
-            && r.all_reached
-            && best.is_none_or(|b| r.distance_cells < b.distance_cells)
-        {
+        if r.episodes == n_episodes && r.all_reached && best.is_none_or(|b| r.score() < b.score) {
             best = Some(BestEval {
                 episode,
-                distance_cells: r.distance_cells,
+                score: r.score(),
             });
         }
     }
@@ -286,7 +316,7 @@ impl Loop {
         }
         if s.mode == EpisodeMode::Eval as u32 {
             let k = s.eval_map as usize;
-            let map = self.plan.eval_maps.get(k).cloned().unwrap_or_default();
+            let map = self.plan.eval_spec(k).unwrap_or_default().to_string();
             let (nd, nt, nr) = self.plan.eval_reference.get(k).copied().unwrap_or_default();
             writeln!(
                 self.eval,
@@ -309,14 +339,15 @@ impl Loop {
     /// Adds one evaluation episode to its round; when the round is complete and beats the
     /// best so far, saves the evaluated actor as the best checkpoint.
     fn score_eval(&mut self, s: &EpisodeSummary) -> Result<()> {
-        // Score the distance as eval.csv records it (3 decimals), so that a resumed run,
-        // which rebuilds the earlier rounds from that file, compares the same numbers.
-        let recorded: f64 = format!("{:.3}", s.distance_cells)
-            .parse()
-            .context("formatting a distance")?;
+        let k = s.eval_map as usize;
+        let (nf, _, _) = self.plan.eval_reference.get(k).copied().unwrap_or_default();
         let round = self.eval_rounds.entry(s.episode).or_default();
-        round.add(recorded, s.reached != 0);
-        if round.maps < self.plan.eval_maps.len() {
+        round.add(
+            as_recorded(s.distance_cells),
+            as_recorded(nf),
+            s.reached != 0,
+        );
+        if round.episodes < self.plan.eval_episodes() {
             return Ok(());
         }
         let Some(round) = self.eval_rounds.remove(&s.episode) else {
@@ -328,13 +359,11 @@ impl Loop {
         if s.weights_version != self.version || !round.all_reached {
             return Ok(());
         }
-        let better = self
-            .best
-            .is_none_or(|b| round.distance_cells < b.distance_cells);
-        if better {
+        let score = round.score();
+        if self.best.is_none_or(|b| score < b.score) {
             self.best = Some(BestEval {
                 episode: s.episode,
-                distance_cells: round.distance_cells,
+                score,
             });
             self.save_best(s.episode)?;
         }
@@ -525,7 +554,7 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
     let metrics = prepare_csv(&out.join(METRICS_FILE), METRICS_HEADER, plan.start_episode)?;
     let eval = prepare_csv(&out.join(EVAL_FILE), EVAL_HEADER, plan.start_episode + 1)?;
     // A resumed run continues the selection from the rounds evaluated before its start.
-    let best = best_in_eval_csv(&out.join(EVAL_FILE), plan.eval_maps.len())?;
+    let best = best_in_eval_csv(&out.join(EVAL_FILE), plan.eval_episodes())?;
     let n_params = maddpg.actor_weights()?.len();
     let ports = TrainerPorts::open(&args.run_id, n_params)?;
     ports.wait_for_robots(n, ROBOTS_TIMEOUT)?;
@@ -600,42 +629,60 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_best_round_is_complete_fully_reached_shortest_and_earliest_on_ties() {
+    fn the_best_round_is_complete_fully_reached_lowest_ratio_and_earliest_on_ties() {
         let dir = std::env::temp_dir().join(format!("dme-best-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let path = dir.join(EVAL_FILE);
+        // Validation episode 0 has nf distance 10, episode 1 nf distance 40.
         let row = |e: u32, k: u32, d: f64, reached: u32| {
-            format!("{e},{k},gen:office:seed={k},dme-drl,{d:.3},100,0.95,{reached},1.0,1,1\n")
+            let nf = if k == 0 { 10.0 } else { 40.0 };
+            format!("{e},{k},gen:office:seed={k},dme-drl,{d:.3},100,0.95,{reached},{nf:.3},1,1\n")
         };
         let mut text = format!("{EVAL_HEADER}\n");
         for r in [
+            // Ratios 1 and 0.5: score sqrt(0.5).
             row(2, 0, 10.0, 1),
             row(2, 1, 20.0, 1),
-            // Shorter, but one map was not explored to the target.
+            // Better, but one episode was not explored to the target.
             row(4, 0, 5.0, 1),
             row(4, 1, 5.0, 0),
-            // Shorter, but incomplete (the run stopped mid-round).
+            // Better, but incomplete (the run stopped mid-round).
             row(6, 0, 1.0, 1),
-            // As short as episode 2: the earlier one stays.
-            row(8, 0, 15.0, 1),
-            row(8, 1, 15.0, 1),
+            // Ratios 2 and 0.25: as good as episode 2; the earlier one stays.
+            row(8, 0, 20.0, 1),
+            row(8, 1, 10.0, 1),
+            // Ratios 0.5 and 0.95: the best score although its total distance (43) is
+            // longer than episode 2's (30): large maps do not outweigh small ones.
+            row(12, 0, 5.0, 1),
+            row(12, 1, 38.0, 1),
         ] {
             text.push_str(&r);
         }
         std::fs::write(&path, text).expect("write");
-        let best = best_in_eval_csv(&path, 2).expect("parses");
-        assert_eq!(
-            best,
-            Some(BestEval {
-                episode: 2,
-                distance_cells: 30.0
-            })
-        );
+        let best = best_in_eval_csv(&path, 2)
+            .expect("parses")
+            .expect("a best round");
+        assert_eq!(best.episode, 12);
+        assert!((best.score - (0.5f64 * 0.95).sqrt()).abs() < 1e-12);
+        let without_12: String = std::fs::read_to_string(&path)
+            .expect("read")
+            .lines()
+            .filter(|l| !l.starts_with("12,"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        std::fs::write(&path, without_12).expect("write");
+        let best = best_in_eval_csv(&path, 2)
+            .expect("parses")
+            .expect("a best round");
+        assert_eq!(best.episode, 2, "ties keep the earliest round");
         std::fs::write(&path, format!("{EVAL_HEADER}\n2,0,x\n")).expect("write");
         assert!(
             best_in_eval_csv(&path, 2).is_err(),
             "a malformed row is an error"
         );
+        std::fs::write(&path, "episode,distance_cells\n").expect("write");
+        let err = best_in_eval_csv(&path, 2).expect_err("a missing column is an error");
+        assert!(format!("{err:#}").contains("no column reached"), "{err:#}");
         std::fs::remove_dir_all(&dir).expect("cleanup");
     }
 }
