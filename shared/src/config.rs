@@ -306,6 +306,23 @@ impl MapDistribution {
     }
 }
 
+/// First map seed of the held-out maps `dme eval` reports on ([`held_out_spec`]); every
+/// training seed range must stay below it.
+pub const EVAL_SEED_BASE: u64 = 1_000_000;
+/// First map seed of the validation maps `dme train` selects checkpoints on: above every
+/// training seed and disjoint from the held-out maps (`EVAL_SEED_BASE + k` for small `k`),
+/// so picking the best checkpoint by them does not bias the evaluation.
+pub const VALIDATION_SEED_BASE: u64 = 1_900_000;
+/// Generator families of the held-out maps, alternating with the map index.
+pub const HELD_OUT_FAMILIES: [&str; 2] = ["office", "house"];
+
+/// The spec of held-out generated map `k`: seeds from [`EVAL_SEED_BASE`] (never drawn in
+/// training or validation), families alternating office, house.
+pub fn held_out_spec(k: usize) -> String {
+    let family = HELD_OUT_FAMILIES[k % HELD_OUT_FAMILIES.len()];
+    format!("gen:{family}:seed={}", EVAL_SEED_BASE + k as u64)
+}
+
 /// Episode index base of evaluation episodes: evaluation map `k` always uses episode
 /// `EVAL_EPISODE_BASE + k`, hence the same start poses in every evaluation and for the
 /// baseline it is compared with.
@@ -572,6 +589,13 @@ mod tests {
             };
             assert_eq!(cfg.validate(), Err(ConfigError::Robots(robots)));
         }
+    }
+
+    #[test]
+    fn held_out_maps_alternate_families_from_the_evaluation_seed_base() {
+        assert_eq!(held_out_spec(0), "gen:office:seed=1000000");
+        assert_eq!(held_out_spec(1), "gen:house:seed=1000001");
+        assert_eq!(held_out_spec(22), "gen:office:seed=1000022");
     }
 
     #[test]
