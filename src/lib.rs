@@ -2,9 +2,12 @@
 //! server and one robot process per robot (by re-executing itself with a hidden role
 //! argument), collects their result, and cleans up their shared memory.
 
+pub mod checkpoint;
 pub mod cmd;
+pub mod episode;
 pub mod launch;
 pub mod loopback;
+pub mod plot;
 
 use clap::{Parser, Subcommand};
 

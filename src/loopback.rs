@@ -218,7 +218,7 @@ mod tests {
 
     #[test]
     fn a_learned_policy_is_deterministic_and_wake_mode_independent() {
-        let ckpt = crate::cmd::explore::shipped_checkpoint(PolicyKind::Maddpg).expect("path");
+        let ckpt = crate::checkpoint::shipped(PolicyKind::Maddpg).expect("path");
         let cfg = RunConfig {
             map: MAP.into(),
             policy: PolicyKind::Maddpg,
@@ -234,7 +234,7 @@ mod tests {
 
     #[test]
     fn a_training_episode_ends_on_the_terminal_record_without_an_extra_round() {
-        let ckpt = crate::cmd::explore::shipped_checkpoint(PolicyKind::Maddpg).expect("path");
+        let ckpt = crate::checkpoint::shipped(PolicyKind::Maddpg).expect("path");
         let cfg = RunConfig {
             map: MAP.into(),
             policy: PolicyKind::Maddpg,

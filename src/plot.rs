@@ -1,12 +1,12 @@
-//! The PNG figures of the evaluation, drawn with plotters: distance per map and method as
-//! grouped bars with 95 % confidence intervals (the paper's Figure 2), and distance against
-//! the number of robots as lines with error bars (Figure 3).
+//! The PNG figures of `dme eval` and `dme train`, drawn with plotters: grouped bars with
+//! 95 % confidence intervals (distance per map and method, the paper's Figure 2), lines
+//! with error bars (distance against the number of robots, Figure 3), and a training run's
+//! curves. The figures take plain numbers, so the commands share them without depending on
+//! each other.
 //!
 //! Text is drawn with the DejaVu Sans font shipped in `assets/fonts/` (plotters' ab_glyph
 //! backend has no system fonts), registered once under the family name `sans-serif`.
 
-use super::aggregate::{DistanceResults, ScalingResults};
-use super::stats::Summary;
 use anyhow::{Context, Result, anyhow};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -16,13 +16,13 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 /// DejaVu Sans (Bitstream Vera licence, see `assets/fonts/LICENSE`).
-const FONT_BYTES: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
+const FONT_BYTES: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 /// The family name the font is registered under (plotters' default family).
 const FONT: &str = "sans-serif";
 
-/// Size of the distance figure in pixels.
+/// Size of the bar figure in pixels.
 const DISTANCE_SIZE: (u32, u32) = (1600, 800);
-/// Size of the scaling figure in pixels.
+/// Size of the line figure in pixels.
 const SCALING_SIZE: (u32, u32) = (1200, 800);
 /// Font size of the title, in pixels.
 const TITLE_PX: u32 = 34;
@@ -51,7 +51,7 @@ const LINE_SWATCH_PX: i32 = 24;
 /// Stroke widths of lines and of whiskers, in pixels.
 const LINE_WIDTH_PX: u32 = 3;
 const WHISKER_WIDTH_PX: u32 = 2;
-/// Width of an error bar's caps (and diameter of its marker) in the scaling figure.
+/// Width of an error bar's caps (and diameter of its marker) in the line figure.
 const ERROR_BAR_CAP_PX: u32 = 12;
 /// Colour of the subtitle.
 const SUBTITLE_GREY: RGBColor = RGBColor(90, 90, 90);
@@ -65,11 +65,9 @@ const GROUP_WIDTH: f64 = 0.8;
 const BAR_FILL: f64 = 0.88;
 /// Half-width of a whisker's caps as a fraction of the bar width.
 const CAP_FRACTION: f64 = 0.25;
-/// Category labels are dropped (ids only) when there are more categories than this.
-const MAX_NAMED_CATEGORIES: usize = 12;
 /// Headroom above the highest error bar, for the legend.
 const HEADROOM: f64 = 1.35;
-/// Horizontal offset between the methods' points in the scaling figure (robots).
+/// Horizontal offset between the methods' points in the line figure (x units).
 const SCALING_DODGE: f64 = 0.06;
 /// How close to an integer an axis position must be to get a category label.
 const INTEGER_TOLERANCE: f64 = 1e-6;
@@ -105,7 +103,6 @@ pub fn policy_colour(policy: PolicyKind) -> RGBColor {
     }
 }
 
-/// Maps a plotters drawing error into anyhow.
 /// One panel of a training curve: episodes on x from 0 to `x_max`, `y` with `y_decimals`
 /// decimals on its labels, the shared fonts and grid.
 fn curve_panel<'a, 'b>(
@@ -138,8 +135,36 @@ fn curve_panel<'a, 'b>(
     Ok(chart)
 }
 
+/// Maps a plotters drawing error into anyhow.
 fn drawing<T, E: std::fmt::Display>(r: std::result::Result<T, E>) -> Result<T> {
     r.map_err(|e| anyhow!("drawing: {e}"))
+}
+
+/// A mean with the half-width of its 95 % confidence interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// The mean.
+    pub mean: f64,
+    /// Half-width of the 95 % confidence interval; `None` draws no whisker.
+    pub ci95: Option<f64>,
+}
+
+impl Estimate {
+    /// The interval `(mean - ci95, mean + ci95)`, or the mean twice without one.
+    fn interval(&self) -> (f64, f64) {
+        let half = self.ci95.unwrap_or(0.0);
+        (self.mean - half, self.mean + half)
+    }
+}
+
+/// One method's values: one per category (bars) or per x position (lines), `None` where
+/// it has none.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// The method (it gives the colour and the legend entry).
+    pub policy: PolicyKind,
+    /// The values, by position.
+    pub values: Vec<Option<Estimate>>,
 }
 
 /// The words of a figure.
@@ -149,8 +174,10 @@ pub struct FigureText<'a> {
     pub title: &'a str,
     /// A smaller second line under the title (what the error bars are).
     pub subtitle: &'a str,
-    /// Labels of the categories along x (the distance figure's maps), by position.
-    pub categories: &'a [String],
+    /// Description of the x axis.
+    pub x_desc: &'a str,
+    /// Description of the y axis.
+    pub y_desc: &'a str,
 }
 
 /// Fills the figure white, draws title and subtitle, and returns the area left for the
@@ -195,7 +222,7 @@ fn mesh(chart: &mut Chart<'_, '_>, axes: Axes<'_>) -> Result<()> {
             .x_label_formatter(&label)
             .y_label_formatter(&|y| format!("{y:.0}"))
             .x_desc(axes.x_desc)
-            .y_desc("distance travelled by the team (m)")
+            .y_desc(axes.y_desc)
             .axis_desc_style((FONT, AXIS_DESC_PX))
             .label_style((FONT, LABEL_PX))
             .bold_line_style(GRID_GREY)
@@ -208,6 +235,8 @@ fn mesh(chart: &mut Chart<'_, '_>, axes: Axes<'_>) -> Result<()> {
 struct Axes<'a> {
     /// Description of the x axis.
     x_desc: &'a str,
+    /// Description of the y axis.
+    y_desc: &'a str,
     /// How many ticks to ask plotters for along x.
     x_ticks: usize,
     /// Vertical grid lines.
@@ -231,55 +260,57 @@ fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Result<()> {
 }
 
 /// The top of the y axis: the highest interval end plus headroom for the legend.
-fn y_top<'s>(summaries: impl Iterator<Item = &'s Summary>) -> f64 {
-    summaries
+fn y_top<'s>(estimates: impl Iterator<Item = &'s Estimate>) -> f64 {
+    estimates
         .map(|s| s.interval().1)
         .fold(0.0, f64::max)
         .max(1.0)
         * HEADROOM
 }
 
-/// Figure 2: grouped bars of the mean distance per map and method, with 95 % CIs.
-pub fn distance_figure(d: &DistanceResults, text: FigureText<'_>, path: &Path) -> Result<()> {
+/// Grouped bars (the paper's Figure 2): one group per category along x, labelled
+/// `categories[i]`, one bar per series with its 95 % CI as a whisker.
+pub fn bar_figure(
+    series: &[Series],
+    categories: &[String],
+    text: FigureText<'_>,
+    path: &Path,
+) -> Result<()> {
     register_font()?;
-    let n_maps = d.map_ids.len();
-    let n_policies = d.policies.len().max(1);
+    let n_categories = categories.len();
+    let n_series = series.len().max(1);
     let root = BitMapBackend::new(path, DISTANCE_SIZE).into_drawing_area();
     let body = frame(&root, text)?;
     let mut chart = chart(
         &body,
-        -0.5..(n_maps as f64 - 0.5),
-        y_top(d.cells.iter().flatten().flatten()),
+        -0.5..(n_categories as f64 - 0.5),
+        y_top(series.iter().flat_map(|s| s.values.iter().flatten())),
     )?;
-    let labels: Vec<String> = if n_maps <= MAX_NAMED_CATEGORIES {
-        text.categories.to_vec()
-    } else {
-        d.map_ids.iter().map(usize::to_string).collect()
-    };
     let x_label = |i: i64| {
         usize::try_from(i)
             .ok()
-            .and_then(|i| labels.get(i).cloned())
+            .and_then(|i| categories.get(i).cloned())
             .unwrap_or_default()
     };
     mesh(
         &mut chart,
         Axes {
-            x_desc: "map (id and family or name; see the map table in report.md)",
-            x_ticks: n_maps + 1,
+            x_desc: text.x_desc,
+            y_desc: text.y_desc,
+            x_ticks: n_categories + 1,
             x_grid: false,
             x_label: &x_label,
         },
     )?;
-    let bar_width = GROUP_WIDTH / n_policies as f64;
+    let bar_width = GROUP_WIDTH / n_series as f64;
     let gap = bar_width * (1.0 - BAR_FILL) / 2.0;
     let cap = bar_width * CAP_FRACTION;
     let whisker = BLACK.stroke_width(WHISKER_WIDTH_PX);
-    for (j, &policy) in d.policies.iter().enumerate() {
-        let colour = policy_colour(policy);
+    for (j, one) in series.iter().enumerate() {
+        let colour = policy_colour(one.policy);
         let left = |i: usize| i as f64 - GROUP_WIDTH / 2.0 + j as f64 * bar_width;
-        let bars = d.cells.iter().enumerate().filter_map(|(i, row)| {
-            row[j].map(|s| {
+        let bars = one.values.iter().enumerate().filter_map(|(i, value)| {
+            value.map(|s| {
                 Rectangle::new(
                     [(left(i) + gap, 0.0), (left(i) + bar_width - gap, s.mean)],
                     colour.filled(),
@@ -287,7 +318,7 @@ pub fn distance_figure(d: &DistanceResults, text: FigureText<'_>, path: &Path) -
             })
         });
         drawing(chart.draw_series(bars))?
-            .label(policy.name())
+            .label(one.policy.name())
             .legend(move |(x, y)| {
                 Rectangle::new(
                     [
@@ -297,8 +328,8 @@ pub fn distance_figure(d: &DistanceResults, text: FigureText<'_>, path: &Path) -
                     colour.filled(),
                 )
             });
-        let whiskers = d.cells.iter().enumerate().filter_map(|(i, row)| {
-            let s = row[j]?;
+        let whiskers = one.values.iter().enumerate().filter_map(|(i, value)| {
+            let s = (*value)?;
             s.ci95?;
             let (lo, hi) = s.interval();
             let lo = lo.max(0.0);
@@ -315,45 +346,44 @@ pub fn distance_figure(d: &DistanceResults, text: FigureText<'_>, path: &Path) -
     drawing(root.present()).with_context(|| format!("writing {}", path.display()))
 }
 
-/// Figure 3: mean distance against the number of robots, one line per method, 95 % CIs.
-pub fn scaling_figure(s: &ScalingResults, text: FigureText<'_>, path: &Path) -> Result<()> {
+/// Lines with error bars (the paper's Figure 3): one line per series over the integer x
+/// positions `xs` (team sizes), with 95 % CIs.
+pub fn line_figure(xs: &[u32], series: &[Series], text: FigureText<'_>, path: &Path) -> Result<()> {
     register_font()?;
-    let max_robots = s.robot_counts.iter().copied().max().unwrap_or(1);
-    let min_robots = s.robot_counts.iter().copied().min().unwrap_or(1);
+    let x_max = xs.iter().copied().max().unwrap_or(1);
+    let x_min = xs.iter().copied().min().unwrap_or(1);
     let root = BitMapBackend::new(path, SCALING_SIZE).into_drawing_area();
     let body = frame(&root, text)?;
     let mut chart = chart(
         &body,
-        (f64::from(min_robots) - 0.5)..(f64::from(max_robots) + 0.5),
-        y_top(s.cells.iter().flatten().flatten()),
+        (f64::from(x_min) - 0.5)..(f64::from(x_max) + 0.5),
+        y_top(series.iter().flat_map(|s| s.values.iter().flatten())),
     )?;
     let x_label = |i: i64| if i >= 1 { i.to_string() } else { String::new() };
     mesh(
         &mut chart,
         Axes {
-            x_desc: "number of robots",
-            x_ticks: (max_robots - min_robots + 2) as usize,
+            x_desc: text.x_desc,
+            y_desc: text.y_desc,
+            x_ticks: (x_max - x_min + 2) as usize,
             x_grid: true,
             x_label: &x_label,
         },
     )?;
-    let n_policies = s.policies.len();
-    for (j, &policy) in s.policies.iter().enumerate() {
-        let colour = policy_colour(policy);
-        let dodge = (j as f64 - (n_policies as f64 - 1.0) / 2.0) * SCALING_DODGE;
-        let points: Vec<(f64, f64, (f64, f64))> = s
-            .robot_counts
+    let n_series = series.len();
+    for (j, one) in series.iter().enumerate() {
+        let colour = policy_colour(one.policy);
+        let dodge = (j as f64 - (n_series as f64 - 1.0) / 2.0) * SCALING_DODGE;
+        let points: Vec<(f64, f64, (f64, f64))> = xs
             .iter()
-            .zip(&s.cells)
-            .filter_map(|(&robots, row)| {
-                row[j].map(|c| (f64::from(robots) + dodge, c.mean, c.interval()))
-            })
+            .zip(&one.values)
+            .filter_map(|(&x, value)| value.map(|c| (f64::from(x) + dodge, c.mean, c.interval())))
             .collect();
         drawing(chart.draw_series(LineSeries::new(
             points.iter().map(|&(x, y, _)| (x, y)),
             colour.stroke_width(LINE_WIDTH_PX),
         )))?
-        .label(policy.name())
+        .label(one.policy.name())
         .legend(move |(x, y)| {
             PathElement::new(
                 vec![(x, y), (x + LINE_SWATCH_PX, y)],

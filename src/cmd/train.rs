@@ -7,8 +7,8 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use robot_agent::actor::{LearnedKind, NetConfig};
 use shared::config::{
-    CommModel, DEFAULT_D1, DEFAULT_D2, EVAL_EPISODE_BASE, MapDistribution, PolicyKind, RunConfig,
-    RunMode, Schedule, TrainPlan,
+    CommModel, DEFAULT_D1, DEFAULT_D2, EVAL_EPISODE_BASE, EVAL_SEED_BASE, MapDistribution,
+    PolicyKind, RunConfig, RunMode, Schedule, TrainPlan, VALIDATION_SEED_BASE,
 };
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -16,14 +16,6 @@ use trainer::config::TrainConfig;
 
 /// Training episodes when `--episodes` is not given.
 pub const DEFAULT_EPISODES: u32 = 2000;
-
-/// First map seed of the held-out evaluation maps; training seed ranges must stay below.
-pub const EVAL_SEED_BASE: u64 = 1_000_000;
-/// First map seed of the validation maps that `dme train` evaluates on: above every
-/// training seed and disjoint from the held-out maps `dme eval` reports on
-/// (`EVAL_SEED_BASE + k` for small `k`), so picking the best checkpoint by them does not
-/// bias the evaluation.
-pub const VALIDATION_SEED_BASE: u64 = 1_900_000;
 
 /// The policies `dme train` can train.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -210,14 +202,14 @@ pub fn write_curve(dir: &Path) -> Result<PathBuf> {
     let refs = &setup.plan.eval_reference;
     let nf_reference =
         (!refs.is_empty()).then(|| refs.iter().map(|r| r.0 * res).sum::<f64>() / refs.len() as f64);
-    let curve = crate::cmd::eval::plot::TrainingCurve {
+    let curve = crate::plot::TrainingCurve {
         policy: setup.run.policy,
         returns,
         eval,
         nf_reference,
     };
     let path = dir.join(CURVE_FILE);
-    crate::cmd::eval::plot::training_figure(
+    crate::plot::training_figure(
         &curve,
         &format!(
             "Training {} ({} robots, {} episodes, seed {})",

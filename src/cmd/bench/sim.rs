@@ -3,7 +3,7 @@
 //! the same run, in-process (the same world and agent code with no IPC).
 
 use super::ipc::report::{Machine, describe_machine, shell_join};
-use crate::cmd::explore::run_episode;
+use crate::episode::run_episode;
 use crate::loopback::run_in_process;
 use anyhow::{Context, Result};
 use serde::Serialize;

@@ -8,7 +8,6 @@
 
 mod aggregate;
 mod plan;
-pub(crate) mod plot;
 mod report;
 mod rows;
 mod runner;
@@ -16,19 +15,18 @@ mod stats;
 #[cfg(test)]
 mod tests;
 
-use crate::cmd::explore::{preflight, shipped_checkpoint};
-use crate::cmd::train::EVAL_SEED_BASE;
-use crate::launch;
+use crate::episode::preflight;
+use crate::{checkpoint, launch, plot};
 use aggregate::{Lookup, Results};
 use anyhow::{Context, Result, bail};
-use plan::{Experiment, Plan, PlanInput, PlanSizes, RunKey, encoding_name, held_out_spec};
+use plan::{Experiment, Plan, PlanInput, PlanSizes, RunKey, encoding_name};
 use report::{MapFacts, ReportInput, Sections, TableContext};
 use rows::CsvWriter;
 use runner::{Job, RunnerOptions};
 use serde::{Deserialize, Serialize};
 use shared::config::{
-    CommModel, DEFAULT_COMM_PERIOD, DEFAULT_D1, DEFAULT_D2, PolicyKind, RunConfig, RunMode,
-    Schedule,
+    CommModel, DEFAULT_COMM_PERIOD, DEFAULT_D1, DEFAULT_D2, EVAL_SEED_BASE, PolicyKind, RunConfig,
+    RunMode, Schedule, held_out_spec,
 };
 use shared::sensor::SensorConfig;
 use std::collections::BTreeMap;
@@ -219,15 +217,6 @@ struct Setup {
     jobs: usize,
 }
 
-/// FNV-1a, 64 bits: a stable fingerprint of checkpoint weights.
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-    const PRIME: u64 = 0x0000_0100_0000_01b3;
-    bytes
-        .iter()
-        .fold(OFFSET, |h, &b| (h ^ u64::from(b)).wrapping_mul(PRIME))
-}
-
 /// Whether a policy can run, and with which checkpoint.
 enum Availability {
     /// It can; learned ones carry their checkpoint path.
@@ -243,42 +232,18 @@ fn checkpoint_flag(policy: PolicyKind) -> &'static str {
     }
 }
 
-/// Checks that the checkpoint at `dir` holds actor weights of `policy` that this build
-/// can load (a checkpoint of an older observation layout fails here, not 60 s into every
-/// episode when the robots cannot start).
-fn check_checkpoint(policy: PolicyKind, dir: &Path) -> Result<()> {
-    let (weights, meta) = robot_agent::checkpoint::resolve(dir);
-    if !weights.exists() {
-        bail!("no actor weights at {}", weights.display());
-    }
-    let net = robot_agent::checkpoint::read_net(&meta)?;
-    let want = match policy {
-        PolicyKind::DmeDrl => robot_agent::actor::LearnedKind::DmeDrl,
-        _ => robot_agent::actor::LearnedKind::Maddpg,
-    };
-    if net.kind != want {
-        bail!(
-            "it holds a {:?} actor, not a {} one",
-            net.kind,
-            policy.name()
-        );
-    }
-    robot_agent::checkpoint::load_actor(dir)?;
-    Ok(())
-}
-
 fn availability(policy: PolicyKind, explicit: Option<&Path>) -> Result<Availability> {
     if !policy.is_learned() {
         return Ok(Availability::Ready(None));
     }
     let flag = checkpoint_flag(policy);
     if let Some(dir) = explicit {
-        check_checkpoint(policy, dir).with_context(|| format!("{flag} {}", dir.display()))?;
+        checkpoint::check(policy, dir).with_context(|| format!("{flag} {}", dir.display()))?;
         return Ok(Availability::Ready(Some(
             dir.to_string_lossy().into_owned(),
         )));
     }
-    let Some(dir) = shipped_checkpoint(policy) else {
+    let Some(dir) = checkpoint::shipped(policy) else {
         return Ok(Availability::Skipped(format!(
             "{}: skipped, no checkpoint; pass {flag} DIR",
             policy.name()
@@ -293,7 +258,7 @@ fn availability(policy: PolicyKind, explicit: Option<&Path>) -> Result<Availabil
             policy.name()
         )));
     }
-    match check_checkpoint(policy, Path::new(&dir)) {
+    match checkpoint::check(policy, Path::new(&dir)) {
         Ok(()) => Ok(Availability::Ready(Some(dir))),
         Err(e) => Ok(Availability::Skipped(format!(
             "{}: skipped, the shipped checkpoint {dir} is unusable: {e:#}",
@@ -406,14 +371,11 @@ impl Setup {
         }
         let mut settings_checkpoints = BTreeMap::new();
         for (name, path) in &checkpoints {
-            let (weights, _) = robot_agent::checkpoint::resolve(Path::new(path));
-            let bytes = std::fs::read(&weights)
-                .with_context(|| format!("reading {}", weights.display()))?;
             settings_checkpoints.insert(
                 (*name).to_string(),
                 CheckpointId {
                     path: path.clone(),
-                    weights_fnv1a64: format!("{:016x}", fnv1a64(&bytes)),
+                    weights_fnv1a64: checkpoint::fingerprint(Path::new(path))?,
                 },
             );
         }
@@ -873,39 +835,75 @@ struct Finished<'a> {
     started: Instant,
 }
 
+/// Category labels of the distance figure are ids only when there are more maps than this.
+const MAX_NAMED_CATEGORIES: usize = 12;
+/// The y axis of both figures.
+const DISTANCE_AXIS: &str = "distance travelled by the team (m)";
+
+/// A summary as the figures draw it.
+fn estimate(s: &stats::Summary) -> plot::Estimate {
+    plot::Estimate {
+        mean: s.mean,
+        ci95: s.ci95,
+    }
+}
+
+/// One series per method from `cells[position][method]`.
+fn series(policies: &[PolicyKind], cells: &[Vec<Option<stats::Summary>>]) -> Vec<plot::Series> {
+    policies
+        .iter()
+        .enumerate()
+        .map(|(j, &policy)| plot::Series {
+            policy,
+            values: cells
+                .iter()
+                .map(|row| row[j].as_ref().map(estimate))
+                .collect(),
+        })
+        .collect()
+}
+
 /// Draws `fig_distance.png` and `fig_scaling.png`.
 fn write_figures(f: &Finished<'_>, results: &Results) -> Result<()> {
     let plan = f.plan;
-    let categories: Vec<String> = results
-        .distance
-        .map_ids
-        .iter()
-        .map(|&id| category_label(f.maps, id))
-        .collect();
+    let d = &results.distance;
+    let categories: Vec<String> = if d.map_ids.len() <= MAX_NAMED_CATEGORIES {
+        d.map_ids
+            .iter()
+            .map(|&id| category_label(f.maps, id))
+            .collect()
+    } else {
+        d.map_ids.iter().map(usize::to_string).collect()
+    };
     let distance_subtitle = format!(
         "{} robots, LC; bars: mean over {} start configurations, whiskers: 95 % confidence interval (Student's t)",
         plan.input.robots, plan.input.sizes.starts
     );
-    plot::distance_figure(
-        &results.distance,
+    plot::bar_figure(
+        &series(&d.policies, &d.cells),
+        &categories,
         plot::FigureText {
             title: "Distance travelled per map and method",
             subtitle: &distance_subtitle,
-            categories: &categories,
+            x_desc: "map (id and family or name; see the map table in report.md)",
+            y_desc: DISTANCE_AXIS,
         },
         &f.args.out.join(report::FIG_DISTANCE),
     )?;
+    let s = &results.scaling;
     let scaling_subtitle = format!(
         "LC; points: mean over {} x {} start configurations, whiskers: 95 % confidence interval (Student's t)",
         plural(plan.maps[&Experiment::Scaling].len(), "map"),
         plan.input.sizes.starts
     );
-    plot::scaling_figure(
-        &results.scaling,
+    plot::line_figure(
+        &s.robot_counts,
+        &series(&s.policies, &s.cells),
         plot::FigureText {
             title: "Distance travelled against the number of robots",
             subtitle: &scaling_subtitle,
-            categories: &[],
+            x_desc: "number of robots",
+            y_desc: DISTANCE_AXIS,
         },
         &f.args.out.join(report::FIG_SCALING),
     )

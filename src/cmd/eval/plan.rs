@@ -5,12 +5,8 @@
 //! the extra maps, so a rerun with the same arguments plans exactly the same episodes (the
 //! resume logic relies on it).
 
-use crate::cmd::train::EVAL_SEED_BASE;
-use shared::config::{CommModel, MapEncoding, PolicyKind};
+use shared::config::{CommModel, MapEncoding, PolicyKind, held_out_spec};
 use std::collections::HashMap;
-
-/// Generator families of the held-out maps, alternating with the map index.
-pub const HELD_OUT_FAMILIES: [&str; 2] = ["office", "house"];
 
 /// One of the paper's four experiments (section IV).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -160,13 +156,6 @@ impl PlanSizes {
             Experiment::Scaling => 0..self.scaling_maps,
         }
     }
-}
-
-/// The spec of held-out generated map `k`: seeds from [`EVAL_SEED_BASE`] (never drawn in
-/// training), families alternating office, house.
-pub fn held_out_spec(k: usize) -> String {
-    let family = HELD_OUT_FAMILIES[k % HELD_OUT_FAMILIES.len()];
-    format!("gen:{family}:seed={}", EVAL_SEED_BASE + k as u64)
 }
 
 /// A map of the suite with its id in tables and plots.

@@ -1,5 +1,5 @@
 //! Runs the planned episodes, each as its own process group (world server plus one process
-//! per robot, through `explore::run_episode`), several at once, writing every finished
+//! per robot, through `episode::run_episode`), several at once, writing every finished
 //! episode's rows to `episodes.csv` as soon as it ends.
 //!
 //! Ctrl-C stops the scheduling of new episodes; the episodes already running are stopped
@@ -7,7 +7,7 @@
 
 use super::plan::{PlannedEpisode, RowKey};
 use super::rows::{CsvWriter, Metrics, Outcome, Row};
-use crate::cmd::explore::run_episode;
+use crate::episode::run_episode;
 use crate::launch;
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};

@@ -71,12 +71,6 @@ impl Summary {
             ci95: Some(t_975(n - 1) * sd / (n as f64).sqrt()),
         })
     }
-
-    /// The interval `(mean - ci95, mean + ci95)`, or the mean twice without one.
-    pub fn interval(&self) -> (f64, f64) {
-        let half = self.ci95.unwrap_or(0.0);
-        (self.mean - half, self.mean + half)
-    }
 }
 
 /// The plain mean of `values`; `None` when there are none.

@@ -2,11 +2,11 @@
 //! against hand-computed values, rankings, Markdown bolding.
 
 use super::aggregate::{Lookup, Ranking, Results};
-use super::plan::{Experiment, Plan, PlanInput, PlanSizes, RowKey, RunKey, held_out_spec};
+use super::plan::{Experiment, Plan, PlanInput, PlanSizes, RowKey, RunKey};
 use super::report::{TableCell, bold_smallest, markdown_table, short_name};
 use super::rows::{self, Metrics, Outcome, Row, format_record, parse_record};
 use super::stats::{Summary, reduction, t_975};
-use shared::config::{CommModel, MapEncoding, PolicyKind};
+use shared::config::{CommModel, MapEncoding, PolicyKind, held_out_spec};
 
 const BASELINES: [PolicyKind; 4] = [
     PolicyKind::Rf,
@@ -296,8 +296,6 @@ fn summary_matches_hand_computed_mean_sd_and_t_interval() {
     check_close(s.mean, 2.5);
     check_close(s.sd, 1.290_994_448_7);
     check_close(s.ci95.expect("n >= 2"), 2.054_230_366_8);
-    let (lo, hi) = s.interval();
-    check_close(hi - lo, 2.0 * 2.054_230_366_8);
 
     let one = Summary::of(&[7.0]).expect("non-empty");
     assert_eq!((one.mean, one.sd, one.ci95), (7.0, 0.0, None));
@@ -476,13 +474,6 @@ fn resuming_accepts_a_new_checkpoint_but_not_a_changed_one_or_another_seed() {
 
     let why = super::merge_settings(&old, &settings_with(2, &[])).expect_err("other seed");
     assert_eq!(why, "seed: 1 there, 2 now");
-}
-
-#[test]
-fn fnv1a64_matches_the_reference_test_vectors() {
-    // From the FNV reference (isthe.com/chongo/tech/comp/fnv): "" and "a".
-    assert_eq!(super::fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
-    assert_eq!(super::fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
 }
 
 #[test]
