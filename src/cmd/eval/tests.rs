@@ -14,7 +14,7 @@ const BASELINES: [PolicyKind; 4] = [
     PolicyKind::Utility,
     PolicyKind::NfSector,
 ];
-const ALL_SIX: [PolicyKind; 6] = super::DEFAULT_POLICIES;
+const ALL_SIX: [PolicyKind; 6] = super::args::DEFAULT_POLICIES;
 
 fn input(sizes: PlanSizes, policies: &[PolicyKind], comm: &[PolicyKind]) -> PlanInput {
     PlanInput {
@@ -433,9 +433,9 @@ fn time_only_counts_episodes_that_reached_95_percent() {
     );
 }
 
-fn settings_with(seed: u64, checkpoints: &[(&str, &str)]) -> super::EpisodeSettings {
-    super::EpisodeSettings {
-        format: super::SETTINGS_FORMAT,
+fn settings_with(seed: u64, checkpoints: &[(&str, &str)]) -> super::setup::EpisodeSettings {
+    super::setup::EpisodeSettings {
+        format: super::setup::SETTINGS_FORMAT,
         seed,
         schedule: shared::config::Schedule::Rounds,
         max_ticks: 20_000,
@@ -450,7 +450,7 @@ fn settings_with(seed: u64, checkpoints: &[(&str, &str)]) -> super::EpisodeSetti
             .map(|(policy, hash)| {
                 (
                     policy.to_string(),
-                    super::CheckpointId {
+                    super::setup::CheckpointId {
                         path: format!("/ckpt/{policy}"),
                         weights_fnv1a64: hash.to_string(),
                     },
@@ -464,15 +464,18 @@ fn settings_with(seed: u64, checkpoints: &[(&str, &str)]) -> super::EpisodeSetti
 fn resuming_accepts_a_new_checkpoint_but_not_a_changed_one_or_another_seed() {
     let old = settings_with(1, &[("maddpg", "aa")]);
     let with_new = settings_with(1, &[("maddpg", "aa"), ("dme-drl", "bb")]);
-    let merged = super::merge_settings(&old, &with_new).expect("a new policy is fine");
+    let merged = super::resume::merge_settings(&old, &with_new).expect("a new policy is fine");
     assert_eq!(merged.checkpoints.len(), 2);
-    assert_eq!(super::merge_settings(&with_new, &old), Ok(with_new.clone()));
+    assert_eq!(
+        super::resume::merge_settings(&with_new, &old),
+        Ok(with_new.clone())
+    );
 
     let changed = settings_with(1, &[("maddpg", "cc")]);
-    let why = super::merge_settings(&old, &changed).expect_err("changed weights");
+    let why = super::resume::merge_settings(&old, &changed).expect_err("changed weights");
     assert!(why.contains("maddpg checkpoint"), "{why}");
 
-    let why = super::merge_settings(&old, &settings_with(2, &[])).expect_err("other seed");
+    let why = super::resume::merge_settings(&old, &settings_with(2, &[])).expect_err("other seed");
     assert_eq!(why, "seed: 1 there, 2 now");
 }
 

@@ -1,0 +1,134 @@
+//! Resuming an output directory: `settings.json` must match the settings of this run
+//! (a new learned policy may join), and `episodes.csv` tells what is done, what can be
+//! copied from an episode another experiment ran, and what is left to run.
+
+use super::plan::Plan;
+use super::rows::{self, CsvWriter};
+use super::setup::{EpisodeSettings, Setup};
+use super::{CSV_FILE, SETTINGS_FILE};
+use anyhow::{Context, Result};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The settings of a directory that already holds episodes (`theirs`) and of this run
+/// (`ours`): an error naming what differs, or the merged settings. Everything must be
+/// equal, except that a learned policy new to the directory adds its checkpoint; a policy
+/// whose checkpoint weights changed is an error (its old rows would mix with new ones).
+pub(super) fn merge_settings(
+    theirs: &EpisodeSettings,
+    ours: &EpisodeSettings,
+) -> Result<EpisodeSettings, String> {
+    let strip = |s: &EpisodeSettings| -> serde_json::Value {
+        serde_json::to_value(EpisodeSettings {
+            checkpoints: BTreeMap::new(),
+            ..s.clone()
+        })
+        .unwrap_or_default()
+    };
+    let (old, new) = (strip(theirs), strip(ours));
+    let mut differ: Vec<String> = new
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(k, v)| old.get(k.as_str()) != Some(v))
+        .map(|(k, v)| {
+            let before = old
+                .get(k.as_str())
+                .map_or("absent".to_string(), |o| o.to_string());
+            format!("{k}: {before} there, {v} now")
+        })
+        .collect();
+    let mut merged = theirs.clone();
+    for (policy, id) in &ours.checkpoints {
+        match theirs.checkpoints.get(policy) {
+            Some(old_id) if old_id.weights_fnv1a64 != id.weights_fnv1a64 => differ.push(format!(
+                "the {policy} checkpoint: {} (weights {}) there, {} (weights {}) now",
+                old_id.path, old_id.weights_fnv1a64, id.path, id.weights_fnv1a64
+            )),
+            Some(_) => {}
+            None => {
+                merged.checkpoints.insert(policy.clone(), id.clone());
+            }
+        }
+    }
+    if differ.is_empty() {
+        Ok(merged)
+    } else {
+        Err(differ.join("; "))
+    }
+}
+
+/// Writes `settings.json`, or checks it against the settings an earlier run of this
+/// directory used (see [`merge_settings`]).
+fn check_settings(out: &Path, settings: &EpisodeSettings) -> Result<()> {
+    let path = out.join(SETTINGS_FILE);
+    let merged = match std::fs::read_to_string(&path) {
+        Ok(text) => {
+            let theirs: EpisodeSettings = serde_json::from_str(&text).with_context(|| {
+                format!(
+                    "parsing {} (written by another version of dme eval? use another --out)",
+                    path.display()
+                )
+            })?;
+            let merged = merge_settings(&theirs, settings).map_err(|why| {
+                anyhow::anyhow!(
+                    "{} holds episodes run with other settings ({why}); use another --out or the same settings",
+                    out.display()
+                )
+            })?;
+            if merged == theirs {
+                return Ok(());
+            }
+            merged
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => settings.clone(),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    std::fs::write(&path, serde_json::to_string_pretty(&merged)?)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// The state of the output directory when the evaluation starts.
+pub(super) struct Resumed {
+    /// `DIR/episodes.csv`.
+    pub(super) csv_path: PathBuf,
+    /// Warnings about the CSV (cut-off or unreadable lines).
+    pub(super) warnings: Vec<String>,
+    /// What is done, copied and left to run.
+    pub(super) work: rows::ResumeWork,
+    /// The open CSV, with the copied rows already appended.
+    pub(super) writer: CsvWriter,
+}
+
+/// Creates or reopens the output directory: checks its settings, loads `episodes.csv`,
+/// works out what is left and appends the rows that can be copied.
+pub(super) fn resume_output(out: &Path, plan: &Plan, setup: &Setup) -> Result<Resumed> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    check_settings(out, &setup.settings)?;
+    let csv_path = out.join(CSV_FILE);
+    let loaded = rows::load(&csv_path)?;
+    let mut warnings = Vec::new();
+    if loaded.truncated_tail {
+        warnings.push(format!(
+            "{} ended in a partial line (interrupted while writing); it was removed and its episode runs again",
+            csv_path.display()
+        ));
+    }
+    for (line, why) in &loaded.bad_lines {
+        warnings.push(format!(
+            "{} line {line} is unreadable ({why}); its episode runs again",
+            csv_path.display()
+        ));
+    }
+    let work = rows::resume(&plan.episodes, &loaded.rows);
+    let mut writer = CsvWriter::open(&csv_path)?;
+    for row in &work.to_copy {
+        writer.append(row)?;
+    }
+    Ok(Resumed {
+        csv_path,
+        warnings,
+        work,
+        writer,
+    })
+}

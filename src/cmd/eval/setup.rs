@@ -1,0 +1,357 @@
+//! Everything decided before the plan is built: which policies can run (learned ones
+//! need a usable checkpoint), the extra maps, the settings every episode shares, and each
+//! episode's run configuration; then every map of the plan is loaded and checked before
+//! any process starts.
+
+use super::args::EvalArgs;
+use super::plan::{Experiment, Plan, PlanInput, PlanSizes, RunKey};
+use super::report::{self, MapFacts};
+use crate::checkpoint;
+use crate::episode::preflight;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use shared::config::{
+    CommModel, DEFAULT_COMM_PERIOD, DEFAULT_D1, DEFAULT_D2, EVAL_SEED_BASE, PolicyKind, RunConfig,
+    RunMode, Schedule, held_out_spec,
+};
+use shared::sensor::SensorConfig;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Version of `settings.json`; a different version refuses to resume.
+pub(super) const SETTINGS_FORMAT: u32 = 1;
+/// The coverage that ends an episode (the paper's 95 %).
+const COVERAGE_TARGET: f64 = 0.95;
+
+/// What every episode of the evaluation shares; written to `settings.json` and compared
+/// on resume, so that rows of different settings never mix.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(super) struct EpisodeSettings {
+    /// Version of this file.
+    pub(super) format: u32,
+    /// The suite seed.
+    pub(super) seed: u64,
+    /// Decision schedule.
+    pub(super) schedule: Schedule,
+    /// Tick limit.
+    pub(super) max_ticks: u64,
+    /// Round limit.
+    pub(super) max_rounds: u32,
+    /// Map radius D1 (cells).
+    pub(super) d1: f64,
+    /// Position radius D2 (cells).
+    pub(super) d2: f64,
+    /// Ticks between periodic exchanges.
+    pub(super) comm_period: u32,
+    /// Coverage that ends an episode.
+    pub(super) coverage_target: f64,
+    /// Sensor model.
+    pub(super) sensor: SensorConfig,
+    /// Learned policies by name: the checkpoint they ran with.
+    pub(super) checkpoints: BTreeMap<String, CheckpointId>,
+}
+
+/// Which checkpoint a learned policy ran with.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub(super) struct CheckpointId {
+    /// Where it was.
+    pub(super) path: String,
+    /// FNV-1a (64 bits, hex) of the actor weights: what identifies it.
+    pub(super) weights_fnv1a64: String,
+}
+
+/// Everything decided before the plan is built.
+#[derive(Debug, Clone)]
+pub(super) struct Setup {
+    pub(super) settings: EpisodeSettings,
+    /// Checkpoint of each available learned policy.
+    pub(super) checkpoints: BTreeMap<&'static str, String>,
+    /// One line per skipped policy.
+    pub(super) skipped: Vec<String>,
+    /// Warnings for the terminal and the report.
+    pub(super) warnings: Vec<String>,
+    /// The plan's input.
+    pub(super) input: PlanInput,
+    /// Episodes at once.
+    pub(super) jobs: usize,
+}
+
+/// Whether a policy can run, and with which checkpoint.
+enum Availability {
+    /// It can; learned ones carry their checkpoint path.
+    Ready(Option<String>),
+    /// It cannot; why.
+    Skipped(String),
+}
+
+fn checkpoint_flag(policy: PolicyKind) -> &'static str {
+    match policy {
+        PolicyKind::DmeDrl => "--checkpoint-dme-drl",
+        _ => "--checkpoint-maddpg",
+    }
+}
+
+fn availability(policy: PolicyKind, explicit: Option<&Path>) -> Result<Availability> {
+    if !policy.is_learned() {
+        return Ok(Availability::Ready(None));
+    }
+    let flag = checkpoint_flag(policy);
+    if let Some(dir) = explicit {
+        checkpoint::check(policy, dir).with_context(|| format!("{flag} {}", dir.display()))?;
+        return Ok(Availability::Ready(Some(
+            dir.to_string_lossy().into_owned(),
+        )));
+    }
+    let Some(dir) = checkpoint::shipped(policy) else {
+        return Ok(Availability::Skipped(format!(
+            "{}: skipped, no checkpoint; pass {flag} DIR",
+            policy.name()
+        )));
+    };
+    let (weights, _) = robot_agent::checkpoint::resolve(Path::new(&dir));
+    if !weights.exists() {
+        return Ok(Availability::Skipped(format!(
+            "{}: skipped, no checkpoint (looked for {}; train one with `dme train --policy {}` and pass {flag} DIR)",
+            policy.name(),
+            weights.display(),
+            policy.name()
+        )));
+    }
+    match checkpoint::check(policy, Path::new(&dir)) {
+        Ok(()) => Ok(Availability::Ready(Some(dir))),
+        Err(e) => Ok(Availability::Skipped(format!(
+            "{}: skipped, the shipped checkpoint {dir} is unusable: {e:#}",
+            policy.name()
+        ))),
+    }
+}
+
+/// Removes repeated entries, keeping the first.
+fn dedup<T: PartialEq + Copy>(items: &[T]) -> Vec<T> {
+    let mut out = Vec::new();
+    for &item in items {
+        if !out.contains(&item) {
+            out.push(item);
+        }
+    }
+    out
+}
+
+/// The seed of a generated map spec, if it is one.
+fn generated_seed(spec: &str) -> Option<u64> {
+    spec.strip_prefix("gen:")?
+        .split(':')
+        .find_map(|p| p.strip_prefix("seed="))?
+        .parse()
+        .ok()
+}
+
+impl Setup {
+    pub(super) fn from_args(args: &EvalArgs) -> Result<Self> {
+        let mut sizes = if args.quick {
+            PlanSizes::quick()
+        } else {
+            PlanSizes::full()
+        };
+        if let Some(starts) = args.starts {
+            if starts == 0 {
+                bail!("--starts must be at least 1");
+            }
+            sizes.starts = starts;
+        }
+        if args.jobs == Some(0) {
+            bail!("--jobs must be at least 1");
+        }
+        let jobs = args.jobs.unwrap_or_else(|| {
+            std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+        });
+        let policies = dedup(&args.policies);
+        let comm_policies = dedup(&args.comm_policies);
+        let mut checkpoints = BTreeMap::new();
+        let mut skipped = Vec::new();
+        let mut ready = Vec::new();
+        for policy in dedup(&[policies.clone(), comm_policies.clone()].concat()) {
+            let explicit = match policy {
+                PolicyKind::DmeDrl => args.checkpoint_dme_drl.as_deref(),
+                PolicyKind::Maddpg => args.checkpoint_maddpg.as_deref(),
+                _ => None,
+            };
+            match availability(policy, explicit)? {
+                Availability::Ready(ckpt) => {
+                    if let Some(ckpt) = ckpt {
+                        checkpoints.insert(policy.name(), ckpt);
+                    }
+                    ready.push(policy);
+                }
+                Availability::Skipped(why) => skipped.push(why),
+            }
+        }
+        let policies: Vec<PolicyKind> =
+            policies.into_iter().filter(|p| ready.contains(p)).collect();
+        let comm_policies: Vec<PolicyKind> = comm_policies
+            .into_iter()
+            .filter(|p| ready.contains(p))
+            .collect();
+        if policies.is_empty() {
+            bail!(
+                "no method of --policies can run ({}); add a baseline such as nf",
+                skipped.join("; ")
+            );
+        }
+        let mut warnings = Vec::new();
+        let mut extra_maps: Vec<String> = Vec::new();
+        for spec in &args.maps {
+            let spec = spec.trim().to_string();
+            if spec.is_empty() {
+                bail!("--maps: empty entry");
+            }
+            if extra_maps.contains(&spec) {
+                bail!("--maps: {spec:?} is listed twice");
+            }
+            if let Some(seed) = generated_seed(&spec)
+                && seed < EVAL_SEED_BASE
+            {
+                warnings.push(format!(
+                    "--maps entry {spec} has a seed below {EVAL_SEED_BASE}, a training seed: it is not held out"
+                ));
+            }
+            extra_maps.push(spec);
+        }
+        let held_out_max = sizes
+            .time_maps
+            .max(sizes.comm_map_offset + sizes.comm_maps)
+            .max(sizes.distance_maps)
+            .max(sizes.scaling_maps);
+        if let Some(dup) = extra_maps
+            .iter()
+            .find(|s| (0..held_out_max).any(|k| held_out_spec(k) == **s))
+        {
+            bail!("--maps: {dup} is already one of the suite's held-out maps");
+        }
+        let mut settings_checkpoints = BTreeMap::new();
+        for (name, path) in &checkpoints {
+            settings_checkpoints.insert(
+                (*name).to_string(),
+                CheckpointId {
+                    path: path.clone(),
+                    weights_fnv1a64: checkpoint::fingerprint(Path::new(path))?,
+                },
+            );
+        }
+        let defaults = RunConfig::default();
+        let settings = EpisodeSettings {
+            format: SETTINGS_FORMAT,
+            seed: args.seed,
+            schedule: args.schedule,
+            max_ticks: args.max_ticks,
+            max_rounds: args.max_rounds,
+            d1: DEFAULT_D1,
+            d2: DEFAULT_D2,
+            comm_period: DEFAULT_COMM_PERIOD,
+            coverage_target: COVERAGE_TARGET,
+            sensor: defaults.sensor,
+            checkpoints: settings_checkpoints,
+        };
+        Ok(Self {
+            settings,
+            checkpoints,
+            skipped,
+            warnings,
+            input: PlanInput {
+                sizes,
+                policies,
+                comm_policies,
+                robots: args.robots,
+                extra_maps,
+            },
+            jobs,
+        })
+    }
+
+    /// The run configuration of one episode.
+    pub(super) fn episode_config(&self, run: &RunKey) -> RunConfig {
+        let s = &self.settings;
+        RunConfig {
+            map: run.map.clone(),
+            robots: run.robots,
+            policy: run.policy,
+            comm: run.comm,
+            d1: s.d1,
+            d2: s.d2,
+            map_encoding: run.encoding,
+            schedule: s.schedule,
+            seed: s.seed,
+            max_ticks: s.max_ticks,
+            max_rounds: s.max_rounds,
+            sensor: s.sensor,
+            comm_period: s.comm_period,
+            coverage_target: s.coverage_target,
+            checkpoint: self.checkpoints.get(run.policy.name()).cloned(),
+            result_only: true,
+            episode: run.start,
+            mode: RunMode::Explore,
+            ..RunConfig::default()
+        }
+    }
+}
+
+/// Loads and checks every map of the plan (and each learned policy's checkpoint once)
+/// before any process starts.
+pub(super) fn check_maps(plan: &Plan, setup: &Setup) -> Result<Vec<MapFacts>> {
+    let n_extra = plan.input.extra_maps.len();
+    let mut facts = Vec::new();
+    for entry in &plan.all_maps {
+        let probe = RunKey {
+            map: entry.spec.clone(),
+            policy: PolicyKind::Nf,
+            comm: CommModel::Lc,
+            encoding: shared::config::MapEncoding::Full,
+            robots: plan.max_robots_on(&entry.spec),
+            start: 0,
+        };
+        let cfg = setup.episode_config(&probe);
+        let map = preflight(&cfg).with_context(|| {
+            if entry.id < n_extra {
+                format!("--maps entry {:?}", entry.spec)
+            } else {
+                format!("held-out map {}", entry.spec)
+            }
+        })?;
+        let experiments = Experiment::ALL
+            .into_iter()
+            .filter(|e| plan.maps[e].iter().any(|m| m.id == entry.id))
+            .map(Experiment::name)
+            .collect();
+        facts.push(MapFacts {
+            id: entry.id,
+            spec: entry.spec.clone(),
+            name: report::short_name(&entry.spec, &map.name),
+            width: map.width(),
+            height: map.height(),
+            resolution: map.resolution,
+            reachable_cells: map.n_reachable,
+            experiments,
+        });
+    }
+    let learned = plan
+        .input
+        .policies
+        .iter()
+        .chain(&plan.input.comm_policies)
+        .filter(|p| p.is_learned());
+    if let Some(first) = plan.all_maps.first() {
+        for &policy in learned {
+            let probe = RunKey {
+                map: first.spec.clone(),
+                policy,
+                comm: CommModel::Lc,
+                encoding: shared::config::MapEncoding::Full,
+                robots: plan.input.robots,
+                start: 0,
+            };
+            preflight(&setup.episode_config(&probe))
+                .with_context(|| format!("checking the {} checkpoint", policy.name()))?;
+        }
+    }
+    Ok(facts)
+}
