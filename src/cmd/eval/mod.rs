@@ -47,9 +47,13 @@ pub enum Suite {
     Paper,
 }
 
-/// The command line, quoted where a shell would need it.
+/// The command line, quoted where a shell would need it; the program is named relative to
+/// the current directory, or by its file name when it lies elsewhere, so that the reports
+/// do not depend on where the build directory is.
 fn command_line() -> String {
     std::env::args()
+        .enumerate()
+        .map(|(i, a)| if i == 0 { program_name(&a) } else { a })
         .map(|a| {
             if a.is_empty() || a.contains(|c: char| c.is_whitespace() || "\"'$`\\".contains(c)) {
                 format!("'{}'", a.replace('\'', "'\\''"))
@@ -59,6 +63,21 @@ fn command_line() -> String {
         })
         .collect::<Vec<_>>()
         .join(" ")
+}
+
+/// How the command line names the program `argv0`.
+fn program_name(argv0: &str) -> String {
+    let path = Path::new(argv0);
+    if !path.is_absolute() {
+        return argv0.to_string();
+    }
+    let relative = crate::checkpoint::relative_to_cwd(path);
+    if relative.is_absolute() {
+        path.file_name()
+            .map_or_else(|| argv0.to_string(), |n| n.to_string_lossy().into_owned())
+    } else {
+        format!("./{}", relative.display())
+    }
 }
 
 /// The directory of one episode under `DIR/episodes/`.

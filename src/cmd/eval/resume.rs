@@ -13,7 +13,9 @@ use std::path::{Path, PathBuf};
 /// The settings of a directory that already holds episodes (`theirs`) and of this run
 /// (`ours`): an error naming what differs, or the merged settings. Everything must be
 /// equal, except that a learned policy new to the directory adds its checkpoint; a policy
-/// whose checkpoint weights changed is an error (its old rows would mix with new ones).
+/// whose checkpoint weights changed is an error (its old rows would mix with new ones). The
+/// weights identify a checkpoint, not where it was: the same weights found elsewhere (a
+/// run started from another checkout) are accepted, and their path is updated.
 pub(super) fn merge_settings(
     theirs: &EpisodeSettings,
     ours: &EpisodeSettings,
@@ -45,7 +47,9 @@ pub(super) fn merge_settings(
                 "the {policy} checkpoint: {} (weights {}) there, {} (weights {}) now",
                 old_id.path, old_id.weights_fnv1a64, id.path, id.weights_fnv1a64
             )),
-            Some(_) => {}
+            Some(_) => {
+                merged.checkpoints.insert(policy.clone(), id.clone());
+            }
             None => {
                 merged.checkpoints.insert(policy.clone(), id.clone());
             }

@@ -54,7 +54,8 @@ pub(super) struct EpisodeSettings {
 /// Which checkpoint a learned policy ran with.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub(super) struct CheckpointId {
-    /// Where it was.
+    /// Where it was, relative to the directory `dme eval` ran in when it was under it
+    /// (informative only: the weights identify the checkpoint).
     pub(super) path: String,
     /// FNV-1a (64 bits, hex) of the actor weights: what identifies it.
     pub(super) weights_fnv1a64: String,
@@ -228,12 +229,16 @@ impl Setup {
         {
             bail!("--maps: {dup} is already one of the suite's held-out maps");
         }
+        // The records name a checkpoint relative to the current directory (the shipped
+        // ones are found by absolute path); its weights identify it on resume.
         let mut settings_checkpoints = BTreeMap::new();
         for (name, path) in &checkpoints {
             settings_checkpoints.insert(
                 (*name).to_string(),
                 CheckpointId {
-                    path: path.clone(),
+                    path: checkpoint::relative_to_cwd(Path::new(path))
+                        .display()
+                        .to_string(),
                     weights_fnv1a64: checkpoint::fingerprint(Path::new(path))?,
                 },
             );

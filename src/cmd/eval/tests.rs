@@ -461,6 +461,16 @@ fn settings_with(seed: u64, checkpoints: &[(&str, &str)]) -> super::setup::Episo
 }
 
 #[test]
+fn resuming_accepts_the_same_weights_found_at_another_path() {
+    let theirs = settings_with(1, &[("maddpg", "aa")]);
+    let mut ours = theirs.clone();
+    for id in ours.checkpoints.values_mut() {
+        id.path = "assets/checkpoints/maddpg".to_string();
+    }
+    assert_eq!(super::resume::merge_settings(&theirs, &ours), Ok(ours));
+}
+
+#[test]
 fn resuming_accepts_a_new_checkpoint_but_not_a_changed_one_or_another_seed() {
     let old = settings_with(1, &[("maddpg", "aa")]);
     let with_new = settings_with(1, &[("maddpg", "aa"), ("dme-drl", "bb")]);
