@@ -1,6 +1,8 @@
 //! From rows to the numbers of the paper's tables and figures: per (map, policy)
-//! summaries, rankings with the reduction of the best method against the second, the data
-//! LC saves against CC, and distance against team size.
+//! summaries, rankings with the reduction of the best method against the second, each
+//! method's distance against nf over the same episodes, the episodes that reached 95 %,
+//! the data LC saves against CC, and distance against team size. Only the experiments of
+//! the plan are aggregated.
 
 use super::plan::{COMM_SETTINGS, Experiment, MapEntry, Plan, RowKey, RunKey};
 use super::rows::{Metrics, Row};
@@ -268,6 +270,11 @@ pub struct DistanceResults {
     pub reached: Vec<Vec<Reached>>,
     /// Ranking by the average distance.
     pub ranking: Ranking,
+    /// `vs_nf[map][method]`: the method against nf on that map, paired by start
+    /// configuration; `None` for nf itself, or when nf is not among the methods.
+    pub vs_nf: Vec<Vec<Option<Paired>>>,
+    /// `vs_nf_all[method]`: the same over every (map, start configuration) pair.
+    pub vs_nf_all: Vec<Option<Paired>>,
     /// Episodes that failed.
     pub failed: usize,
 }
@@ -296,6 +303,8 @@ pub struct TimeResults {
     pub ranking: Ranking,
     /// Successful episodes that did not reach 95 %, by method.
     pub not_reached: Vec<(PolicyKind, usize)>,
+    /// Episodes that reached 95 % of the successful ones, by method, over every map.
+    pub reached: Vec<(PolicyKind, Reached)>,
     /// Episodes that failed.
     pub failed: usize,
 }
@@ -361,17 +370,21 @@ pub struct ScalingResults {
     pub failed: usize,
 }
 
-/// Every aggregated number of the suite.
+/// Every aggregated number of the suite; `None` for an experiment it does not run.
 #[derive(Debug, Clone, Serialize)]
 pub struct Results {
     /// Experiment 1.
-    pub distance: DistanceResults,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub distance: Option<DistanceResults>,
     /// Experiment 2.
-    pub time: TimeResults,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time: Option<TimeResults>,
     /// Experiment 3.
-    pub comm: CommResults,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub comm: Option<CommResults>,
     /// Experiment 4.
-    pub scaling: ScalingResults,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scaling: Option<ScalingResults>,
 }
 
 fn map_ids(maps: &[MapEntry]) -> Vec<usize> {
@@ -385,11 +398,12 @@ fn distance_m(m: &Metrics) -> Option<f64> {
 impl Results {
     /// Aggregates the rows of the plan.
     pub fn compute(lookup: &Lookup<'_>) -> Self {
+        let has = |e| lookup.plan.has(e);
         Self {
-            distance: distance(lookup),
-            time: time(lookup),
-            comm: comm(lookup),
-            scaling: scaling(lookup),
+            distance: has(Experiment::Distance).then(|| distance(lookup)),
+            time: has(Experiment::Time).then(|| time(lookup)),
+            comm: has(Experiment::Comm).then(|| comm(lookup)),
+            scaling: has(Experiment::Scaling).then(|| scaling(lookup)),
         }
     }
 }
@@ -407,7 +421,7 @@ fn lc_full(experiment: Experiment, map: &str, policy: PolicyKind, robots: u32) -
 
 fn distance(lookup: &Lookup<'_>) -> DistanceResults {
     let plan = lookup.plan;
-    let maps = &plan.maps[&Experiment::Distance];
+    let maps = plan.maps_of(Experiment::Distance);
     let policies = plan.input.policies.clone();
     let mut failed = 0;
     let mut reached = Vec::new();
@@ -429,22 +443,48 @@ fn distance(lookup: &Lookup<'_>) -> DistanceResults {
         .iter()
         .map(|row| row.iter().map(|c| c.map(|s| s.mean)).collect())
         .collect();
+    let robots = plan.input.robots;
+    let vs_nf = maps
+        .iter()
+        .map(|map| {
+            policies
+                .iter()
+                .map(|&p| {
+                    paired_with_nf(
+                        lookup,
+                        Experiment::Distance,
+                        std::slice::from_ref(map),
+                        p,
+                        robots,
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let vs_nf_all = policies
+        .iter()
+        .map(|&p| paired_with_nf(lookup, Experiment::Distance, maps, p, robots))
+        .collect();
     DistanceResults {
         map_ids: map_ids(maps),
         ranking: Ranking::of(&policies, &means),
         policies,
         cells,
         reached,
+        vs_nf,
+        vs_nf_all,
         failed,
     }
 }
 
 fn time(lookup: &Lookup<'_>) -> TimeResults {
     let plan = lookup.plan;
-    let maps = &plan.maps[&Experiment::Time];
+    let maps = plan.maps_of(Experiment::Time);
     let policies = plan.input.policies.clone();
     let mut failed = 0;
     let mut not_reached: Vec<(PolicyKind, usize)> = policies.iter().map(|&p| (p, 0)).collect();
+    let mut reached: Vec<(PolicyKind, Reached)> =
+        policies.iter().map(|&p| (p, Reached::default())).collect();
     let cells: Vec<Vec<TimeCell>> = maps
         .iter()
         .map(|map| {
@@ -456,6 +496,10 @@ fn time(lookup: &Lookup<'_>) -> TimeResults {
                     let sample = lookup.sample(sel, |m| m.reached_95.then_some(m.ticks as f64));
                     failed += sample.failed;
                     not_reached[j].1 += sample.excluded;
+                    reached[j].1.add(Reached {
+                        reached: sample.values.len(),
+                        finished: sample.values.len() + sample.excluded,
+                    });
                     TimeCell {
                         summary: Summary::of(&sample.values),
                         reached: sample.values.len(),
@@ -475,6 +519,7 @@ fn time(lookup: &Lookup<'_>) -> TimeResults {
         policies,
         cells,
         not_reached,
+        reached,
         failed,
     }
 }
@@ -499,7 +544,7 @@ fn saved(cc: Option<f64>, lc: Option<f64>) -> Option<f64> {
 
 fn comm(lookup: &Lookup<'_>) -> CommResults {
     let plan = lookup.plan;
-    let maps = &plan.maps[&Experiment::Comm];
+    let maps = plan.maps_of(Experiment::Comm);
     let mut tables = Vec::new();
     for encoding in [MapEncoding::Full, MapEncoding::Delta] {
         for &policy in &plan.input.comm_policies {
@@ -573,9 +618,9 @@ fn comm(lookup: &Lookup<'_>) -> CommResults {
 
 fn scaling(lookup: &Lookup<'_>) -> ScalingResults {
     let plan = lookup.plan;
-    let maps = &plan.maps[&Experiment::Scaling];
+    let maps = plan.maps_of(Experiment::Scaling);
     let policies = plan.input.policies.clone();
-    let robot_counts = plan.input.sizes.robot_counts.clone();
+    let robot_counts = plan.input.sizes.robot_counts.to_vec();
     let mut failed = 0;
     let mut cells = Vec::new();
     let mut per_robot = Vec::new();
@@ -587,7 +632,7 @@ fn scaling(lookup: &Lookup<'_>) -> ScalingResults {
         let mut reached_row = Vec::new();
         let mut vs_nf_row = Vec::new();
         for &p in &policies {
-            vs_nf_row.push(paired_with_nf(lookup, maps, p, robots));
+            vs_nf_row.push(paired_with_nf(lookup, Experiment::Scaling, maps, p, robots));
             let mut values = Vec::new();
             let mut counts = Reached::default();
             for map in maps {
@@ -618,9 +663,11 @@ fn scaling(lookup: &Lookup<'_>) -> ScalingResults {
     }
 }
 
-/// Method `p` against nf with `robots` robots over the scaling maps, paired by (map, start).
+/// Method `p` against nf with `robots` robots over the `maps` of `experiment`, paired by
+/// (map, start configuration): only pairs where both episodes have a result count.
 fn paired_with_nf(
     lookup: &Lookup<'_>,
+    experiment: Experiment,
     maps: &[MapEntry],
     p: PolicyKind,
     robots: u32,
@@ -631,12 +678,9 @@ fn paired_with_nf(
     let mut saved = Vec::new();
     let mut nf_values = Vec::new();
     for map in maps {
-        let method = lookup.by_start(
-            lc_full(Experiment::Scaling, &map.spec, p, robots),
-            distance_m,
-        );
+        let method = lookup.by_start(lc_full(experiment, &map.spec, p, robots), distance_m);
         let nf = lookup.by_start(
-            lc_full(Experiment::Scaling, &map.spec, PolicyKind::Nf, robots),
+            lc_full(experiment, &map.spec, PolicyKind::Nf, robots),
             distance_m,
         );
         for (m, n) in method.iter().zip(&nf) {

@@ -1,8 +1,11 @@
-//! The command line of `dme eval`: its flags, the default method sets and the plan text
-//! shown after the flags in `--help`.
+//! The command line of `dme eval`: its flags, the default method sets and the plans shown
+//! after the flags in `--help`, generated from the suites' data.
 
-use super::Suite;
-use shared::config::{PolicyKind, Schedule};
+use super::plan::{COMM_SETTINGS, Experiment, Plan, PlanInput, PlanSizes, encoding_name};
+use super::suite::{Suite, SuiteMaps};
+use shared::config::{DEFAULT_D1, DEFAULT_D2, PolicyKind, Schedule};
+use std::fmt::Write;
+use std::ops::Range;
 use std::path::PathBuf;
 
 /// The policies evaluated by default: the paper's four methods, then two more baselines.
@@ -16,22 +19,26 @@ pub(super) const DEFAULT_POLICIES: [PolicyKind; 6] = [
 ];
 /// The policies of the communication experiment by default.
 const DEFAULT_COMM_POLICIES: [PolicyKind; 2] = [PolicyKind::DmeDrl, PolicyKind::Nf];
+/// The team of experiments 1 to 3 by default.
+const DEFAULT_ROBOTS: u32 = 3;
 
 /// Arguments of `dme eval`.
 #[derive(Debug, Clone, clap::Args)]
-#[command(after_long_help = PLAN_HELP)]
+#[command(after_long_help = plan_help())]
 pub struct EvalArgs {
-    /// The experiment suite.
+    /// The experiment suite (its plans are below).
     #[arg(long, value_enum, default_value_t = Suite::Paper)]
     pub suite: Suite,
-    /// Output directory: episodes.csv, distance.md, time.md, comm.md, scaling.md,
-    /// fig_distance.png, fig_scaling.png, eval.json, report.md. Rerunning the same command
-    /// with the same directory resumes: episodes already in episodes.csv are not run again.
+    /// Output directory: episodes.csv, one table per experiment (distance.md, time.md,
+    /// comm.md, scaling.md), the figures (fig_distance.png, fig_scaling.png), eval.json,
+    /// report.md, settings.json. Rerunning the same command with the same directory
+    /// resumes: episodes already in episodes.csv are not run again.
     #[arg(long)]
     pub out: PathBuf,
-    /// Small plan for CI and demos (a few minutes on 2 cores): 2 held-out maps x 2 start
-    /// configurations for distance and time (the same episodes), 1 other map for the
-    /// communication experiment, 1 map with 1 and 3 robots for scaling; see below.
+    /// Small plan for CI and demos (a few minutes on 2 cores): paper, 2 held-out maps x 2
+    /// start configurations for distance and time (the same episodes), 1 other map for the
+    /// communication experiment, 1 map with 1 and 3 robots for scaling; real, the 2 smallest
+    /// maps x 2 starts; see below.
     #[arg(long)]
     pub quick: bool,
     /// Seed of every episode; start configuration r of each map is the run with
@@ -41,17 +48,17 @@ pub struct EvalArgs {
     /// Episodes at once, each its own process group (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Extra maps evaluated in every experiment besides the generated held-out ones, ids 0,
-    /// 1, ... in the tables: map specs (ROS .yaml, HouseExpo .json, gen:...), comma-separated
-    /// or repeated, e.g. `maps/ros/intel_lab.yaml`.
+    /// Extra maps evaluated in every experiment besides the suite's own, ids 0, 1, ... in
+    /// the tables: map specs (ROS .yaml, HouseExpo .json, gen:...), comma-separated or
+    /// repeated, e.g. `maps/ros/intel_lab.yaml`.
     #[arg(long, value_delimiter = ',')]
     pub maps: Vec<String>,
     /// Methods of experiments 1, 2 and 4 (distance, time, scaling), comma-separated.
     /// Learned ones without a checkpoint are skipped.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = DEFAULT_POLICIES)]
     pub policies: Vec<PolicyKind>,
-    /// Methods of experiment 3 (NC / CC / LC), comma-separated; the paper evaluates DME-DRL,
-    /// and nf gives a reference that needs no checkpoint.
+    /// Methods of experiment 3 (NC / CC / LC, paper suite only), comma-separated; the paper
+    /// evaluates DME-DRL, and nf gives a reference that needs no checkpoint.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = DEFAULT_COMM_POLICIES)]
     pub comm_policies: Vec<PolicyKind>,
     /// DME-DRL checkpoint directory (default: the shipped one in assets/checkpoints/dme-drl,
@@ -67,14 +74,16 @@ pub struct EvalArgs {
     #[arg(long, value_enum, default_value_t = Schedule::Rounds)]
     pub schedule: Schedule,
     /// Robots in experiments 1 to 3 (experiment 4 varies it).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = DEFAULT_ROBOTS)]
     pub robots: u32,
-    /// Round limit of an episode (rounds schedule).
-    #[arg(long, default_value_t = 100)]
-    pub max_rounds: u32,
-    /// Tick limit of an episode.
-    #[arg(long, default_value_t = 20_000)]
-    pub max_ticks: u64,
+    /// Round limit of every episode (rounds schedule), instead of the suite's (paper: 100;
+    /// real: none).
+    #[arg(long)]
+    pub max_rounds: Option<u32>,
+    /// Tick limit of every episode, instead of the suite's (paper: 20000; real: scaled with
+    /// each map's reachable area, see below).
+    #[arg(long)]
+    pub max_ticks: Option<u64>,
     /// Start configurations per map (default 10, or 2 with --quick).
     #[arg(long)]
     pub starts: Option<u32>,
@@ -84,27 +93,228 @@ pub struct EvalArgs {
     pub keep_episodes: bool,
 }
 
-/// The exact plans, shown after the flags in `dme eval --help`.
-const PLAN_HELP: &str = "\
-Plans (P = available methods of --policies, C = of --comm-policies, E = number of --maps
-entries; held-out map k is gen:office:seed=1000000+k for even k, gen:house:seed=1000000+k for
-odd k; training only uses seeds below 1000000):
+/// Width of the plan text in `--help`.
+const HELP_WIDTH: usize = 92;
+/// Indentation of a plan's lines under its `full` / `--quick` label.
+const HELP_INDENT: &str = "           ";
 
-  full     1. distance: E + 10 maps (k = 0..9) x 10 starts x P methods, 3 robots, LC full
-           2. time:     E + 20 maps (k = 0..19) x 10 starts x P methods (maps 0..9 reuse 1.)
-           3. comm:     E + 10 other maps (k = 20..29) x 10 starts x C methods x
-                        {NC, CC full, CC delta, LC full, LC delta}
-           4. scaling:  E + 10 maps (k = 0..9) x 10 starts x P methods x 1..6 robots
-                        (3 robots reuse 1.)
-           Without --maps and checkpoints (P = 4, C = 1): 3300 episodes, 4100 rows;
-           with both checkpoints (P = 6, C = 2): 5200 episodes, 6400 rows.
+/// The plans of every suite, shown after the flags in `dme eval --help`; generated from
+/// the suites' data, with the episode counts of the plans themselves.
+pub fn plan_help() -> String {
+    let mut out = wrap(
+        "",
+        "",
+        "Plans (P = available methods of --policies, C = of --comm-policies, E = number of \
+         --maps entries, shown first with ids 0 to E-1; suite map k has id E + k):",
+    );
+    for suite in Suite::ALL {
+        let def = suite.definition();
+        let _ = writeln!(out);
+        let _ = writeln!(out, "--suite {}: {}.", def.name, def.title);
+        let files = match def.maps {
+            SuiteMaps::Files(files) => files,
+            SuiteMaps::HeldOut => &[],
+        };
+        let end = if files.is_empty() { "." } else { ":" };
+        out.push_str(&wrap(
+            "  Maps: ",
+            "  ",
+            &format!("{}{end}", def.maps.describe()),
+        ));
+        for (k, file) in files.iter().enumerate() {
+            let _ = writeln!(out, "{HELP_INDENT}k = {k}  {}", file.spec());
+        }
+        for (label, quick) in [("full", false), ("--quick", true)] {
+            let _ = writeln!(out);
+            let sizes = def.sizes(quick);
+            for (i, e) in sizes.experiments.iter().enumerate() {
+                let first = if i == 0 {
+                    format!("  {label:<9}")
+                } else {
+                    HELP_INDENT.to_string()
+                };
+                let line = format!(
+                    "{}. {:<9} {}",
+                    e.experiment.number(),
+                    format!("{}:", e.experiment.name()),
+                    experiment_help(sizes, e.experiment, e.maps.clone())
+                );
+                out.push_str(&wrap(&first, &format!("{HELP_INDENT}{:13}", ""), &line));
+            }
+            out.push_str(&wrap(HELP_INDENT, HELP_INDENT, &counts_help(suite, sizes)));
+        }
+        out.push_str(&wrap(
+            "  ",
+            "  ",
+            &format!(
+                "Every episode: {} schedule, {}, ends at 95 % coverage, D1 {DEFAULT_D1}, D2 {DEFAULT_D2}.",
+                schedule_name(Schedule::Rounds),
+                def.limits.describe()
+            ),
+        ));
+    }
+    out.push_str("\nAn episode needed by several experiments runs once and is reported in each.");
+    out
+}
 
-  --quick  1. distance: E + 2 maps (k = 0, 1) x 2 starts x P methods, 3 robots, LC full
-           2. time:     the same maps and episodes as 1.
-           3. comm:     E + 1 other map (k = 2) x 2 starts x C methods x the 5 settings
-           4. scaling:  E + 1 map (k = 0) x 2 starts x P methods x {1, 3} robots
-           Without --maps and checkpoints: 34 episodes (58 rows); with both checkpoints: 56
-           episodes (92 rows).
+/// The name of a schedule on the command line.
+fn schedule_name(schedule: Schedule) -> &'static str {
+    match schedule {
+        Schedule::Rounds => "rounds",
+        Schedule::Async => "async",
+    }
+}
 
-An episode needed by several experiments runs once and is reported in each. Every episode:
-rounds schedule, at most 100 rounds and 20000 ticks, ends at 95 % coverage, D1 20, D2 60.";
+/// `k = 3`, `k = 0, 1` or `k = 0..9`.
+fn k_range(maps: &Range<usize>) -> String {
+    match maps.len() {
+        0 => "none".to_string(),
+        1 => format!("k = {}", maps.start),
+        2 => format!("k = {}, {}", maps.start, maps.start + 1),
+        _ => format!("k = {}..{}", maps.start, maps.end - 1),
+    }
+}
+
+/// `1..6` or `{1, 3}` for a list of team sizes.
+fn robot_list(counts: &[u32]) -> String {
+    let contiguous = counts.windows(2).all(|w| w[1] == w[0] + 1);
+    match counts {
+        [first, .., last] if contiguous && counts.len() > 2 => format!("{first}..{last}"),
+        _ => format!(
+            "{{{}}}",
+            counts
+                .iter()
+                .map(u32::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+/// `E + 10 maps (k = 0..9)`, with `other` maps when they are disjoint from `base`.
+fn maps_help(maps: &Range<usize>, base: &Range<usize>) -> String {
+    let other = if maps.start >= base.end || maps.end <= base.start {
+        "other "
+    } else {
+        ""
+    };
+    let noun = if maps.len() == 1 { "map" } else { "maps" };
+    format!("E + {} {other}{noun} ({})", maps.len(), k_range(maps))
+}
+
+/// The plan of one experiment in words.
+fn experiment_help(sizes: &PlanSizes, experiment: Experiment, maps: Range<usize>) -> String {
+    let distance = sizes.maps_of(Experiment::Distance);
+    let starts = sizes.starts;
+    match experiment {
+        Experiment::Distance => format!(
+            "{} x {starts} starts x P methods, {DEFAULT_ROBOTS} robots, LC full",
+            maps_help(&maps, &maps)
+        ),
+        Experiment::Time if maps == distance => "the same maps and episodes as 1.".to_string(),
+        Experiment::Time => {
+            let shared = maps.start.max(distance.start)..maps.end.min(distance.end);
+            let reuse = if shared.is_empty() {
+                String::new()
+            } else {
+                format!(" (maps {}..{} reuse 1.)", shared.start, shared.end - 1)
+            };
+            format!(
+                "{} x {starts} starts x P methods{reuse}",
+                maps_help(&maps, &distance)
+            )
+        }
+        Experiment::Comm => {
+            let settings: Vec<String> = COMM_SETTINGS
+                .iter()
+                .map(|&(comm, encoding)| match comm {
+                    shared::config::CommModel::Nc => "NC".to_string(),
+                    _ => format!("{} {}", comm.name().to_uppercase(), encoding_name(encoding)),
+                })
+                .collect();
+            format!(
+                "{} x {starts} starts x C methods x {{{}}}",
+                maps_help(&maps, &distance),
+                settings.join(", ")
+            )
+        }
+        Experiment::Scaling => {
+            let reuse = if sizes.robot_counts.contains(&DEFAULT_ROBOTS)
+                && maps.start >= distance.start
+                && maps.end <= distance.end
+            {
+                format!(" ({DEFAULT_ROBOTS} robots reuse 1.)")
+            } else {
+                String::new()
+            };
+            format!(
+                "{} x {starts} starts x P methods x {} robots{reuse}",
+                maps_help(&maps, &distance),
+                robot_list(sizes.robot_counts)
+            )
+        }
+    }
+}
+
+/// Episodes and rows of a plan without `--maps`, with the baselines only and with both
+/// checkpoints.
+fn counts_help(suite: Suite, sizes: &PlanSizes) -> String {
+    let comm = sizes.has(Experiment::Comm);
+    let count = |policies: &[PolicyKind], comm_policies: &[PolicyKind]| {
+        let plan = Plan::build(PlanInput {
+            suite,
+            sizes: sizes.clone(),
+            policies: policies.to_vec(),
+            comm_policies: if comm {
+                comm_policies.to_vec()
+            } else {
+                Vec::new()
+            },
+            robots: DEFAULT_ROBOTS,
+            extra_maps: Vec::new(),
+        });
+        format!("{} episodes, {} rows", plan.episodes.len(), plan.n_rows())
+    };
+    let baselines: Vec<PolicyKind> = DEFAULT_POLICIES
+        .into_iter()
+        .filter(|p| !p.is_learned())
+        .collect();
+    let comm_baselines = [PolicyKind::Nf];
+    let sizes_of = |p: usize, c: usize| {
+        if comm {
+            format!("(P = {p}, C = {c})")
+        } else {
+            format!("(P = {p})")
+        }
+    };
+    format!(
+        "Without --maps and checkpoints {}: {}; with both checkpoints {}: {}.",
+        sizes_of(baselines.len(), comm_baselines.len()),
+        count(&baselines, &comm_baselines),
+        sizes_of(DEFAULT_POLICIES.len(), DEFAULT_COMM_POLICIES.len()),
+        count(&DEFAULT_POLICIES, &DEFAULT_COMM_POLICIES)
+    )
+}
+
+/// `text` wrapped at [`HELP_WIDTH`]: the first line after `first`, the others after `rest`.
+fn wrap(first: &str, rest: &str, text: &str) -> String {
+    let mut out = String::new();
+    let mut line = first.to_string();
+    let mut empty = true;
+    for word in text.split(' ') {
+        if !empty && line.len() + 1 + word.len() > HELP_WIDTH {
+            out.push_str(line.trim_end());
+            out.push('\n');
+            line = rest.to_string();
+            empty = true;
+        }
+        if !empty {
+            line.push(' ');
+        }
+        line.push_str(word);
+        empty = false;
+    }
+    out.push_str(line.trim_end());
+    out.push('\n');
+    out
+}

@@ -1,10 +1,11 @@
-//! `dme eval`: the paper's four experiments (section IV) on held-out maps, every episode a
-//! real process group (world server plus one process per robot), several at once.
+//! `dme eval`: an evaluation suite (the paper's four experiments of section IV on held-out
+//! generated maps, or experiments 1 and 2 on the real maps), every episode a real process
+//! group (world server plus one process per robot), several at once.
 //!
 //! The flow: check the policies (learned ones without a checkpoint are skipped) and every
-//! map, build the deduplicated plan, resume from `episodes.csv` (skipping rows already
-//! there), run what is left with a progress bar, then aggregate the rows of the plan into
-//! Markdown tables, PNG figures, `eval.json` and `report.md`.
+//! map, build the deduplicated plan of the suite, resume from `episodes.csv` (skipping rows
+//! already there), run what is left with a progress bar, then aggregate the rows of the
+//! plan into Markdown tables, PNG figures, `eval.json` and `report.md`.
 
 mod aggregate;
 mod args;
@@ -16,13 +17,15 @@ mod rows;
 mod runner;
 mod setup;
 mod stats;
+mod suite;
 #[cfg(test)]
 mod tests;
 
 pub use args::EvalArgs;
+pub use suite::Suite;
 
 use crate::launch;
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use output::{Finished, print_summary, write_outputs};
 use plan::{Plan, RunKey, encoding_name};
 use resume::resume_output;
@@ -37,15 +40,6 @@ const SETTINGS_FILE: &str = "settings.json";
 const EVAL_JSON_FILE: &str = "eval.json";
 const REPORT_FILE: &str = "report.md";
 const EPISODES_DIR: &str = "episodes";
-
-/// Which experiments to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Suite {
-    /// The paper's four experiments of section IV: distance per map (Figure 2), time to
-    /// 95 % (Table II), NC / CC / LC communication (Table III), scaling with 1 to 6 robots
-    /// (Figure 3).
-    Paper,
-}
 
 /// The command line, quoted where a shell would need it; the program is named relative to
 /// the current directory, or by its file name when it lies elsewhere, so that the reports
@@ -115,14 +109,21 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         .work
         .to_run
         .iter()
-        .map(|episode| Job {
-            cfg: setup.episode_config(&episode.run),
-            out_dir: episode_dir(&args.out, episode.map_id, &episode.run),
-            episode: episode.clone(),
+        .map(|episode| {
+            let facts = maps
+                .iter()
+                .find(|m| m.id == episode.map_id)
+                .with_context(|| format!("map {} was not checked", episode.run.map))?;
+            Ok(Job {
+                cfg: setup.episode_config(&episode.run, facts.limits),
+                out_dir: episode_dir(&args.out, episode.map_id, &episode.run),
+                episode: episode.clone(),
+            })
         })
-        .collect();
+        .collect::<Result<_>>()?;
     eprintln!(
-        "dme eval: suite paper{}, seed {}: {} episodes ({} rows) on {} maps; {} rows already in {}, {} copied from shared episodes, {} episodes to run, {} at once",
+        "dme eval: suite {}{}, seed {}: {} episodes ({} rows) on {} maps; {} rows already in {}, {} copied from shared episodes, {} episodes to run, {} at once",
+        setup.suite.name,
         if args.quick { " --quick" } else { "" },
         setup.settings.seed,
         plan.episodes.len(),
@@ -170,6 +171,6 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         started,
     };
     let results = write_outputs(&finished, &resumed.csv_path)?;
-    print_summary(&results, &args.out, started.elapsed().as_secs_f64());
+    print_summary(&results, &plan, &args.out, started.elapsed().as_secs_f64());
     Ok(())
 }

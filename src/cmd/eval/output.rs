@@ -3,42 +3,35 @@
 
 use super::aggregate::{self, Lookup, Results};
 use super::args::EvalArgs;
-use super::plan::{Experiment, Plan, encoding_name};
+use super::plan::{Experiment, FIG_DISTANCE, FIG_SCALING, Plan, encoding_name};
 use super::report::{self, MapFacts, ReportInput, Sections, TableContext};
 use super::rows;
 use super::runner::RunStats;
 use super::setup::{EpisodeSettings, Setup};
 use super::stats;
+use super::suite::{EpisodeLimits, SuiteDef};
 use super::{CSV_FILE, EVAL_JSON_FILE, REPORT_FILE};
 use crate::plot;
 use anyhow::{Context, Result};
 use serde::Serialize;
-use shared::config::{EVAL_SEED_BASE, PolicyKind, Schedule};
+use shared::config::{PolicyKind, Schedule};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
-/// The table file of each experiment.
-const TABLE_FILES: [(Experiment, &str); 4] = [
-    (Experiment::Distance, "distance.md"),
-    (Experiment::Time, "time.md"),
-    (Experiment::Comm, "comm.md"),
-    (Experiment::Scaling, "scaling.md"),
-];
-
 /// Longest map name in a figure's category label.
 const MAX_LABEL_NAME: usize = 10;
 
-/// The label of a map along the distance figure's x axis: its id and family (generated
-/// maps) or the start of its name.
+/// The label of a map along the distance figure's x axis: its id and the first word of a
+/// short name with several (the family of a generated map, `houseexpo`) or the start of
+/// its name.
 fn category_label(maps: &[MapFacts], id: usize) -> String {
     let Some(m) = maps.iter().find(|m| m.id == id) else {
         return id.to_string();
     };
-    let name = if m.spec.starts_with("gen:") {
-        m.name.split(' ').next().unwrap_or_default().to_string()
-    } else {
-        m.name.chars().take(MAX_LABEL_NAME).collect()
+    let name = match m.name.split_once(' ') {
+        Some((first, _)) => first.to_string(),
+        None => m.name.chars().take(MAX_LABEL_NAME).collect(),
     };
     format!("{id} {name}")
 }
@@ -52,7 +45,7 @@ fn plural(n: usize, noun: &str) -> String {
     }
 }
 
-/// `k = 3` or `k = 0 to 9` for the held-out indices `range`.
+/// `k = 3` or `k = 0 to 9` for the suite map indices `range`.
 fn index_range(range: std::ops::Range<usize>) -> String {
     match range.len() {
         0 => "none".to_string(),
@@ -111,14 +104,96 @@ fn names(policies: &[PolicyKind]) -> Vec<&'static str> {
     policies.iter().map(|p| p.name()).collect()
 }
 
+/// `experiment 3`, `experiments 1 and 2`, `experiments 1 to 3` or `experiments 1, 2 and 4`.
+fn experiments_phrase(experiments: &[Experiment]) -> String {
+    let numbers: Vec<usize> = experiments.iter().map(|e| e.number()).collect();
+    match numbers.as_slice() {
+        [] => "no experiment".to_string(),
+        [one] => format!("experiment {one}"),
+        [first, .., last] if numbers.len() > 2 && last - first + 1 == numbers.len() => {
+            format!("experiments {first} to {last}")
+        }
+        [init @ .., last] => {
+            let init: Vec<String> = init.iter().map(usize::to_string).collect();
+            format!("experiments {} and {last}", init.join(", "))
+        }
+    }
+}
+
+/// The episode limits in the report: `at most 100 rounds and 20000 ticks per episode`, or
+/// the per-map budget, with the suite's reason when they are the suite's.
+fn limits_sentence(limits: &EpisodeLimits, suite: &SuiteDef) -> String {
+    let mut text = format!("{} per episode", limits.describe());
+    if limits.per_map() {
+        text.push_str(" (each map's limit is in the map table)");
+    }
+    if *limits == suite.limits && !suite.limits_note.is_empty() {
+        text.push_str(&format!(" ({})", suite.limits_note));
+    }
+    text
+}
+
 fn setup_lines(args: &EvalArgs, setup: &Setup, plan: &Plan) -> Vec<String> {
     let s = &setup.settings;
     let sizes = &plan.input.sizes;
+    let experiments = sizes.experiment_list();
+    let except = |skip: Experiment| -> Vec<Experiment> {
+        experiments.iter().copied().filter(|&e| e != skip).collect()
+    };
     let schedule = match s.schedule {
         Schedule::Rounds => "rounds (the paper's Algorithm 1: all robots decide together)",
         Schedule::Async => "async (each robot decides when its own macro-action ends)",
     };
     let counts: Vec<String> = sizes.robot_counts.iter().map(u32::to_string).collect();
+    let scaling_part = if sizes.has(Experiment::Scaling) {
+        format!(
+            "; experiment 4 varies the team over {{{}}}",
+            counts.join(", ")
+        )
+    } else {
+        String::new()
+    };
+    let comm_part = if sizes.has(Experiment::Comm) {
+        "; experiment 3 compares NC, CC (maps within D2) and LC, CC and LC each with full and delta map encodings"
+    } else {
+        ""
+    };
+    let comm_methods = if sizes.has(Experiment::Comm) {
+        format!(
+            "; {} (experiment 3)",
+            if plan.input.comm_policies.is_empty() {
+                "none".to_string()
+            } else {
+                names(&plan.input.comm_policies).join(", ")
+            }
+        )
+    } else {
+        String::new()
+    };
+    let distance_maps = sizes.maps_of(Experiment::Distance);
+    let map_ranges: Vec<String> = sizes
+        .experiments
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            let other = e.experiment != Experiment::Distance
+                && (e.maps.start >= distance_maps.end || e.maps.end <= distance_maps.start);
+            format!(
+                "{} for {}{}",
+                index_range(e.maps.clone()),
+                if i == 0 {
+                    format!("experiment {}", e.experiment.number())
+                } else {
+                    e.experiment.number().to_string()
+                },
+                if other {
+                    " (other maps, as in the paper)"
+                } else {
+                    ""
+                }
+            )
+        })
+        .collect();
     let mut checkpoints: Vec<String> = s
         .checkpoints
         .iter()
@@ -145,40 +220,36 @@ fn setup_lines(args: &EvalArgs, setup: &Setup, plan: &Plan) -> Vec<String> {
             sizes.starts
         ),
         format!(
-            "Schedule {schedule}; at most {} rounds and {} ticks per episode; an episode ends when the team has sensed {:.0} % of the reachable free cells.",
-            s.max_rounds,
-            s.max_ticks,
+            "Schedule {schedule}; {}; an episode ends when the team has sensed {:.0} % of the reachable free cells.",
+            limits_sentence(&setup.limits, setup.suite),
             100.0 * s.coverage_target
         ),
         format!(
-            "Robots: {} in experiments 1 to 3; experiment 4 varies the team over {{{}}}; one OS process per robot plus the world server, over iceoryx2 shared memory.",
+            "Robots: {} in {}{scaling_part}; one OS process per robot plus the world server, over iceoryx2 shared memory.",
             plan.input.robots,
-            counts.join(", ")
+            experiments_phrase(&except(Experiment::Scaling))
         ),
         format!(
-            "Communication: LC with D1 {} and D2 {} cells and full map messages in experiments 1, 2 and 4; experiment 3 compares NC, CC (maps within D2) and LC, CC and LC each with full and delta map encodings; periodic exchange every {} ticks, no dropout, no line-of-sight blocking.",
-            s.d1, s.d2, s.comm_period
+            "Communication: LC with D1 {} and D2 {} cells and full map messages in {}{comm_part}; periodic exchange every {} ticks, no dropout, no line-of-sight blocking.",
+            s.d1,
+            s.d2,
+            experiments_phrase(&except(Experiment::Comm)),
+            s.comm_period
         ),
         format!(
             "Sensor: range {} cells, {} beams, field of view {} degrees, range noise sd {} cells; planner over known-free cells.",
             s.sensor.range, s.sensor.beams, s.sensor.fov_deg, s.sensor.noise_std
         ),
         format!(
-            "Methods: {} (experiments 1, 2, 4); {} (experiment 3). Checkpoints: {}.",
+            "Methods: {} ({}){comm_methods}. Checkpoints: {}.",
             names(&plan.input.policies).join(", "),
-            if plan.input.comm_policies.is_empty() {
-                "none".to_string()
-            } else {
-                names(&plan.input.comm_policies).join(", ")
-            },
+            experiments_phrase(&except(Experiment::Comm)),
             checkpoints.join(", ")
         ),
         format!(
-            "Maps: held-out generated floor plans `gen:FAMILY:seed=1000000+k` (office for even k, house for odd k; training draws seeds below {EVAL_SEED_BASE}): {} for experiment 1, {} for 2, {} for 3 (other maps, as in the paper), {} for 4{}.",
-            index_range(0..sizes.distance_maps),
-            index_range(0..sizes.time_maps),
-            index_range(sizes.comm_map_offset..sizes.comm_map_offset + sizes.comm_maps),
-            index_range(0..sizes.scaling_maps),
+            "Maps: {}; {}{}.",
+            setup.suite.maps.describe(),
+            map_ranges.join(", "),
             if plan.input.extra_maps.is_empty() {
                 String::new()
             } else {
@@ -243,10 +314,20 @@ fn series(policies: &[PolicyKind], cells: &[Vec<Option<stats::Summary>>]) -> Vec
         .collect()
 }
 
-/// Draws `fig_distance.png` and `fig_scaling.png`.
+/// Draws the figures of the suite's experiments: `fig_distance.png`, `fig_scaling.png`.
 fn write_figures(f: &Finished<'_>, results: &Results) -> Result<()> {
+    if let Some(d) = &results.distance {
+        distance_figure(f, d)?;
+    }
+    if let Some(s) = &results.scaling {
+        scaling_figure(f, s)?;
+    }
+    Ok(())
+}
+
+/// Figure 2: the distance per map and method.
+fn distance_figure(f: &Finished<'_>, d: &aggregate::DistanceResults) -> Result<()> {
     let plan = f.plan;
-    let d = &results.distance;
     let categories: Vec<String> = if d.map_ids.len() <= MAX_NAMED_CATEGORIES {
         d.map_ids
             .iter()
@@ -268,12 +349,16 @@ fn write_figures(f: &Finished<'_>, results: &Results) -> Result<()> {
             x_desc: "map (id and family or name; see the map table in report.md)",
             y_desc: DISTANCE_AXIS,
         },
-        &f.args.out.join(report::FIG_DISTANCE),
-    )?;
-    let s = &results.scaling;
+        &f.args.out.join(FIG_DISTANCE),
+    )
+}
+
+/// Figure 3: the distance against the number of robots.
+fn scaling_figure(f: &Finished<'_>, s: &aggregate::ScalingResults) -> Result<()> {
+    let plan = f.plan;
     let scaling_subtitle = format!(
         "LC; points: mean over {} x {} start configurations, whiskers: 95 % confidence interval (Student's t)",
-        plural(plan.maps[&Experiment::Scaling].len(), "map"),
+        plural(plan.maps_of(Experiment::Scaling).len(), "map"),
         plan.input.sizes.starts
     );
     plot::line_figure(
@@ -285,7 +370,7 @@ fn write_figures(f: &Finished<'_>, results: &Results) -> Result<()> {
             x_desc: "number of robots",
             y_desc: DISTANCE_AXIS,
         },
-        &f.args.out.join(report::FIG_SCALING),
+        &f.args.out.join(FIG_SCALING),
     )
 }
 
@@ -332,10 +417,12 @@ pub(super) fn write_outputs(f: &Finished<'_>, csv_path: &Path) -> Result<Results
         starts: plan.input.sizes.starts,
         robots: plan.input.robots,
     };
-    let sections = Sections::render(&results, plan.maps[&Experiment::Scaling].len(), ctx);
-    for (experiment, file) in TABLE_FILES {
-        let (title, body) = sections.get(experiment);
-        write_file(&out.join(file), &report::table_file(title, body))?;
+    let sections = Sections::render(&results, plan.maps_of(Experiment::Scaling).len(), ctx);
+    for (experiment, title, body) in sections.iter() {
+        write_file(
+            &out.join(experiment.table_file()),
+            &report::table_file(title, body),
+        )?;
     }
     write_figures(f, &results)?;
 
@@ -358,6 +445,8 @@ pub(super) fn write_outputs(f: &Finished<'_>, csv_path: &Path) -> Result<Results
         ),
     ];
     let report_input = ReportInput {
+        title: setup.suite.title,
+        limits_per_map: setup.limits.per_map(),
         command: f.command,
         setup: setup_lines(f.args, setup, plan),
         skipped: &setup.skipped,
@@ -373,7 +462,7 @@ pub(super) fn write_outputs(f: &Finished<'_>, csv_path: &Path) -> Result<Results
 
     let eval_json = EvalJson {
         command: f.command,
-        suite: "paper",
+        suite: setup.suite.name,
         quick: f.args.quick,
         seed: setup.settings.seed,
         robots: plan.input.robots,
@@ -388,7 +477,10 @@ pub(super) fn write_outputs(f: &Finished<'_>, csv_path: &Path) -> Result<Results
         plan: PlanCounts {
             episodes: plan.episodes.len(),
             rows: plan.n_rows(),
-            rows_per_experiment: Experiment::ALL
+            rows_per_experiment: plan
+                .input
+                .sizes
+                .experiment_list()
                 .into_iter()
                 .map(|e| (e.name(), plan.n_rows_of(e)))
                 .collect(),
@@ -412,7 +504,7 @@ pub(super) fn write_outputs(f: &Finished<'_>, csv_path: &Path) -> Result<Results
 }
 
 /// The terminal summary: the headline numbers and where the outputs are.
-pub(super) fn print_summary(results: &Results, out: &Path, wall: f64) {
+pub(super) fn print_summary(results: &Results, plan: &Plan, out: &Path, wall: f64) {
     let headline = |what: &str, r: &aggregate::Ranking| match r.best_two() {
         Some((best, second)) => println!(
             "  {what:<9} best {}, second {}, reduction {:.2} % over {} maps",
@@ -424,9 +516,19 @@ pub(super) fn print_summary(results: &Results, out: &Path, wall: f64) {
         None => println!("  {what:<9} fewer than two methods with results"),
     };
     println!("dme eval: done in {wall:.0} s");
-    headline("distance", &results.distance.ranking);
-    headline("time", &results.time.ranking);
-    for t in &results.comm.tables {
+    if let Some(d) = &results.distance {
+        headline("distance", &d.ranking);
+    }
+    if let Some(t) = &results.time {
+        headline("time", &t.ranking);
+        let reached: Vec<String> = t
+            .reached
+            .iter()
+            .map(|(p, r)| format!("{} {}/{}", p.name(), r.reached, r.finished))
+            .collect();
+        println!("  reached   95 %: {}", reached.join(", "));
+    }
+    for t in results.comm.iter().flat_map(|c| &c.tables) {
         println!(
             "  comm      {} {}: LC saved {:.1} % of CC's data, travelled {:+.1} %",
             t.policy.name(),
@@ -435,10 +537,12 @@ pub(super) fn print_summary(results: &Results, out: &Path, wall: f64) {
             100.0 * t.extra_distance.unwrap_or(0.0)
         );
     }
-    println!(
-        "  wrote     {}/{{{REPORT_FILE}, {CSV_FILE}, distance.md, time.md, comm.md, scaling.md, {}, {}, {EVAL_JSON_FILE}}}",
-        out.display(),
-        report::FIG_DISTANCE,
-        report::FIG_SCALING
-    );
+    let experiments = plan.input.sizes.experiment_list();
+    let files: Vec<&str> = [REPORT_FILE, CSV_FILE]
+        .into_iter()
+        .chain(experiments.iter().map(|e| e.table_file()))
+        .chain(experiments.iter().filter_map(|e| e.figure_file()))
+        .chain([EVAL_JSON_FILE])
+        .collect();
+    println!("  wrote     {}/{{{}}}", out.display(), files.join(", "));
 }

@@ -1,12 +1,19 @@
 //! The plan of an evaluation suite: which maps each experiment uses, and the list of
 //! episodes to run, deduplicated across experiments.
 //!
-//! Everything here is pure: the plan is a function of the suite sizes, the policy sets and
-//! the extra maps, so a rerun with the same arguments plans exactly the same episodes (the
-//! resume logic relies on it).
+//! Everything here is pure: the plan is a function of the suite, its sizes, the policy sets
+//! and the extra maps, so a rerun with the same arguments plans exactly the same episodes
+//! (the resume logic relies on it).
 
-use shared::config::{CommModel, MapEncoding, PolicyKind, held_out_spec};
+use super::suite::Suite;
+use shared::config::{CommModel, MapEncoding, PolicyKind};
 use std::collections::HashMap;
+use std::ops::Range;
+
+/// File name of the distance figure.
+pub const FIG_DISTANCE: &str = "fig_distance.png";
+/// File name of the scaling figure.
+pub const FIG_SCALING: &str = "fig_scaling.png";
 
 /// One of the paper's four experiments (section IV).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -43,6 +50,35 @@ impl Experiment {
     /// The experiment called `name` in `episodes.csv`.
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|e| e.name() == name)
+    }
+
+    /// Its number in the paper's section IV (and in the reports of every suite).
+    pub fn number(self) -> usize {
+        match self {
+            Experiment::Distance => 1,
+            Experiment::Time => 2,
+            Experiment::Comm => 3,
+            Experiment::Scaling => 4,
+        }
+    }
+
+    /// The Markdown table file it writes.
+    pub fn table_file(self) -> &'static str {
+        match self {
+            Experiment::Distance => "distance.md",
+            Experiment::Time => "time.md",
+            Experiment::Comm => "comm.md",
+            Experiment::Scaling => "scaling.md",
+        }
+    }
+
+    /// The PNG figure it draws, if any.
+    pub fn figure_file(self) -> Option<&'static str> {
+        match self {
+            Experiment::Distance => Some(FIG_DISTANCE),
+            Experiment::Scaling => Some(FIG_SCALING),
+            Experiment::Time | Experiment::Comm => None,
+        }
     }
 }
 
@@ -91,77 +127,61 @@ pub struct RowKey {
     pub run: RunKey,
 }
 
-/// How big each experiment is.
+/// An experiment of a suite and the suite maps it plays on.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ExperimentMaps {
+    /// The experiment.
+    pub experiment: Experiment,
+    /// Indices `k` of the suite's maps (see `SuiteMaps::spec`).
+    pub maps: Range<usize>,
+}
+
+/// How big a suite's plan is.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct PlanSizes {
-    /// Generated maps of the distance experiment (held-out indices `0..n`).
-    pub distance_maps: usize,
-    /// Generated maps of the time experiment (indices `0..n`, a superset of the distance
-    /// experiment's, so those episodes are shared).
-    pub time_maps: usize,
-    /// Generated maps of the communication experiment.
-    pub comm_maps: usize,
-    /// First held-out index of the communication maps ("10 other maps" in the paper).
-    pub comm_map_offset: usize,
-    /// Generated maps of the scaling experiment (indices `0..n`).
-    pub scaling_maps: usize,
+    /// The experiments, in report order, with their maps. Maps shared by two experiments
+    /// share their episodes where the two play the same runs (distance and time, and the
+    /// scaling experiment's team of `--robots`).
+    pub experiments: &'static [ExperimentMaps],
     /// Start configurations per map.
     pub starts: u32,
     /// Robot counts of the scaling experiment.
-    pub robot_counts: Vec<u32>,
+    pub robot_counts: &'static [u32],
 }
 
-/// Start configurations per map in the full suite (the paper's 10 runs).
-pub const FULL_STARTS: u32 = 10;
-/// Start configurations per map with `--quick`.
-pub const QUICK_STARTS: u32 = 2;
-/// The largest team of the scaling experiment (the paper's Figure 3 goes to 6).
-pub const MAX_SCALING_ROBOTS: u32 = 6;
-
 impl PlanSizes {
-    /// The paper's sizes: 10 maps (distance), 20 maps (time), 10 other maps (comm), 10 maps
-    /// with 1 to 6 robots (scaling), 10 start configurations each.
-    pub fn full() -> Self {
-        Self {
-            distance_maps: 10,
-            time_maps: 20,
-            comm_maps: 10,
-            comm_map_offset: 20,
-            scaling_maps: 10,
-            starts: FULL_STARTS,
-            robot_counts: (1..=MAX_SCALING_ROBOTS).collect(),
-        }
+    /// The suite maps of `experiment`; empty when the suite does not run it.
+    pub fn maps_of(&self, experiment: Experiment) -> Range<usize> {
+        self.experiments
+            .iter()
+            .find(|e| e.experiment == experiment)
+            .map_or(0..0, |e| e.maps.clone())
     }
 
-    /// The `--quick` sizes: 2 maps for distance and time (the same two), 1 other map for
-    /// comm, 1 map with 1 and 3 robots for scaling, 2 start configurations each.
-    pub fn quick() -> Self {
-        Self {
-            distance_maps: 2,
-            time_maps: 2,
-            comm_maps: 1,
-            comm_map_offset: 2,
-            scaling_maps: 1,
-            starts: QUICK_STARTS,
-            robot_counts: vec![1, 3],
-        }
+    /// True if the plan runs `experiment`.
+    pub fn has(&self, experiment: Experiment) -> bool {
+        self.experiments.iter().any(|e| e.experiment == experiment)
     }
 
-    /// The held-out indices of each experiment's generated maps.
-    fn generated(&self, experiment: Experiment) -> std::ops::Range<usize> {
-        match experiment {
-            Experiment::Distance => 0..self.distance_maps,
-            Experiment::Time => 0..self.time_maps,
-            Experiment::Comm => self.comm_map_offset..self.comm_map_offset + self.comm_maps,
-            Experiment::Scaling => 0..self.scaling_maps,
-        }
+    /// The experiments, in report order.
+    pub fn experiment_list(&self) -> Vec<Experiment> {
+        self.experiments.iter().map(|e| e.experiment).collect()
+    }
+
+    /// One past the largest suite map index any experiment uses.
+    pub fn n_suite_maps(&self) -> usize {
+        self.experiments
+            .iter()
+            .map(|e| e.maps.end)
+            .max()
+            .unwrap_or(0)
     }
 }
 
 /// A map of the suite with its id in tables and plots.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct MapEntry {
-    /// The id shown in tables and figures: extra maps first, then held-out map `k` as
+    /// The id shown in tables and figures: extra maps first, then suite map `k` as
     /// `extra + k`.
     pub id: usize,
     /// Map spec.
@@ -171,6 +191,8 @@ pub struct MapEntry {
 /// Everything the plan is built from.
 #[derive(Debug, Clone)]
 pub struct PlanInput {
+    /// The suite: where its maps come from.
+    pub suite: Suite,
     /// Experiment sizes.
     pub sizes: PlanSizes,
     /// Available policies of the distance, time and scaling experiments.
@@ -179,7 +201,7 @@ pub struct PlanInput {
     pub comm_policies: Vec<PolicyKind>,
     /// Team size of the distance, time and communication experiments.
     pub robots: u32,
-    /// Extra maps (`--maps`), added to every experiment before the generated ones.
+    /// Extra maps (`--maps`), added to every experiment before the suite's own.
     pub extra_maps: Vec<String>,
 }
 
@@ -221,12 +243,16 @@ impl Plan {
                 spec: spec.clone(),
             })
             .collect();
-        for experiment in Experiment::ALL {
+        let suite_maps = &input.suite.definition().maps;
+        for experiment in input.sizes.experiment_list() {
             let mut list: Vec<MapEntry> = all_maps[..extra].to_vec();
-            for k in input.sizes.generated(experiment) {
+            for k in input.sizes.maps_of(experiment) {
+                let Some(spec) = suite_maps.spec(k) else {
+                    continue;
+                };
                 let entry = MapEntry {
                     id: extra + k,
-                    spec: held_out_spec(k),
+                    spec,
                 };
                 if !all_maps.contains(&entry) {
                     all_maps.push(entry.clone());
@@ -239,7 +265,7 @@ impl Plan {
 
         let mut episodes: Vec<PlannedEpisode> = Vec::new();
         let mut index: HashMap<RunKey, usize> = HashMap::new();
-        for experiment in Experiment::ALL {
+        for experiment in input.sizes.experiment_list() {
             for map in &maps[&experiment] {
                 for run in experiment_runs(&input, experiment, &map.spec) {
                     match index.get(&run) {
@@ -277,6 +303,16 @@ impl Plan {
             .count()
     }
 
+    /// The maps of `experiment`, in report order; none when the plan does not run it.
+    pub fn maps_of(&self, experiment: Experiment) -> &[MapEntry] {
+        self.maps.get(&experiment).map_or(&[], Vec::as_slice)
+    }
+
+    /// True if the plan runs `experiment`.
+    pub fn has(&self, experiment: Experiment) -> bool {
+        self.input.sizes.has(experiment)
+    }
+
     /// The id of a map spec of the plan.
     pub fn map_id(&self, spec: &str) -> Option<usize> {
         self.all_maps.iter().find(|m| m.spec == spec).map(|m| m.id)
@@ -301,7 +337,7 @@ fn experiment_runs(input: &PlanInput, experiment: Experiment, map: &str) -> Vec<
         match experiment {
             Experiment::Distance | Experiment::Time => (&input.policies, &lc_full, &robot_counts),
             Experiment::Comm => (&input.comm_policies, &COMM_SETTINGS, &robot_counts),
-            Experiment::Scaling => (&input.policies, &lc_full, &input.sizes.robot_counts),
+            Experiment::Scaling => (&input.policies, &lc_full, input.sizes.robot_counts),
         };
     let mut runs = Vec::new();
     for &policy in policies {

@@ -2,10 +2,11 @@
 //! bold) and `report.md`, which states the setup and embeds the tables and figures.
 
 use super::aggregate::{
-    CommTable, DistanceResults, Ranking, Reached, Results, ScalingResults, TimeResults,
+    CommTable, DistanceResults, Paired, Ranking, Reached, Results, ScalingResults, TimeResults,
 };
-use super::plan::{Experiment, encoding_name};
+use super::plan::{Experiment, FIG_DISTANCE, FIG_SCALING, encoding_name};
 use super::stats::{Summary, smallest};
+use super::suite::{Limits, NO_ROUND_LIMIT};
 use serde::Serialize;
 use shared::config::PolicyKind;
 use std::fmt::Write;
@@ -25,11 +26,6 @@ const DECIMALS_DISTANCE: usize = 1;
 const DECIMALS_MB: usize = 3;
 /// Failed episodes listed in full in the report; the rest are counted.
 const MAX_FAILED_LISTED: usize = 20;
-
-/// File name of the distance figure.
-pub const FIG_DISTANCE: &str = "fig_distance.png";
-/// File name of the scaling figure.
-pub const FIG_SCALING: &str = "fig_scaling.png";
 
 /// One cell of a Markdown table.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -150,12 +146,23 @@ pub struct MapFacts {
     pub resolution: f64,
     /// Reachable free cells.
     pub reachable_cells: usize,
+    /// The limits of its episodes.
+    pub limits: Limits,
     /// Experiments that use it.
     pub experiments: Vec<&'static str>,
 }
 
-/// A short name of a map spec: `office 1000000` for a generated map, else the map's name.
+/// Characters of a HouseExpo id (32 hex digits) kept in a short name.
+const HOUSEEXPO_ID_SHOWN: usize = 8;
+
+/// A short name of a map spec: `office 1000000` for a generated map, `houseexpo 0004d52d`
+/// for a HouseExpo plan (named by its 32-digit id), else the map's name.
 pub fn short_name(spec: &str, loaded_name: &str) -> String {
+    let houseexpo_id =
+        loaded_name.len() == 32 && loaded_name.chars().all(|c| c.is_ascii_hexdigit());
+    if houseexpo_id && !spec.starts_with("gen:") {
+        return format!("houseexpo {}", &loaded_name[..HOUSEEXPO_ID_SHOWN]);
+    }
     match spec.strip_prefix("gen:") {
         Some(rest) => {
             let mut parts = rest.split(':');
@@ -263,6 +270,26 @@ pub fn distance_section(d: &DistanceResults, ctx: TableContext<'_>) -> String {
             paper_percent(PAPER_DISTANCE_REDUCTION)
         ),
     ));
+    if d.vs_nf_all.iter().any(Option::is_some) {
+        let _ = writeln!(
+            out,
+            "\nDistance saved against nf, paired by start configuration on each map and by \
+             (map, start configuration) over all maps: {PAIRED_NOTE}:\n"
+        );
+        let mut labels: Vec<[String; 2]> = d
+            .map_ids
+            .iter()
+            .map(|&id| [id.to_string(), ctx.name(id)])
+            .collect();
+        labels.push(["All maps".to_string(), format!("{} maps", d.map_ids.len())]);
+        let rows: Vec<Vec<Option<Paired>>> = d
+            .vs_nf
+            .iter()
+            .cloned()
+            .chain(std::iter::once(d.vs_nf_all.clone()))
+            .collect();
+        out.push_str(&vs_nf_table(&["Map", "Name"], &labels, &d.policies, &rows));
+    }
     if d.failed > 0 {
         let _ = writeln!(out, "\n{} episodes failed and are not counted.", d.failed);
     }
@@ -280,6 +307,20 @@ fn average_row(policies: &[PolicyKind], r: &Ranking, decimals: usize) -> Vec<Tab
         TableCell::plain(format!("{} maps", r.common_maps)),
     ];
     row.extend(bold_smallest(texts, &values, decimals));
+    row
+}
+
+/// `Reached 95 %`: how many of each method's successful episodes reached 95 %, over every
+/// map of the table.
+fn reached_row(policies: &[PolicyKind], reached: &[(PolicyKind, Reached)]) -> Vec<TableCell> {
+    let mut row = vec![TableCell::plain("Reached 95 %"), TableCell::plain("")];
+    row.extend(policies.iter().map(|p| {
+        let r = reached
+            .iter()
+            .find(|r| r.0 == *p)
+            .map_or_else(Reached::default, |r| r.1);
+        TableCell::plain(format!("{}/{}", r.reached, r.finished))
+    }));
     row
 }
 
@@ -328,6 +369,7 @@ pub fn time_section(t: &TimeResults, ctx: TableContext<'_>) -> String {
     }
     rows.push(average_row(&t.policies, &t.ranking, DECIMALS_DISTANCE));
     rows.push(wins_row(&t.policies, &t.ranking));
+    rows.push(reached_row(&t.policies, &t.reached));
     out.push_str(&markdown_table(
         &policy_header(&["Map", "Name"], &t.policies),
         &rows,
@@ -350,7 +392,8 @@ pub fn time_section(t: &TimeResults, ctx: TableContext<'_>) -> String {
     let total: usize = t.not_reached.iter().map(|(_, n)| n).sum();
     let _ = writeln!(
         out,
-        "\nEpisodes that did not reach 95 % within the limits (not counted above): {total} ({}).",
+        "\nEpisodes that did not reach 95 % within the limits (not counted above; the row \
+         `Reached 95 %` counts those that did): {total} ({}).",
         not.join(", ")
     );
     if t.failed > 0 {
@@ -462,18 +505,28 @@ fn scaling_table(s: &ScalingResults, cells: &[Vec<Option<Summary>>]) -> String {
     markdown_table(&policy_header(&["Robots"], &s.policies), &rows)
 }
 
-/// The paired comparison with nf: a row per team size, a column per method but nf.
-fn vs_nf_table(s: &ScalingResults) -> String {
-    let columns: Vec<usize> = (0..s.policies.len())
-        .filter(|&j| s.vs_nf.iter().any(|row| row[j].is_some()))
+/// What the paired comparison with nf shows.
+const PAIRED_NOTE: &str = "the mean of nf's distance minus the method's over the same \
+    episodes, ± its 95 % CI, as a percentage of nf's mean (positive: the method walks less; \
+    a CI that does not contain 0 is a difference the sample resolves)";
+
+/// The paired comparison with nf: a row per entry of `rows` (labelled by the cells of
+/// `labels`, under the headers `first`), a column per method that has a comparison.
+fn vs_nf_table<const N: usize>(
+    first: &[&str; N],
+    labels: &[[String; N]],
+    policies: &[PolicyKind],
+    rows: &[Vec<Option<Paired>>],
+) -> String {
+    let columns: Vec<usize> = (0..policies.len())
+        .filter(|&j| rows.iter().any(|row| row[j].is_some()))
         .collect();
-    let policies: Vec<PolicyKind> = columns.iter().map(|&j| s.policies[j]).collect();
-    let rows: Vec<Vec<TableCell>> = s
-        .robot_counts
+    let shown: Vec<PolicyKind> = columns.iter().map(|&j| policies[j]).collect();
+    let rows: Vec<Vec<TableCell>> = labels
         .iter()
-        .zip(&s.vs_nf)
-        .map(|(robots, row)| {
-            let mut cells = vec![TableCell::plain(robots.to_string())];
+        .zip(rows)
+        .map(|(label, row)| {
+            let mut cells: Vec<TableCell> = label.iter().map(TableCell::plain).collect();
             cells.extend(columns.iter().map(|&j| {
                 TableCell::plain(row[j].map_or_else(
                     || "-".to_string(),
@@ -486,7 +539,7 @@ fn vs_nf_table(s: &ScalingResults) -> String {
             cells
         })
         .collect();
-    markdown_table(&policy_header(&["Robots"], &policies), &rows)
+    markdown_table(&policy_header(first, &shown), &rows)
 }
 
 /// Experiment 4's tables (the body of `scaling.md`).
@@ -514,12 +567,10 @@ pub fn scaling_section(s: &ScalingResults, n_maps: usize, ctx: TableContext<'_>)
     if s.vs_nf.iter().flatten().any(Option::is_some) {
         let _ = writeln!(
             out,
-            "\nDistance saved against nf, paired by (map, start configuration): the mean of \
-             nf's distance minus the method's over the same episodes, ± its 95 % CI, as a \
-             percentage of nf's mean (positive: the method walks less; a CI that does not \
-             contain 0 is a difference the sample resolves):\n"
+            "\nDistance saved against nf, paired by (map, start configuration): {PAIRED_NOTE}:\n"
         );
-        out.push_str(&vs_nf_table(s));
+        let labels: Vec<[String; 1]> = s.robot_counts.iter().map(|r| [r.to_string()]).collect();
+        out.push_str(&vs_nf_table(&["Robots"], &labels, &s.policies, &s.vs_nf));
     }
     if s.reached.iter().flatten().any(Reached::incomplete) {
         let _ = writeln!(out, "\n{REACHED_NOTE}");
@@ -530,47 +581,65 @@ pub fn scaling_section(s: &ScalingResults, n_maps: usize, ctx: TableContext<'_>)
     out
 }
 
-/// The Markdown sections of the experiments, by experiment.
+/// The Markdown sections of the experiments the suite runs, in report order.
 #[derive(Debug, Clone)]
 pub struct Sections {
-    /// Experiment 1.
-    pub distance: String,
-    /// Experiment 2.
-    pub time: String,
-    /// Experiment 3.
-    pub comm: String,
-    /// Experiment 4.
-    pub scaling: String,
+    /// (experiment, body).
+    sections: Vec<Section>,
+}
+
+/// One experiment's Markdown.
+#[derive(Debug, Clone)]
+struct Section {
+    experiment: Experiment,
+    body: String,
+}
+
+/// The title of an experiment's section.
+fn title(experiment: Experiment) -> &'static str {
+    match experiment {
+        Experiment::Distance => "1. Distance travelled (Figure 2)",
+        Experiment::Time => "2. Time to 95 % coverage (Table II)",
+        Experiment::Comm => "3. Communication: NC, CC, LC (Table III)",
+        Experiment::Scaling => "4. Scaling with the number of robots (Figure 3)",
+    }
 }
 
 impl Sections {
-    /// Renders every section.
+    /// Renders the section of every experiment with results.
     pub fn render(results: &Results, n_scaling_maps: usize, ctx: TableContext<'_>) -> Self {
-        Self {
-            distance: distance_section(&results.distance, ctx),
-            time: time_section(&results.time, ctx),
-            comm: comm_section(&results.comm.tables, ctx),
-            scaling: scaling_section(&results.scaling, n_scaling_maps, ctx),
+        let mut sections = Vec::new();
+        let mut push = |experiment, body| sections.push(Section { experiment, body });
+        if let Some(d) = &results.distance {
+            push(Experiment::Distance, distance_section(d, ctx));
         }
+        if let Some(t) = &results.time {
+            push(Experiment::Time, time_section(t, ctx));
+        }
+        if let Some(c) = &results.comm {
+            push(Experiment::Comm, comm_section(&c.tables, ctx));
+        }
+        if let Some(s) = &results.scaling {
+            push(Experiment::Scaling, scaling_section(s, n_scaling_maps, ctx));
+        }
+        Self { sections }
     }
 
-    /// The section of `experiment` and its title.
-    pub fn get(&self, experiment: Experiment) -> (&'static str, &str) {
-        match experiment {
-            Experiment::Distance => ("1. Distance travelled (Figure 2)", &self.distance),
-            Experiment::Time => ("2. Time to 95 % coverage (Table II)", &self.time),
-            Experiment::Comm => ("3. Communication: NC, CC, LC (Table III)", &self.comm),
-            Experiment::Scaling => (
-                "4. Scaling with the number of robots (Figure 3)",
-                &self.scaling,
-            ),
-        }
+    /// (experiment, title, body) of every section, in report order.
+    pub fn iter(&self) -> impl Iterator<Item = (Experiment, &'static str, &str)> {
+        self.sections
+            .iter()
+            .map(|s| (s.experiment, title(s.experiment), s.body.as_str()))
     }
 }
 
 /// What `report.md` states besides the results.
 #[derive(Debug, Clone)]
 pub struct ReportInput<'a> {
+    /// What the suite reproduces (the title after "DME-DRL evaluation: ").
+    pub title: &'a str,
+    /// The map table shows each map's tick and round limits (they differ by map).
+    pub limits_per_map: bool,
     /// The command line.
     pub command: &'a str,
     /// Lines describing the setup, one bullet each.
@@ -590,10 +659,7 @@ pub struct ReportInput<'a> {
 /// `report.md`.
 pub fn report_md(input: &ReportInput<'_>, sections: &Sections) -> String {
     let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "# DME-DRL evaluation: the paper's experiments (section IV)\n"
-    );
+    let _ = writeln!(out, "# DME-DRL evaluation: {}\n", input.title);
     let _ = writeln!(out, "Command: `{}`\n", input.command);
     let _ = writeln!(out, "## Setup\n");
     for line in &input.setup {
@@ -620,37 +686,49 @@ pub fn report_md(input: &ReportInput<'_>, sections: &Sections) -> String {
     }
     out.push('\n');
     let _ = writeln!(out, "### Maps\n");
-    let header: Vec<String> = [
+    let mut header: Vec<String> = [
         "Id",
         "Spec",
         "Name",
         "Size (cells)",
         "m/cell",
         "Reachable cells",
-        "Experiments",
     ]
     .iter()
     .map(|s| s.to_string())
     .collect();
+    if input.limits_per_map {
+        header.push("Max ticks".to_string());
+        header.push("Max rounds".to_string());
+    }
+    header.push("Experiments".to_string());
     let rows: Vec<Vec<TableCell>> = input
         .maps
         .iter()
         .map(|m| {
-            vec![
+            let mut row = vec![
                 TableCell::plain(m.id.to_string()),
                 TableCell::plain(format!("`{}`", m.spec)),
                 TableCell::plain(m.name.clone()),
                 TableCell::plain(format!("{}x{}", m.width, m.height)),
                 TableCell::plain(m.resolution.to_string()),
                 TableCell::plain(m.reachable_cells.to_string()),
-                TableCell::plain(m.experiments.join(", ")),
-            ]
+            ];
+            if input.limits_per_map {
+                row.push(TableCell::plain(m.limits.max_ticks.to_string()));
+                row.push(TableCell::plain(if m.limits.max_rounds == NO_ROUND_LIMIT {
+                    "none".to_string()
+                } else {
+                    m.limits.max_rounds.to_string()
+                }));
+            }
+            row.push(TableCell::plain(m.experiments.join(", ")));
+            row
         })
         .collect();
     out.push_str(&markdown_table(&header, &rows));
     out.push('\n');
-    for experiment in Experiment::ALL {
-        let (title, body) = sections.get(experiment);
+    for (_, title, body) in sections.iter() {
         let _ = writeln!(out, "## {title}\n");
         out.push_str(body);
         out.push('\n');

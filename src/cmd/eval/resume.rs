@@ -28,16 +28,21 @@ pub(super) fn merge_settings(
         .unwrap_or_default()
     };
     let (old, new) = (strip(theirs), strip(ours));
-    let mut differ: Vec<String> = new
-        .as_object()
+    let (old, new) = (
+        old.as_object().cloned().unwrap_or_default(),
+        new.as_object().cloned().unwrap_or_default(),
+    );
+    let keys: std::collections::BTreeSet<&String> = old.keys().chain(new.keys()).collect();
+    let shown = |v: Option<&serde_json::Value>| v.map_or("absent".to_string(), |v| v.to_string());
+    let mut differ: Vec<String> = keys
         .into_iter()
-        .flatten()
-        .filter(|(k, v)| old.get(k.as_str()) != Some(v))
-        .map(|(k, v)| {
-            let before = old
-                .get(k.as_str())
-                .map_or("absent".to_string(), |o| o.to_string());
-            format!("{k}: {before} there, {v} now")
+        .filter(|k| old.get(*k) != new.get(*k))
+        .map(|k| {
+            format!(
+                "{k}: {} there, {} now",
+                shown(old.get(k)),
+                shown(new.get(k))
+            )
         })
         .collect();
     let mut merged = theirs.clone();

@@ -4,15 +4,16 @@
 //! any process starts.
 
 use super::args::EvalArgs;
-use super::plan::{Experiment, Plan, PlanInput, PlanSizes, RunKey};
+use super::plan::{Experiment, Plan, PlanInput, RunKey};
 use super::report::{self, MapFacts};
+use super::suite::{EpisodeLimits, Limits, Suite, SuiteDef, SuiteMaps, TickLimit};
 use crate::checkpoint;
 use crate::episode::preflight;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use shared::config::{
     CommModel, DEFAULT_COMM_PERIOD, DEFAULT_D1, DEFAULT_D2, EVAL_SEED_BASE, PolicyKind, RunConfig,
-    RunMode, Schedule, held_out_spec,
+    RunMode, Schedule,
 };
 use shared::sensor::SensorConfig;
 use std::collections::BTreeMap;
@@ -29,14 +30,23 @@ const COVERAGE_TARGET: f64 = 0.95;
 pub(super) struct EpisodeSettings {
     /// Version of this file.
     pub(super) format: u32,
+    /// The suite (files written before there were suites hold the paper suite's).
+    #[serde(default = "suite_before_suites")]
+    pub(super) suite: Suite,
     /// The suite seed.
     pub(super) seed: u64,
     /// Decision schedule.
     pub(super) schedule: Schedule,
-    /// Tick limit.
-    pub(super) max_ticks: u64,
-    /// Round limit.
-    pub(super) max_rounds: u32,
+    /// Tick limit of every episode; absent when it scales with the map.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(super) max_ticks: Option<u64>,
+    /// Ticks per reachable cell (each map's limit is `ceil` of this times its reachable
+    /// cells); absent with a fixed tick limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(super) ticks_per_reachable_cell: Option<f64>,
+    /// Round limit; absent for none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(super) max_rounds: Option<u32>,
     /// Map radius D1 (cells).
     pub(super) d1: f64,
     /// Position radius D2 (cells).
@@ -51,6 +61,18 @@ pub(super) struct EpisodeSettings {
     pub(super) checkpoints: BTreeMap<String, CheckpointId>,
 }
 
+/// The suite of a `settings.json` that does not name one: only the paper suite existed.
+fn suite_before_suites() -> Suite {
+    Suite::Paper
+}
+
+/// Limits of the configurations that only check maps and checkpoints before anything runs
+/// (`preflight` validates them; no episode runs with them).
+const PROBE_LIMITS: Limits = Limits {
+    max_ticks: 1,
+    max_rounds: 1,
+};
+
 /// Which checkpoint a learned policy ran with.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub(super) struct CheckpointId {
@@ -64,6 +86,11 @@ pub(super) struct CheckpointId {
 /// Everything decided before the plan is built.
 #[derive(Debug, Clone)]
 pub(super) struct Setup {
+    /// The suite.
+    pub(super) suite: &'static SuiteDef,
+    /// The episode limits: the suite's, or the ones `--max-ticks` / `--max-rounds` set.
+    pub(super) limits: EpisodeLimits,
+    /// What every episode shares, as `settings.json` records it.
     pub(super) settings: EpisodeSettings,
     /// Checkpoint of each available learned policy.
     pub(super) checkpoints: BTreeMap<&'static str, String>,
@@ -149,11 +176,8 @@ fn generated_seed(spec: &str) -> Option<u64> {
 
 impl Setup {
     pub(super) fn from_args(args: &EvalArgs) -> Result<Self> {
-        let mut sizes = if args.quick {
-            PlanSizes::quick()
-        } else {
-            PlanSizes::full()
-        };
+        let suite = args.suite.definition();
+        let mut sizes = suite.sizes(args.quick).clone();
         if let Some(starts) = args.starts {
             if starts == 0 {
                 bail!("--starts must be at least 1");
@@ -166,8 +190,26 @@ impl Setup {
         let jobs = args.jobs.unwrap_or_else(|| {
             std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
         });
+        let mut limits = suite.limits;
+        if let Some(ticks) = args.max_ticks {
+            if ticks == 0 {
+                bail!("--max-ticks must be at least 1");
+            }
+            limits.ticks = TickLimit::Fixed(ticks);
+        }
+        if let Some(rounds) = args.max_rounds {
+            if rounds == 0 {
+                bail!("--max-rounds must be at least 1");
+            }
+            limits.max_rounds = Some(rounds);
+        }
         let policies = dedup(&args.policies);
-        let comm_policies = dedup(&args.comm_policies);
+        // Only a suite with the communication experiment plays --comm-policies.
+        let comm_policies = if sizes.has(Experiment::Comm) {
+            dedup(&args.comm_policies)
+        } else {
+            Vec::new()
+        };
         let mut checkpoints = BTreeMap::new();
         let mut skipped = Vec::new();
         let mut ready = Vec::new();
@@ -218,16 +260,11 @@ impl Setup {
             }
             extra_maps.push(spec);
         }
-        let held_out_max = sizes
-            .time_maps
-            .max(sizes.comm_map_offset + sizes.comm_maps)
-            .max(sizes.distance_maps)
-            .max(sizes.scaling_maps);
-        if let Some(dup) = extra_maps
-            .iter()
-            .find(|s| (0..held_out_max).any(|k| held_out_spec(k) == **s))
-        {
-            bail!("--maps: {dup} is already one of the suite's held-out maps");
+        let suite_specs: Vec<String> = (0..sizes.n_suite_maps())
+            .filter_map(|k| suite.maps.spec(k))
+            .collect();
+        if let Some(dup) = extra_maps.iter().find(|s| suite_specs.contains(s)) {
+            bail!("--maps: {dup} is already one of the suite's maps");
         }
         // The records name a checkpoint relative to the current directory (the shipped
         // ones are found by absolute path); its weights identify it on resume.
@@ -244,12 +281,18 @@ impl Setup {
             );
         }
         let defaults = RunConfig::default();
+        let (max_ticks, ticks_per_reachable_cell) = match limits.ticks {
+            TickLimit::Fixed(ticks) => (Some(ticks), None),
+            TickLimit::PerReachableCell(budget) => (None, Some(budget)),
+        };
         let settings = EpisodeSettings {
             format: SETTINGS_FORMAT,
+            suite: args.suite,
             seed: args.seed,
             schedule: args.schedule,
-            max_ticks: args.max_ticks,
-            max_rounds: args.max_rounds,
+            max_ticks,
+            ticks_per_reachable_cell,
+            max_rounds: limits.max_rounds,
             d1: DEFAULT_D1,
             d2: DEFAULT_D2,
             comm_period: DEFAULT_COMM_PERIOD,
@@ -258,11 +301,14 @@ impl Setup {
             checkpoints: settings_checkpoints,
         };
         Ok(Self {
+            suite,
+            limits,
             settings,
             checkpoints,
             skipped,
             warnings,
             input: PlanInput {
+                suite: args.suite,
                 sizes,
                 policies,
                 comm_policies,
@@ -273,11 +319,11 @@ impl Setup {
         })
     }
 
-    /// The run configuration of one episode.
-    pub(super) fn episode_config(&self, run: &RunKey) -> RunConfig {
+    /// The run configuration of one episode, with the limits of its map.
+    pub(super) fn episode_config(&self, run: &RunKey, limits: Limits) -> RunConfig {
         let s = &self.settings;
         RunConfig {
-            map: run.map.clone(),
+            map: located(&self.suite.maps, &run.map),
             robots: run.robots,
             policy: run.policy,
             comm: run.comm,
@@ -286,8 +332,8 @@ impl Setup {
             map_encoding: run.encoding,
             schedule: s.schedule,
             seed: s.seed,
-            max_ticks: s.max_ticks,
-            max_rounds: s.max_rounds,
+            max_ticks: limits.max_ticks,
+            max_rounds: limits.max_rounds,
             sensor: s.sensor,
             comm_period: s.comm_period,
             coverage_target: s.coverage_target,
@@ -300,8 +346,26 @@ impl Setup {
     }
 }
 
+/// The spec an episode loads for the plan's map `spec`: a suite map file is read from the
+/// current directory (a checkout) if it is there, else from the source tree the binary was
+/// built from, as the shipped checkpoints are. The plan, the rows and the report keep the
+/// suite's relative spec.
+fn located(maps: &SuiteMaps, spec: &str) -> String {
+    let SuiteMaps::Files(files) = maps else {
+        return spec.to_string();
+    };
+    let Some(file) = files.iter().find(|f| f.spec() == spec) else {
+        return spec.to_string();
+    };
+    let source = Path::new(env!("CARGO_MANIFEST_DIR")).join(file.path);
+    if Path::new(file.path).exists() || !source.exists() {
+        return spec.to_string();
+    }
+    format!("{}{}", source.display(), &spec[file.path.len()..])
+}
+
 /// Loads and checks every map of the plan (and each learned policy's checkpoint once)
-/// before any process starts.
+/// before any process starts; each map's facts carry the limits of its episodes.
 pub(super) fn check_maps(plan: &Plan, setup: &Setup) -> Result<Vec<MapFacts>> {
     let n_extra = plan.input.extra_maps.len();
     let mut facts = Vec::new();
@@ -314,17 +378,20 @@ pub(super) fn check_maps(plan: &Plan, setup: &Setup) -> Result<Vec<MapFacts>> {
             robots: plan.max_robots_on(&entry.spec),
             start: 0,
         };
-        let cfg = setup.episode_config(&probe);
+        let cfg = setup.episode_config(&probe, PROBE_LIMITS);
         let map = preflight(&cfg).with_context(|| {
             if entry.id < n_extra {
                 format!("--maps entry {:?}", entry.spec)
             } else {
-                format!("held-out map {}", entry.spec)
+                format!("suite map {}", entry.spec)
             }
         })?;
-        let experiments = Experiment::ALL
+        let experiments = plan
+            .input
+            .sizes
+            .experiment_list()
             .into_iter()
-            .filter(|e| plan.maps[e].iter().any(|m| m.id == entry.id))
+            .filter(|&e| plan.maps_of(e).iter().any(|m| m.id == entry.id))
             .map(Experiment::name)
             .collect();
         facts.push(MapFacts {
@@ -335,6 +402,7 @@ pub(super) fn check_maps(plan: &Plan, setup: &Setup) -> Result<Vec<MapFacts>> {
             height: map.height(),
             resolution: map.resolution,
             reachable_cells: map.n_reachable,
+            limits: setup.limits.on_map(map.n_reachable),
             experiments,
         });
     }
@@ -354,7 +422,7 @@ pub(super) fn check_maps(plan: &Plan, setup: &Setup) -> Result<Vec<MapFacts>> {
                 robots: plan.input.robots,
                 start: 0,
             };
-            preflight(&setup.episode_config(&probe))
+            preflight(&setup.episode_config(&probe, PROBE_LIMITS))
                 .with_context(|| format!("checking the {} checkpoint", policy.name()))?;
         }
     }

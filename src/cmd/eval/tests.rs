@@ -1,11 +1,14 @@
-//! Unit tests of the pure parts of `dme eval`: plan sizes, CSV rows and resume, statistics
-//! against hand-computed values, rankings, Markdown bolding.
+//! Unit tests of `dme eval`: the suites' plans (and the real maps they load), CSV rows and
+//! resume, statistics against hand-computed values, rankings, Markdown bolding.
 
 use super::aggregate::{Lookup, Ranking, Results};
+use super::args::EvalArgs;
 use super::plan::{Experiment, Plan, PlanInput, PlanSizes, RowKey, RunKey};
 use super::report::{TableCell, bold_smallest, markdown_table, short_name};
 use super::rows::{self, Metrics, Outcome, Row, format_record, parse_record};
+use super::setup::{Setup, check_maps};
 use super::stats::{Summary, reduction, t_975};
+use super::suite::{NO_ROUND_LIMIT, REAL_MAPS, REAL_TICKS_PER_CELL, Suite, SuiteMaps};
 use shared::config::{CommModel, MapEncoding, PolicyKind, held_out_spec};
 
 const BASELINES: [PolicyKind; 4] = [
@@ -16,8 +19,17 @@ const BASELINES: [PolicyKind; 4] = [
 ];
 const ALL_SIX: [PolicyKind; 6] = super::args::DEFAULT_POLICIES;
 
+fn paper_quick() -> PlanSizes {
+    Suite::Paper.definition().quick.clone()
+}
+
+fn paper_full() -> PlanSizes {
+    Suite::Paper.definition().full.clone()
+}
+
 fn input(sizes: PlanSizes, policies: &[PolicyKind], comm: &[PolicyKind]) -> PlanInput {
     PlanInput {
+        suite: Suite::Paper,
         sizes,
         policies: policies.to_vec(),
         comm_policies: comm.to_vec(),
@@ -38,18 +50,14 @@ fn check_plan(plan_input: PlanInput, episodes: usize, rows: usize) {
 
 #[test]
 fn quick_plan_without_checkpoints_runs_34_episodes_for_58_rows() {
-    check_plan(
-        input(PlanSizes::quick(), &BASELINES, &[PolicyKind::Nf]),
-        34,
-        58,
-    );
+    check_plan(input(paper_quick(), &BASELINES, &[PolicyKind::Nf]), 34, 58);
 }
 
 #[test]
 fn quick_plan_with_both_checkpoints_stays_under_60_episodes() {
     check_plan(
         input(
-            PlanSizes::quick(),
+            paper_quick(),
             &ALL_SIX,
             &[PolicyKind::DmeDrl, PolicyKind::Nf],
         ),
@@ -61,13 +69,13 @@ fn quick_plan_with_both_checkpoints_stays_under_60_episodes() {
 #[test]
 fn full_plan_sizes_match_the_help_text() {
     check_plan(
-        input(PlanSizes::full(), &BASELINES, &[PolicyKind::Nf]),
+        input(paper_full(), &BASELINES, &[PolicyKind::Nf]),
         3300,
         4100,
     );
     check_plan(
         input(
-            PlanSizes::full(),
+            paper_full(),
             &ALL_SIX,
             &[PolicyKind::DmeDrl, PolicyKind::Nf],
         ),
@@ -78,7 +86,7 @@ fn full_plan_sizes_match_the_help_text() {
 
 #[test]
 fn shared_episodes_are_attributed_to_every_experiment_that_needs_them() {
-    let plan = Plan::build(input(PlanSizes::quick(), &[PolicyKind::Nf], &[]));
+    let plan = Plan::build(input(paper_quick(), &[PolicyKind::Nf], &[]));
     let first = &plan.episodes[0];
     assert_eq!(first.run.map, held_out_spec(0));
     assert_eq!(first.run.robots, 3);
@@ -96,7 +104,7 @@ fn shared_episodes_are_attributed_to_every_experiment_that_needs_them() {
 
 #[test]
 fn extra_maps_come_first_in_every_experiment_and_held_out_maps_alternate_families() {
-    let mut plan_input = input(PlanSizes::quick(), &[PolicyKind::Nf], &[PolicyKind::Nf]);
+    let mut plan_input = input(paper_quick(), &[PolicyKind::Nf], &[PolicyKind::Nf]);
     plan_input.extra_maps = vec!["maps/ros/intel_lab.yaml".to_string()];
     let plan = Plan::build(plan_input);
     for experiment in Experiment::ALL {
@@ -203,7 +211,7 @@ fn rows_round_trip_through_csv_fields() {
 
 #[test]
 fn resume_skips_done_rows_copies_shared_episodes_and_retries_failures() {
-    let plan = Plan::build(input(PlanSizes::quick(), &[PolicyKind::Nf], &[]));
+    let plan = Plan::build(input(paper_quick(), &[PolicyKind::Nf], &[]));
     let first = plan.episodes[0].run.clone();
     let second = plan.episodes[1].run.clone();
     let existing = vec![
@@ -382,15 +390,18 @@ fn short_names_of_generated_and_file_maps() {
         short_name("maps/ros/intel_lab.yaml", "intel_lab"),
         "intel_lab"
     );
+    assert_eq!(
+        short_name(
+            "maps/houseexpo/0004d52d1aeeb8ae6de39d6bd993e992.json:resolution=0.05",
+            "0004d52d1aeeb8ae6de39d6bd993e992"
+        ),
+        "houseexpo 0004d52d"
+    );
 }
 
 #[test]
 fn time_only_counts_episodes_that_reached_95_percent() {
-    let plan = Plan::build(input(
-        PlanSizes::quick(),
-        &[PolicyKind::Nf, PolicyKind::Rf],
-        &[],
-    ));
+    let plan = Plan::build(input(paper_quick(), &[PolicyKind::Nf, PolicyKind::Rf], &[]));
     let map = held_out_spec(0);
     let rows = vec![
         ok_row(
@@ -416,30 +427,38 @@ fn time_only_counts_episodes_that_reached_95_percent() {
     ];
     let lookup = Lookup::new(&plan, rows::latest_by_key(&rows));
     let results = Results::compute(&lookup);
-    let nf = &results.time.cells[0][0];
+    let time = results
+        .time
+        .expect("the paper suite has the time experiment");
+    let nf = &time.cells[0][0];
     assert_eq!((nf.reached, nf.finished), (1, 2));
     check_close(nf.summary.expect("one reached").mean, 100.0);
-    let rf = &results.time.cells[0][1];
+    let rf = &time.cells[0][1];
     check_close(rf.summary.expect("two reached").mean, 400.0);
     assert_eq!(
-        results.time.not_reached,
+        time.not_reached,
         vec![(PolicyKind::Nf, 1), (PolicyKind::Rf, 0)]
     );
     // Map 1 has no rows, so the ranking rests on map 0 alone.
-    assert_eq!(results.time.ranking.common_maps, 1);
-    check_close(
-        results.time.ranking.reduction.expect("two"),
-        1.0 - 100.0 / 400.0,
-    );
+    let reached: Vec<(usize, usize)> = time
+        .reached
+        .iter()
+        .map(|(_, r)| (r.reached, r.finished))
+        .collect();
+    assert_eq!(reached, [(1, 2), (2, 2)]);
+    assert_eq!(time.ranking.common_maps, 1);
+    check_close(time.ranking.reduction.expect("two"), 1.0 - 100.0 / 400.0);
 }
 
 fn settings_with(seed: u64, checkpoints: &[(&str, &str)]) -> super::setup::EpisodeSettings {
     super::setup::EpisodeSettings {
         format: super::setup::SETTINGS_FORMAT,
+        suite: Suite::Paper,
         seed,
         schedule: shared::config::Schedule::Rounds,
-        max_ticks: 20_000,
-        max_rounds: 100,
+        max_ticks: Some(20_000),
+        ticks_per_reachable_cell: None,
+        max_rounds: Some(100),
         d1: 20.0,
         d2: 60.0,
         comm_period: 20,
@@ -491,11 +510,7 @@ fn resuming_accepts_a_new_checkpoint_but_not_a_changed_one_or_another_seed() {
 
 #[test]
 fn methods_are_compared_with_nf_over_the_same_episodes_only() {
-    let plan = Plan::build(input(
-        PlanSizes::quick(),
-        &[PolicyKind::Nf, PolicyKind::Rf],
-        &[],
-    ));
+    let plan = Plan::build(input(paper_quick(), &[PolicyKind::Nf, PolicyKind::Rf], &[]));
     let map = plan.maps[&Experiment::Scaling][0].spec.clone();
     let row = |policy, start, d| {
         ok_row(
@@ -511,7 +526,9 @@ fn methods_are_compared_with_nf_over_the_same_episodes_only() {
         row(PolicyKind::Rf, 0, 8.0),
     ];
     let lookup = Lookup::new(&plan, rows::latest_by_key(&rows));
-    let s = Results::compute(&lookup).scaling;
+    let s = Results::compute(&lookup)
+        .scaling
+        .expect("the paper suite has the scaling experiment");
     let three = s
         .robot_counts
         .iter()
@@ -535,9 +552,260 @@ fn methods_are_compared_with_nf_over_the_same_episodes_only() {
         row(PolicyKind::Rf, 1, 14.0),
     ];
     let lookup = Lookup::new(&plan, rows::latest_by_key(&rows));
-    let rf = Results::compute(&lookup).scaling.vs_nf[three][1].expect("two pairs");
+    let rf =
+        Results::compute(&lookup).scaling.expect("scaling").vs_nf[three][1].expect("two pairs");
     let (pct, ci) = rf.percent();
     check_close(pct, 4.0 / 15.0 * 100.0);
     let half = t_975(1) * 8f64.sqrt() / 2f64.sqrt();
     check_close(ci.expect("two pairs"), half / 15.0 * 100.0);
+}
+
+/// `dme eval ARGS` as the command line parses them.
+fn eval_args(args: &[&str]) -> EvalArgs {
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        eval: EvalArgs,
+    }
+    let argv = std::iter::once("eval").chain(args.iter().copied());
+    <Cli as clap::Parser>::try_parse_from(argv)
+        .expect("valid arguments")
+        .eval
+}
+
+/// The plan `dme eval ARGS` would run.
+fn plan_of(args: &[&str]) -> (Setup, Plan) {
+    let setup = Setup::from_args(&eval_args(args)).expect("setup");
+    let plan = Plan::build(setup.input.clone());
+    (setup, plan)
+}
+
+#[test]
+fn the_suite_flag_selects_different_plans() {
+    let common = [
+        "--out",
+        "unused",
+        "--policies",
+        "nf,rf",
+        "--comm-policies",
+        "nf",
+    ];
+    let (_, paper) = plan_of(&[&["--suite", "paper"], &common[..]].concat());
+    let (_, real) = plan_of(&[&["--suite", "real"], &common[..]].concat());
+    let (_, default) = plan_of(&common);
+    assert_eq!(
+        default.episodes, paper.episodes,
+        "paper is the default suite"
+    );
+    assert_eq!(paper.input.sizes.experiment_list(), Experiment::ALL);
+    assert_eq!(
+        real.input.sizes.experiment_list(),
+        [Experiment::Distance, Experiment::Time]
+    );
+    assert!(paper.all_maps.iter().all(|m| m.spec.starts_with("gen:")));
+    assert!(real.all_maps.iter().all(|m| m.spec.starts_with("maps/")));
+    // Distance and time play the same episodes, so every real episode is reported twice.
+    assert_eq!(
+        (real.episodes.len(), real.n_rows()),
+        (REAL_MAPS.len() * 10 * 2, REAL_MAPS.len() * 10 * 2 * 2)
+    );
+    assert!(
+        real.input.comm_policies.is_empty(),
+        "no communication experiment"
+    );
+}
+
+#[test]
+fn the_real_suite_plays_every_real_map_at_100_to_500_cells_a_side_with_tick_budgets() {
+    let (setup, plan) = plan_of(&["--suite", "real", "--out", "unused", "--policies", "nf"]);
+    let specs: Vec<String> = plan.all_maps.iter().map(|m| m.spec.clone()).collect();
+    let want: Vec<String> = REAL_MAPS.iter().map(|f| f.spec()).collect();
+    assert_eq!(specs, want);
+    for file in REAL_MAPS {
+        assert!(std::path::Path::new(file.path).is_file(), "{}", file.path);
+    }
+    let facts = check_maps(&plan, &setup).expect("every real map loads and holds 3 robots");
+    let mut reachable = Vec::new();
+    for m in &facts {
+        for side in [m.width, m.height] {
+            assert!((100..=500).contains(&side), "{}: {side} cells", m.spec);
+        }
+        let budget = (REAL_TICKS_PER_CELL * m.reachable_cells as f64).ceil() as u64;
+        assert_eq!(m.limits.max_ticks, budget, "{}", m.spec);
+        assert_eq!(m.limits.max_rounds, NO_ROUND_LIMIT, "{}", m.spec);
+        assert_eq!(m.experiments, ["distance", "time"]);
+        reachable.push(m.reachable_cells);
+        let run = &plan
+            .episodes
+            .iter()
+            .find(|e| e.map_id == m.id)
+            .expect("episodes on every map")
+            .run;
+        let cfg = setup.episode_config(run, m.limits);
+        assert_eq!((cfg.max_ticks, cfg.max_rounds), (budget, NO_ROUND_LIMIT));
+    }
+    assert!(
+        reachable.windows(2).all(|w| w[0] <= w[1]),
+        "smallest first, so --quick takes the smallest: {reachable:?}"
+    );
+    let (_, quick) = plan_of(&[
+        "--suite",
+        "real",
+        "--quick",
+        "--out",
+        "unused",
+        "--policies",
+        "nf,rf",
+    ]);
+    let quick_maps: Vec<&str> = quick.all_maps.iter().map(|m| m.spec.as_str()).collect();
+    assert_eq!(quick_maps, [want[0].as_str(), want[1].as_str()]);
+    assert_eq!((quick.episodes.len(), quick.n_rows()), (8, 16));
+}
+
+#[test]
+fn fixed_limits_replace_the_real_suites_budget_when_given() {
+    let args = [
+        "--suite",
+        "real",
+        "--out",
+        "unused",
+        "--policies",
+        "nf",
+        "--max-ticks",
+        "777",
+        "--max-rounds",
+        "9",
+    ];
+    let (setup, _) = plan_of(&args);
+    let limits = setup.limits.on_map(1_000_000);
+    assert_eq!((limits.max_ticks, limits.max_rounds), (777, 9));
+    assert!(!setup.limits.per_map());
+    assert_eq!(setup.settings.max_ticks, Some(777));
+    assert_eq!(setup.settings.ticks_per_reachable_cell, None);
+}
+
+#[test]
+fn suites_list_the_same_experiments_full_and_quick_within_their_maps() {
+    for suite in Suite::ALL {
+        let def = suite.definition();
+        assert_eq!(
+            def.full.experiment_list(),
+            def.quick.experiment_list(),
+            "{}",
+            def.name
+        );
+        if let SuiteMaps::Files(files) = def.maps {
+            assert!(def.full.n_suite_maps() <= files.len(), "{}", def.name);
+        }
+        for sizes in [&def.full, &def.quick] {
+            assert!(sizes.starts > 0);
+            assert_eq!(
+                sizes.has(Experiment::Scaling),
+                !sizes.robot_counts.is_empty(),
+                "{}: robot counts only with the scaling experiment",
+                def.name
+            );
+        }
+    }
+}
+
+#[test]
+fn the_plan_help_describes_both_suites_with_their_episode_counts() {
+    let help = super::args::plan_help();
+    let words = help.split_whitespace().collect::<Vec<_>>().join(" ");
+    for needle in [
+        "--suite paper",
+        "--suite real",
+        "3300 episodes, 4100 rows",
+        "5200 episodes, 6400 rows",
+        "34 episodes, 58 rows",
+        "56 episodes, 92 rows",
+        "240 episodes, 480 rows",
+        "360 episodes, 720 rows",
+        "max_ticks = ceil(0.5 x reachable cells) ticks and no round limit",
+        "at most 100 rounds and 20000 ticks",
+    ] {
+        assert!(words.contains(needle), "{needle:?} missing from:\n{help}");
+    }
+    for file in REAL_MAPS {
+        assert!(help.contains(&file.spec()), "{}", file.spec());
+    }
+    assert!(
+        help.lines().all(|l| l.chars().count() <= 92),
+        "a line is longer than the help width:\n{help}"
+    );
+}
+
+#[test]
+fn settings_written_before_suites_resume_as_the_paper_suite() {
+    // settings.json of docs/results/paper before suites existed (no suite, fixed limits).
+    let old = r#"{
+      "format": 1, "seed": 1, "schedule": "rounds", "max_ticks": 20000, "max_rounds": 100,
+      "d1": 20.0, "d2": 60.0, "comm_period": 20, "coverage_target": 0.95,
+      "sensor": { "range": 40, "beams": 360, "fov_deg": 360.0, "noise_std": 0.0 },
+      "checkpoints": {}
+    }"#;
+    let theirs: super::setup::EpisodeSettings = serde_json::from_str(old).expect("parses");
+    let (paper, _) = plan_of(&[
+        "--out",
+        "unused",
+        "--policies",
+        "nf",
+        "--comm-policies",
+        "nf",
+    ]);
+    assert_eq!(
+        super::resume::merge_settings(&theirs, &paper.settings),
+        Ok(paper.settings.clone())
+    );
+    let (real, _) = plan_of(&["--suite", "real", "--out", "unused", "--policies", "nf"]);
+    let why = super::resume::merge_settings(&theirs, &real.settings).expect_err("other suite");
+    for field in [
+        "suite",
+        "max_ticks",
+        "max_rounds",
+        "ticks_per_reachable_cell",
+    ] {
+        assert!(why.contains(field), "{field} in {why}");
+    }
+}
+
+#[test]
+fn distance_is_compared_with_nf_per_map_and_over_all_maps() {
+    let plan = Plan::build(input(paper_quick(), &[PolicyKind::Nf, PolicyKind::Rf], &[]));
+    let maps: Vec<String> = plan
+        .maps_of(Experiment::Distance)
+        .iter()
+        .map(|m| m.spec.clone())
+        .collect();
+    let row = |map: &str, policy, start, d| {
+        ok_row(
+            Experiment::Distance,
+            run_key(map, policy, start),
+            metrics(d, 100, true, 0),
+        )
+    };
+    // Map 0: rf saves 2 m of 10 and 4 m of 20; map 1: rf walks 5 m more than nf's 10.
+    let rows = vec![
+        row(&maps[0], PolicyKind::Nf, 0, 10.0),
+        row(&maps[0], PolicyKind::Nf, 1, 20.0),
+        row(&maps[0], PolicyKind::Rf, 0, 8.0),
+        row(&maps[0], PolicyKind::Rf, 1, 16.0),
+        row(&maps[1], PolicyKind::Nf, 0, 10.0),
+        row(&maps[1], PolicyKind::Rf, 0, 15.0),
+    ];
+    let lookup = Lookup::new(&plan, rows::latest_by_key(&rows));
+    let d = Results::compute(&lookup).distance.expect("distance");
+    assert!(
+        d.vs_nf[0][0].is_none() && d.vs_nf_all[0].is_none(),
+        "nf itself"
+    );
+    let (first, _) = d.vs_nf[0][1].expect("two pairs").percent();
+    check_close(first, 6.0 / 30.0 * 100.0);
+    let (second, ci) = d.vs_nf[1][1].expect("one pair").percent();
+    check_close(second, -50.0);
+    assert!(ci.is_none());
+    let all = d.vs_nf_all[1].expect("three pairs");
+    assert_eq!(all.saved.n, 3);
+    check_close(all.percent().0, (2.0 + 4.0 - 5.0) / 40.0 * 100.0);
 }
