@@ -1,4 +1,4 @@
-//! Smoke tests of the evaluation suite and the benchmarks as a user runs them (`--quick`):
+//! Smoke tests of the evaluation suites and the benchmarks as a user runs them (`--quick`):
 //! they complete, write their JSON and report files, and leave nothing behind.
 
 use crate::util::{TestRun, dme};
@@ -52,6 +52,80 @@ fn eval_quick_writes_the_report_tables_and_figures() {
             .count(),
         n
     );
+}
+
+#[test]
+fn eval_real_quick_plays_the_smallest_real_maps_within_their_tick_budgets() {
+    let run = TestRun::new("evr");
+    let out = run.out.join("eval");
+    let eval = || {
+        dme()
+            .args(["eval", "--suite", "real", "--quick", "--jobs", "2", "--out"])
+            .arg(&out)
+            .status()
+            .expect("dme eval runs")
+    };
+    assert!(eval().success());
+    for f in [
+        "episodes.csv",
+        "report.md",
+        "distance.md",
+        "time.md",
+        "fig_distance.png",
+        "eval.json",
+        "settings.json",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    for f in ["comm.md", "scaling.md", "fig_scaling.png"] {
+        assert!(
+            !out.join(f).exists(),
+            "{f}: not an experiment of the real suite"
+        );
+    }
+    let doc = json(&out.join("eval.json"));
+    assert_eq!(doc["suite"], "real");
+    let maps = doc["maps"].as_array().expect("maps");
+    assert_eq!(maps.len(), 2, "--quick plays 2 maps");
+    for m in maps {
+        assert!(m["spec"].as_str().is_some_and(|s| s.starts_with("maps/")));
+        for side in ["width", "height"] {
+            let cells = m[side].as_u64().expect("cells");
+            assert!((100..=500).contains(&cells), "{side} {cells}");
+        }
+        let reachable = m["reachable_cells"].as_f64().expect("reachable");
+        let budget = (0.5 * reachable).ceil() as u64;
+        assert_eq!(m["limits"]["max_ticks"].as_u64(), Some(budget));
+        assert_eq!(
+            m["limits"]["max_rounds"].as_u64(),
+            Some(u64::from(u32::MAX))
+        );
+    }
+    // Every method reached 95 % in every episode: the budget cut nobody off.
+    let reached = doc["results"]["time"]["reached"]
+        .as_array()
+        .expect("reached");
+    let n_policies = doc["policies"].as_array().expect("policies").len();
+    assert_eq!(reached.len(), n_policies);
+    for r in reached {
+        assert_eq!(r[1]["reached"], r[1]["finished"], "{r}");
+        assert_eq!(r[1]["finished"].as_u64(), Some(4), "2 maps x 2 starts: {r}");
+    }
+    let rows = std::fs::read_to_string(out.join("episodes.csv")).expect("csv");
+    let n = rows.lines().count();
+    assert_eq!(n, 1 + 2 * 2 * n_policies * 2, "distance and time rows");
+    assert!(
+        rows.lines()
+            .skip(1)
+            .all(|l| l.starts_with("distance,maps/") || l.starts_with("time,maps/"))
+    );
+    assert!(doc["results"].get("comm").is_none());
+    let report = std::fs::read_to_string(out.join("report.md")).expect("report");
+    assert!(report.contains("ceil(0.5 x reachable cells)"));
+    // Rerunning resumes: nothing new to run, same rows.
+    assert!(eval().success());
+    let again = std::fs::read_to_string(out.join("episodes.csv")).expect("csv");
+    assert_eq!(again.lines().count(), n);
 }
 
 #[test]
