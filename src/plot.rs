@@ -412,9 +412,10 @@ pub struct TrainingCurve {
     pub policy: PolicyKind,
     /// (episode, episodic return, mean over robots).
     pub returns: Vec<(f64, f64)>,
-    /// (episode, mean team distance in metres on the held-out maps).
+    /// (episode, geometric mean over the validation episodes of the team distance divided
+    /// by nearest frontier's on the same episode).
     pub eval: Vec<(f64, f64)>,
-    /// The nearest-frontier baseline's mean distance on the same maps, metres.
+    /// Nearest frontier on the same scale (1).
     pub nf_reference: Option<f64>,
 }
 
@@ -499,7 +500,7 @@ pub fn training_figure(c: &TrainingCurve, title: &str, path: &Path) -> Result<()
             .margin(LEGEND_MARGIN_PX)
             .draw(),
     )?;
-    // Bottom: held-out evaluation distance.
+    // Bottom: validation distance relative to nearest frontier.
     let d_hi = c
         .eval
         .iter()
@@ -511,7 +512,7 @@ pub fn training_figure(c: &TrainingCurve, title: &str, path: &Path) -> Result<()
         &panels[1],
         x_max,
         0.0..d_hi,
-        "validation distance to 95 % (m)",
+        "validation distance / nf's (geometric mean)",
         0,
     )?;
     drawing(bottom.draw_series(

@@ -14,7 +14,7 @@ pub mod policy;
 use agent::{Agent, PeerMsg, classic_policy};
 use anyhow::{Context, Result, bail};
 use shared::config::RunConfig;
-use shared::msg::{IntentHeader, IntentKind, TrajHeader, WakeKind, WakeView};
+use shared::msg::{EpisodeMode, IntentHeader, IntentKind, TrajHeader, WakeKind, WakeView};
 use std::time::{Duration, Instant};
 
 /// Command-line arguments of a robot process.
@@ -70,25 +70,32 @@ pub fn make_policy(cfg: &RunConfig, run_id: &str) -> Result<Box<dyn policy::Poli
     Ok(Box::new(policy::LearnedPolicy::new(actor)))
 }
 
+/// The newest weights message received from the trainer.
+struct ReceivedWeights {
+    header: shared::msg::WeightsHeader,
+    flat: Vec<f32>,
+}
+
 /// Loads the weights version `want` from the trainer into the agent's actor, waiting for
-/// it if it has not arrived yet.
+/// it if it has not arrived yet: the online actor for training episodes, the moving
+/// average (when the trainer publishes one) for evaluation episodes.
 fn ensure_weights(
     agent: &mut Agent,
     train: &ipc::TrainPorts,
-    loaded: &mut u32,
+    latest: &mut Option<ReceivedWeights>,
     want: u32,
+    mode: EpisodeMode,
 ) -> Result<()> {
     let t0 = Instant::now();
-    while *loaded != want {
-        if let Some((h, flat)) = train.receive_weights()? {
-            if h.version > want {
-                bail!("got weights version {} while waiting for {want}", h.version);
+    while latest.as_ref().map(|r| r.header.version) != Some(want) {
+        if let Some((header, flat)) = train.receive_weights()? {
+            if header.version > want {
+                bail!(
+                    "got weights version {} while waiting for {want}",
+                    header.version
+                );
             }
-            agent
-                .policy_mut()
-                .load_weights(h.layout_hash, &flat)
-                .with_context(|| format!("weights version {}", h.version))?;
-            *loaded = h.version;
+            *latest = Some(ReceivedWeights { header, flat });
             continue;
         }
         if t0.elapsed() > WEIGHTS_TIMEOUT {
@@ -96,7 +103,20 @@ fn ensure_weights(
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    Ok(())
+    let r = latest.as_ref().context("no weights received")?;
+    let len = r.header.len as usize;
+    let set = usize::from(mode == EpisodeMode::Eval && r.header.sets >= 2);
+    let weights = r.flat.get(set * len..(set + 1) * len).with_context(|| {
+        format!(
+            "weights version {want}: {} values, the header announces {} sets of {len}",
+            r.flat.len(),
+            r.header.sets
+        )
+    })?;
+    agent
+        .policy_mut()
+        .load_weights(r.header.layout_hash, weights)
+        .with_context(|| format!("weights version {want}"))
 }
 
 /// Runs a robot process until the server shuts the run down or goes away.
@@ -130,7 +150,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     let mut out: Vec<PeerMsg> = Vec::new();
     let mut last_wake = Instant::now();
     let mut started = false;
-    let mut loaded_version = 0u32;
+    let mut latest_weights: Option<ReceivedWeights> = None;
     let mut traj_buf: Vec<f32> = Vec::new();
     loop {
         let mut shutdown = false;
@@ -144,8 +164,9 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                 ensure_weights(
                     &mut agent,
                     train,
-                    &mut loaded_version,
+                    &mut latest_weights,
                     start.weights_version,
+                    EpisodeMode::from_u32(start.mode),
                 )?;
             }
             ports.drain_inbox(&mut inbox)?;

@@ -522,18 +522,23 @@ pub struct TrajHeader {
     pub reserved: u32,
 }
 
-/// Header of a weights broadcast (trainer -> agents); the `[f32]` slice holds the actor's
-/// parameters flattened in sorted-name order.
+/// Header of a weights broadcast (trainer -> agents); the `[f32]` slice holds `sets`
+/// copies of the actor's parameters flattened in sorted-name order: the online actor, then
+/// (with `sets == 2`) the moving average that evaluation episodes use.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[type_name("dme::WeightsHeader.v1")]
+#[type_name("dme::WeightsHeader.v2")]
 #[repr(C)]
 pub struct WeightsHeader {
     /// Monotonic version, starting at 1.
     pub version: u32,
-    /// Number of `f32` in the slice.
+    /// Number of `f32` in one set.
     pub len: u32,
     /// Checksum of the parameter names and shapes, so a mismatched actor is refused.
     pub layout_hash: u64,
+    /// Parameter sets in the slice: 1 (online) or 2 (online, then the moving average).
+    pub sets: u32,
+    /// Zero.
+    pub reserved: u32,
 }
 
 /// Trainer -> server: weights `version` are published for episodes from `episode` on.
@@ -588,7 +593,7 @@ const _: () = assert!(std::mem::size_of::<EpisodeSummary>() == 64);
 const _: () = assert!(std::mem::size_of::<IntentHeader>() == 80);
 const _: () = assert!(std::mem::size_of::<PeerHeader>() == 56);
 const _: () = assert!(std::mem::size_of::<TrajHeader>() == 48);
-const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 16);
+const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 24);
 
 #[cfg(test)]
 mod tests {

@@ -159,6 +159,11 @@ pub struct TrainArgs {
     /// paper's MADDPG recipe).
     #[arg(long, value_enum, default_value_t = TrainConfig::default().actor_gradient)]
     pub actor_gradient: trainer::config::ActorGradient,
+    /// Decay of an exponential moving average of the actor's weights (Polyak averaging,
+    /// updated after every update); when positive, validation episodes and best/ use the
+    /// average instead of the online actor (0: off; 0.995 averages over ~200 updates).
+    #[arg(long, default_value_t = TrainConfig::default().ema_decay)]
+    pub ema: f64,
     /// Replay capacity in transitions.
     #[arg(long, default_value_t = TrainConfig::default().replay_capacity)]
     pub replay: usize,
@@ -218,7 +223,6 @@ pub fn write_curve(dir: &Path) -> Result<PathBuf> {
         &std::fs::read_to_string(dir.join(RUN_FILE))
             .with_context(|| format!("reading {}", dir.join(RUN_FILE).display()))?,
     )?;
-    let res = shared::map::DEFAULT_RESOLUTION_M;
     let metrics = std::fs::read_to_string(dir.join(METRICS_FILE))
         .with_context(|| format!("reading {}", dir.join(METRICS_FILE).display()))?;
     let returns = metrics
@@ -229,29 +233,21 @@ pub fn write_curve(dir: &Path) -> Result<PathBuf> {
             Some((c.first()?.parse().ok()?, c.get(2)?.parse().ok()?))
         })
         .collect();
-    let evals = std::fs::read_to_string(dir.join(EVAL_FILE)).unwrap_or_default();
-    let mut by_episode: std::collections::BTreeMap<u64, Vec<f64>> = Default::default();
-    for l in evals.lines().skip(1) {
-        let c: Vec<&str> = l.split(',').collect();
-        if let (Some(e), Some(d)) = (
-            c.first().and_then(|v| v.parse().ok()),
-            c.get(4).and_then(|v| v.parse::<f64>().ok()),
-        ) {
-            by_episode.entry(e).or_default().push(d * res);
-        }
-    }
-    let eval = by_episode
-        .into_iter()
-        .map(|(e, d)| (e as f64, d.iter().sum::<f64>() / d.len() as f64))
-        .collect();
-    let refs = &setup.plan.eval_reference;
-    let nf_reference =
-        (!refs.is_empty()).then(|| refs.iter().map(|r| r.0 * res).sum::<f64>() / refs.len() as f64);
+    let eval_path = dir.join(EVAL_FILE);
+    let eval = if eval_path.exists() {
+        trainer::process::recorded_rounds(&eval_path)?
+            .iter()
+            .filter(|r| r.episodes == setup.plan.eval_episodes())
+            .map(|r| (f64::from(r.episode), r.score))
+            .collect()
+    } else {
+        Vec::new()
+    };
     let curve = crate::plot::TrainingCurve {
         policy: setup.run.policy,
         returns,
         eval,
-        nf_reference,
+        nf_reference: Some(1.0),
     };
     let path = dir.join(CURVE_FILE);
     crate::plot::training_figure(
@@ -439,6 +435,7 @@ impl TrainArgs {
             replay_capacity: self.replay,
             warmup_transitions: self.warmup,
             actor_gradient: self.actor_gradient,
+            ema_decay: self.ema,
             ..TrainConfig::default()
         };
         train.validate()?;

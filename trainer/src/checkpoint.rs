@@ -1,11 +1,13 @@
 //! Checkpoints that resume training bit for bit, and the actor file the robots load.
 //!
 //! A checkpoint directory holds
-//! - `trainer.safetensors`: online and target actor and critic and both Adam states, with
-//!   prefixed names (`online.actor.*`, `target.actor.*`, `online.critic.*`,
-//!   `target.critic.*`, `adam_actor.{m,v}.actor.*`, `adam_critic.{m,v}.critic.*`);
-//! - `actor.safetensors`: the **online** actor alone, names `actor.*`, loadable with
-//!   `robot_agent::actor::ActorRuntime::load` (the reference saved the target networks);
+//! - `trainer.safetensors`: online and target actor and critic, the actor's moving average
+//!   if there is one, and both Adam states, with prefixed names (`online.actor.*`,
+//!   `target.actor.*`, `online.critic.*`, `target.critic.*`, `ema.actor.*`,
+//!   `adam_actor.{m,v}.actor.*`, `adam_critic.{m,v}.critic.*`);
+//! - `actor.safetensors`: the actor that validation evaluates (the moving average when
+//!   `ema_decay > 0`, else the online actor; never the target network, which the reference
+//!   saved), names `actor.*`, loadable with `robot_agent::actor::ActorRuntime::load`;
 //! - `meta.json`: [`CheckpointMeta`] (network and training config, team size, episode,
 //!   updates, Adam step counts, RNG states, the command line and the creation time);
 //! - `replay.bin`: the replay snapshot, when one was given.
@@ -27,7 +29,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 /// Version of the checkpoint layout.
-pub const CHECKPOINT_FORMAT: u32 = 1;
+pub const CHECKPOINT_FORMAT: u32 = 2;
 /// File with every tensor of the trainer.
 pub const TRAINER_FILE: &str = "trainer.safetensors";
 /// File with the online actor (what agents load).
@@ -143,6 +145,11 @@ fn trainer_tensors(m: &Maddpg) -> Result<HashMap<String, Tensor>> {
             out.insert(format!("{prefix}.{name}"), var.as_tensor().detach());
         }
     }
+    if let Some(ema) = &m.ema_actor_vm {
+        for (name, var) in sorted_vars(ema)? {
+            out.insert(format!("ema.{name}"), var.as_tensor().detach());
+        }
+    }
     for (name, t) in m
         .actor_opt
         .state_tensors("adam_actor")
@@ -193,7 +200,9 @@ impl Maddpg {
             candle_core::safetensors::save(&tensors, p).context("writing trainer tensors")
         })?;
         write_atomic(&dir.join(ACTOR_FILE), |p| {
-            self.actor_vm.save(p).context("writing the actor")
+            self.evaluated_actor_var_map()
+                .save(p)
+                .context("writing the actor")
         })?;
         if let Some(replay) = extra.replay {
             // Atomic on its own (temporary file and rename).
@@ -248,6 +257,9 @@ impl Maddpg {
         restore_vars(&m.target_actor_vm, &tensors, "target")?;
         restore_vars(&m.critic_vm, &tensors, "online")?;
         restore_vars(&m.target_critic_vm, &tensors, "target")?;
+        if let Some(ema) = &m.ema_actor_vm {
+            restore_vars(ema, &tensors, "ema")?;
+        }
         m.actor_opt
             .load_state(&tensors, "adam_actor", meta.actor_adam_steps)?;
         m.critic_opt

@@ -70,6 +70,10 @@ pub struct TrainConfig {
     /// How the actor's loss differentiates the critic (see [`ActorGradient`]; ours:
     /// `expected-q`, the brief and openai/maddpg use a Gumbel-softmax sample).
     pub actor_gradient: ActorGradient,
+    /// Decay of an exponential moving average of the actor's weights, updated after every
+    /// update (`ema <- decay * ema + (1 - decay) * actor`); when positive, validation
+    /// episodes and `best/` use the average instead of the online actor (ours: 0, off).
+    pub ema_decay: f64,
 }
 
 /// The actor's gradient estimator.
@@ -108,6 +112,7 @@ impl Default for TrainConfig {
             updates_per_round: 0.25,
             critic_hidden: 256,
             actor_gradient: ActorGradient::ExpectedQ,
+            ema_decay: 0.0,
         }
     }
 }
@@ -185,6 +190,12 @@ impl TrainConfig {
             self.updates_per_round,
             self.updates_per_round >= 0.0,
             ">= 0",
+        )?;
+        check(
+            "ema_decay",
+            self.ema_decay,
+            (0.0..1.0).contains(&self.ema_decay),
+            "0 <= ema_decay < 1 (0: off)",
         )?;
         check(
             "critic_hidden",

@@ -165,6 +165,8 @@ pub struct Maddpg {
     pub(crate) critic: Critic,
     pub(crate) target_critic_vm: VarMap,
     pub(crate) target_critic: Critic,
+    /// The moving average of the actor's weights (`ema_decay > 0` only).
+    pub(crate) ema_actor_vm: Option<VarMap>,
     pub(crate) actor_opt: Adam,
     pub(crate) critic_opt: Adam,
     /// Gumbel noise of the updates.
@@ -245,6 +247,13 @@ impl Maddpg {
         )?;
         soft_update(&target_actor_vm, &actor_vm, 1.0)?;
         soft_update(&target_critic_vm, &critic_vm, 1.0)?;
+        let ema_actor_vm = if cfg.ema_decay > 0.0 {
+            let (vm, _) = build_actor(&net)?;
+            soft_update(&vm, &actor_vm, 1.0)?;
+            Some(vm)
+        } else {
+            None
+        };
         let adam = |lr| AdamParams {
             lr,
             beta1: cfg.adam_beta1,
@@ -268,6 +277,7 @@ impl Maddpg {
             critic,
             target_critic_vm,
             target_critic,
+            ema_actor_vm,
             actor_opt,
             critic_opt,
             updates: 0,
@@ -328,6 +338,18 @@ impl Maddpg {
     /// `robot_agent::actor::load_flat`.
     pub fn actor_weights(&self) -> Result<Vec<f32>> {
         flat_params(&self.actor_vm)
+    }
+
+    /// The moving average of the actor's weights, flattened like
+    /// [`actor_weights`](Self::actor_weights) (`ema_decay > 0` only).
+    pub fn ema_weights(&self) -> Result<Option<Vec<f32>>> {
+        self.ema_actor_vm.as_ref().map(flat_params).transpose()
+    }
+
+    /// The actor that validation evaluates: the moving average if there is one, else the
+    /// online actor.
+    pub fn evaluated_actor_var_map(&self) -> &VarMap {
+        self.ema_actor_vm.as_ref().unwrap_or(&self.actor_vm)
     }
 
     /// Draws a minibatch of `batch_size` from `replay` with the trainer's sampling RNG
@@ -502,10 +524,14 @@ impl Maddpg {
         Ok(stats)
     }
 
-    /// Soft-updates both target networks with `tau`.
+    /// Soft-updates both target networks with `tau`, and the actor's moving average.
     pub fn update_targets(&self) -> Result<()> {
         soft_update(&self.target_actor_vm, &self.actor_vm, self.cfg.tau)?;
-        soft_update(&self.target_critic_vm, &self.critic_vm, self.cfg.tau)
+        soft_update(&self.target_critic_vm, &self.critic_vm, self.cfg.tau)?;
+        if let Some(ema) = &self.ema_actor_vm {
+            soft_update(ema, &self.actor_vm, 1.0 - self.cfg.ema_decay)?;
+        }
+        Ok(())
     }
 
     /// Greedy actions `(B * N)` of the online actor for the observations of `batch`

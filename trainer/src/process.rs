@@ -114,10 +114,21 @@ fn as_recorded(v: f64) -> f64 {
     format!("{v:.3}").parse().unwrap_or(v)
 }
 
-/// The best complete evaluation round in an `eval.csv`: the lowest score among the rounds
-/// with a row for each of the `n_episodes` validation episodes, all of which reached the
-/// target; the earliest on ties, as during the run. Columns are found by name.
-fn best_in_eval_csv(path: &Path, n_episodes: usize) -> Result<Option<BestEval>> {
+/// One evaluation round as recorded in `eval.csv`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecordedRound {
+    /// Training episodes done before the evaluation.
+    pub episode: u32,
+    /// Geometric mean over its episodes of the distance ratio to nearest frontier.
+    pub score: f64,
+    /// Validation episodes recorded.
+    pub episodes: usize,
+    /// True if the policy reached the coverage target in every one of them.
+    pub all_reached: bool,
+}
+
+/// Every evaluation round of an `eval.csv`, in episode order (columns found by name).
+pub fn recorded_rounds(path: &Path) -> Result<Vec<RecordedRound>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut lines = text.lines();
@@ -151,12 +162,27 @@ fn best_in_eval_csv(path: &Path, n_episodes: usize) -> Result<Option<BestEval>> 
             .or_default()
             .add(distance, nf, reached);
     }
+    Ok(rounds
+        .into_iter()
+        .map(|(episode, r)| RecordedRound {
+            episode,
+            score: r.score(),
+            episodes: r.episodes,
+            all_reached: r.all_reached,
+        })
+        .collect())
+}
+
+/// The best complete evaluation round in an `eval.csv`: the lowest score among the rounds
+/// with a row for each of the `n_episodes` validation episodes, all of which reached the
+/// target; the earliest on ties, as during the run.
+fn best_in_eval_csv(path: &Path, n_episodes: usize) -> Result<Option<BestEval>> {
     let mut best: Option<BestEval> = None;
-    for (episode, r) in rounds {
-        if r.episodes == n_episodes && r.all_reached && best.is_none_or(|b| r.score() < b.score) {
+    for r in recorded_rounds(path)? {
+        if r.episodes == n_episodes && r.all_reached && best.is_none_or(|b| r.score < b.score) {
             best = Some(BestEval {
-                episode,
-                score: r.score(),
+                episode: r.episode,
+                score: r.score,
             });
         }
     }
@@ -287,12 +313,20 @@ struct Loop {
 
 impl Loop {
     fn publish(&self, episode: u32) -> Result<()> {
-        let flat = self.maddpg.actor_weights()?;
+        let mut flat = self.maddpg.actor_weights()?;
+        let len = flat.len() as u32;
+        let mut sets = 1;
+        if let Some(ema) = self.maddpg.ema_weights()? {
+            flat.extend_from_slice(&ema);
+            sets = 2;
+        }
         self.ports.publish_weights(
             WeightsHeader {
                 version: self.version,
-                len: flat.len() as u32,
+                len,
                 layout_hash: layout_hash(self.maddpg.actor_var_map())?,
+                sets,
+                reserved: 0,
             },
             &flat,
         )?;
@@ -555,7 +589,13 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
     let eval = prepare_csv(&out.join(EVAL_FILE), EVAL_HEADER, plan.start_episode + 1)?;
     // A resumed run continues the selection from the rounds evaluated before its start.
     let best = best_in_eval_csv(&out.join(EVAL_FILE), plan.eval_episodes())?;
-    let n_params = maddpg.actor_weights()?.len();
+    // Room for the online actor and, with a moving average, its copy.
+    let n_params = maddpg.actor_weights()?.len()
+        * if maddpg.ema_weights()?.is_some() {
+            2
+        } else {
+            1
+        };
     let ports = TrainerPorts::open(&args.run_id, n_params)?;
     ports.wait_for_robots(n, ROBOTS_TIMEOUT)?;
     let mut lp = Loop {

@@ -133,3 +133,59 @@ fn rng_state_round_trips_mid_stream() {
         assert_eq!(rng.random::<u64>(), back.random::<u64>());
     }
 }
+
+#[test]
+fn the_moving_average_is_saved_restored_and_is_the_actor_file() {
+    let dir = ScratchDir::new("ckpt-ema");
+    let net = tiny_net(LearnedKind::DmeDrl);
+    let replay = filled_replay(&net, 3, 6, 5);
+    let cfg = TrainConfig {
+        ema_decay: 0.9,
+        ..tiny_cfg(5)
+    };
+    let mut m = Maddpg::new(net, 3, cfg).expect("maddpg");
+    let start = m.ema_weights().expect("ema").expect("an average");
+    assert_eq!(
+        start,
+        m.actor_weights().expect("weights"),
+        "starts as the actor"
+    );
+    let batch = m.sample_batch(&replay).expect("batch");
+    m.update(&batch).expect("update");
+    // ema = 0.9 * start + 0.1 * actor after the update.
+    let actor = m.actor_weights().expect("weights");
+    let ema = m.ema_weights().expect("ema").expect("an average");
+    assert_ne!(ema, actor);
+    for ((e, a), s) in ema.iter().zip(&actor).zip(&start) {
+        assert!((e - (0.9 * s + 0.1 * a)).abs() <= 1e-6 * (1.0 + a.abs()));
+    }
+    let extra = CheckpointExtra {
+        episode: 1,
+        command: "dme train --ema 0.9",
+        replay: Some(&replay),
+    };
+    m.save(dir.path(), &extra).expect("save");
+    let Resumed {
+        maddpg: mut back, ..
+    } = Maddpg::load(dir.path()).expect("load");
+    assert_eq!(
+        back.ema_weights().expect("ema"),
+        m.ema_weights().expect("ema")
+    );
+    // The robots' actor file holds the average, the actor validation evaluates.
+    let rt = ActorRuntime::load(&net, &dir.path().join(ACTOR_FILE)).expect("runtime");
+    assert_eq!(
+        robot_agent::actor::flat_params(rt.var_map()).expect("flat"),
+        ema
+    );
+    // And both continue identically.
+    for t in [&mut m, &mut back] {
+        let batch = t.sample_batch(&replay).expect("batch");
+        t.update(&batch).expect("update");
+    }
+    assert_eq!(
+        back.ema_weights().expect("ema"),
+        m.ema_weights().expect("ema")
+    );
+    assert_eq!(all_params(&back), all_params(&m));
+}
