@@ -44,10 +44,10 @@ pub use robot_agent::actor::sorted_vars;
 pub struct Adam {
     params: AdamParams,
     vars: Vec<(String, Var)>,
-    /// First moments, one per var (same shapes), plain tensors outside any graph.
-    m: Vec<Tensor>,
+    /// First moments, one per var (same number of values), outside any graph.
+    m: Vec<Vec<f32>>,
     /// Second moments.
-    v: Vec<Tensor>,
+    v: Vec<Vec<f32>>,
     step: u64,
 }
 
@@ -55,10 +55,10 @@ impl Adam {
     /// An optimiser for every variable of `vm`, moments at zero.
     pub fn new(vm: &VarMap, params: AdamParams) -> Result<Self> {
         let vars = sorted_vars(vm)?;
-        let m = vars
+        let m: Vec<Vec<f32>> = vars
             .iter()
-            .map(|(_, v)| v.as_tensor().zeros_like())
-            .collect::<Result<Vec<_>>>()?;
+            .map(|(_, v)| vec![0.0; v.elem_count()])
+            .collect();
         let v = m.clone();
         Ok(Self {
             params,
@@ -108,26 +108,29 @@ impl Adam {
         self.step += 1;
         let p = self.params;
         let t = self.step as f64;
-        let m_scale = 1.0 / (1.0 - p.beta1.powf(t));
-        let v_scale = 1.0 / (1.0 - p.beta2.powf(t));
+        // One pass per variable over theta, its gradient and both moments, in f32 with the
+        // scalars rounded once (PyTorch's `_single_tensor_adam` order of operations).
+        let (b1, b2) = (p.beta1 as f32, p.beta2 as f32);
+        let (c1, c2) = ((1.0 - p.beta1) as f32, (1.0 - p.beta2) as f32);
+        let m_scale = (1.0 / (1.0 - p.beta1.powf(t))) as f32;
+        let v_scale = (1.0 / (1.0 - p.beta2.powf(t))) as f32;
+        let (lr, eps, wd) = (p.lr as f32, p.eps as f32, p.weight_decay as f32);
         for (k, (_, var)) in self.vars.iter().enumerate() {
             let Some(grad) = grads.get(var.as_tensor()) else {
                 continue;
             };
-            let theta = var.as_tensor().detach();
-            let g = if p.weight_decay > 0.0 {
-                (grad.detach() + (&theta * p.weight_decay)?)?
-            } else {
-                grad.detach()
-            };
-            let m = ((&self.m[k] * p.beta1)? + (&g * (1.0 - p.beta1))?)?;
-            let v = ((&self.v[k] * p.beta2)? + (g.sqr()? * (1.0 - p.beta2))?)?;
-            let m_hat = (&m * m_scale)?;
-            let v_hat = (&v * v_scale)?;
-            let update = (m_hat / (v_hat.sqrt()? + p.eps)?)?;
-            var.set(&(theta - (update * p.lr)?)?)?;
-            self.m[k] = m;
-            self.v[k] = v;
+            let g = grad.flatten_all()?.to_vec1::<f32>()?;
+            let mut theta = var.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+            let (m, v) = (&mut self.m[k], &mut self.v[k]);
+            for i in 0..theta.len() {
+                let gi = if wd > 0.0 { g[i] + wd * theta[i] } else { g[i] };
+                m[i] = b1 * m[i] + c1 * gi;
+                v[i] = b2 * v[i] + c2 * (gi * gi);
+                let m_hat = m[i] * m_scale;
+                let v_hat = v[i] * v_scale;
+                theta[i] -= lr * (m_hat / (v_hat.sqrt() + eps));
+            }
+            var.set(&Tensor::from_vec(theta, var.shape(), var.device())?)?;
         }
         Ok(())
     }
@@ -137,9 +140,12 @@ impl Adam {
     /// alongside.
     pub fn state_tensors(&self, prefix: &str) -> Vec<(String, Tensor)> {
         let mut out = Vec::with_capacity(2 * self.vars.len());
-        for (k, (name, _)) in self.vars.iter().enumerate() {
-            out.push((format!("{prefix}.m.{name}"), self.m[k].clone()));
-            out.push((format!("{prefix}.v.{name}"), self.v[k].clone()));
+        for (k, (name, var)) in self.vars.iter().enumerate() {
+            for (which, values) in [("m", &self.m[k]), ("v", &self.v[k])] {
+                if let Ok(t) = Tensor::from_slice(values, var.shape(), var.device()) {
+                    out.push((format!("{prefix}.{which}.{name}"), t));
+                }
+            }
         }
         out
     }
@@ -167,7 +173,11 @@ impl Adam {
                         var.dims()
                     );
                 }
-                out.push(t.to_dtype(var.dtype())?.detach());
+                out.push(
+                    t.to_dtype(candle_core::DType::F32)?
+                        .flatten_all()?
+                        .to_vec1::<f32>()?,
+                );
             }
         }
         self.m = m;
