@@ -2,7 +2,8 @@
 //! HouseExpo JSON floor plans.
 //!
 //! A map spec is either a generator spec such as `gen:office:seed=7` (optional
-//! `size=WxH`, `resolution=0.05`) or a path to a ROS map yaml or a HouseExpo json, optionally
+//! `size=WxH`, `resolution=0.05` and realism knobs such as `clutter=0.3`, see [`Knob`]) or a
+//! path to a ROS map yaml or a HouseExpo json, optionally
 //! followed by `:resolution=R` / `:margin=M` options. [`load`] turns any spec into a
 //! [`WorldMap`]; [`MapSpec`] parses and prints specs without loading them.
 //!
@@ -29,7 +30,7 @@ pub mod generator;
 #[cfg(test)]
 mod tests;
 
-pub use generator::{Family, FamilyInfo, families};
+pub use generator::{Family, FamilyInfo, Knob, Realism, families};
 pub use raster::resample;
 pub use spec::{
     DEFAULT_MARGIN_CELLS, DEFAULT_RESOLUTION_M, DEFAULT_SEED, FileFormat, FileSpec, GenSpec,

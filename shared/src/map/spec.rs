@@ -1,13 +1,15 @@
 //! Map spec strings: parsing, validation and the canonical printed form.
 //!
 //! Two shapes:
-//! - `gen:FAMILY[:seed=N][:size=WxH][:resolution=R]`, options in any order;
+//! - `gen:FAMILY[:seed=N][:size=WxH][:resolution=R][:KNOB=F...]`, options in any order,
+//!   where each realism `KNOB` (`clutter`, `ragged`, `pillars`, `corridors`, `outline`; see
+//!   [`Knob`]) takes an intensity `F` in [0, 1], default 0;
 //! - `PATH[:resolution=R][:margin=M]` where `PATH` ends in `.yaml`/`.yml` (ROS map_server)
 //!   or `.json` (HouseExpo). Options are only recognised at the end of the string, as
 //!   `:key=value` pieces whose key is a lowercase word and whose value holds no path
 //!   separator, so a path that itself contains `:` still parses.
 
-use super::generator::{self, Family};
+use super::generator::{self, Family, Knob, Realism};
 use super::{MapError, WorldMap};
 use std::fmt;
 use std::path::PathBuf;
@@ -29,7 +31,16 @@ pub const DEFAULT_MARGIN_CELLS: u32 = 2;
 const MAX_MARGIN_CELLS: u32 = 1000;
 
 /// Option keys valid in a `gen:` spec.
-const GEN_KEYS: &[&str] = &["seed", "size", "resolution"];
+const GEN_KEYS: &[&str] = &[
+    "seed",
+    "size",
+    "resolution",
+    "clutter",
+    "ragged",
+    "pillars",
+    "corridors",
+    "outline",
+];
 
 /// Option keys valid after a file path.
 const FILE_KEYS: &[&str] = &["resolution", "margin"];
@@ -56,6 +67,23 @@ pub struct GenSpec {
     pub height: u32,
     /// Metres per cell (see [`generator`] for how it shapes the layout).
     pub resolution: f64,
+    /// Realism knobs, all 0 unless the spec sets them.
+    pub realism: Realism,
+}
+
+impl GenSpec {
+    /// The spec of `family` with every option at its default.
+    pub fn new(family: Family) -> GenSpec {
+        let info = family.info();
+        GenSpec {
+            family,
+            seed: DEFAULT_SEED,
+            width: info.default_width,
+            height: info.default_height,
+            resolution: DEFAULT_RESOLUTION_M,
+            realism: Realism::default(),
+        }
+    }
 }
 
 /// The format of a map file, from its extension.
@@ -115,9 +143,10 @@ impl FromStr for MapSpec {
 }
 
 impl fmt::Display for MapSpec {
-    /// The canonical form: generator specs list every option
-    /// (`gen:office:seed=1:size=200x200:resolution=0.05`); file specs print the path, the
-    /// resolution if one was asked for, and the margin.
+    /// The canonical form: generator specs list seed, size and resolution, then the
+    /// non-zero realism knobs in [`Knob::ALL`] order
+    /// (`gen:office:seed=1:size=200x200:resolution=0.05:clutter=0.3`); file specs print the
+    /// path, the resolution if one was asked for, and the margin.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             MapSpec::Generated(g) => write!(f, "{g}"),
@@ -130,12 +159,13 @@ impl fmt::Display for GenSpec {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{GEN_PREFIX}{}:seed={}:size={}x{}:resolution={}",
+            "{GEN_PREFIX}{}:seed={}:size={}x{}:resolution={}{}",
             self.family.name(),
             self.seed,
             self.width,
             self.height,
-            self.resolution
+            self.resolution,
+            self.realism
         )
     }
 }
@@ -166,14 +196,7 @@ fn parse_gen(spec: &str, rest: &str) -> Result<GenSpec, MapError> {
             .collect::<Vec<_>>()
             .join(", "),
     })?;
-    let info = family.info();
-    let mut out = GenSpec {
-        family,
-        seed: DEFAULT_SEED,
-        width: info.default_width,
-        height: info.default_height,
-        resolution: DEFAULT_RESOLUTION_M,
-    };
+    let mut out = GenSpec::new(family);
     let mut seen: Vec<&str> = Vec::new();
     for piece in pieces {
         let (key, value) = split_option(spec, piece)?;
@@ -185,7 +208,10 @@ fn parse_gen(spec: &str, rest: &str) -> Result<GenSpec, MapError> {
                 out.resolution = parse_resolution(spec, value)?;
                 check_gen_resolution(spec, value, out.resolution)?;
             }
-            _ => return Err(unknown_option(spec, key, GEN_KEYS)),
+            _ => match Knob::from_name(key) {
+                Some(knob) => *out.realism.knob_mut(knob) = parse_intensity(spec, key, value)?,
+                None => return Err(unknown_option(spec, key, GEN_KEYS)),
+            },
         }
     }
     Ok(out)
@@ -319,6 +345,20 @@ fn parse_resolution(spec: &str, value: &str) -> Result<f64, MapError> {
     }
 }
 
+/// Parses a realism knob's intensity: a number in [0, 1].
+fn parse_intensity(spec: &str, key: &str, value: &str) -> Result<f64, MapError> {
+    match value.parse::<f64>() {
+        // Adding 0.0 turns -0 into 0, which prints as nothing.
+        Ok(f) if (0.0..=1.0).contains(&f) => Ok(f + 0.0),
+        _ => Err(bad_option(
+            spec,
+            key,
+            value,
+            "expected an intensity between 0 and 1",
+        )),
+    }
+}
+
 /// Checks a generator resolution against the range the generator supports.
 fn check_gen_resolution(spec: &str, value: &str, res: f64) -> Result<(), MapError> {
     if (generator::MIN_RESOLUTION_M..=generator::MAX_RESOLUTION_M).contains(&res) {
@@ -386,6 +426,58 @@ mod tests {
             "gen:hospital:size=300x120",
             "gen:hospital:seed=1:size=300x120:resolution=0.05",
         );
+    }
+
+    #[test]
+    fn realism_knobs_print_only_when_set_in_a_fixed_order() {
+        check_canonical(
+            "gen:office:ragged=0.5:seed=3:clutter=0.3:size=300x200:resolution=0.07",
+            "gen:office:seed=3:size=300x200:resolution=0.07:clutter=0.3:ragged=0.5",
+        );
+        check_canonical(
+            "gen:house:outline=1:corridors=0.25:pillars=0:clutter=0",
+            "gen:house:seed=1:size=200x200:resolution=0.05:corridors=0.25:outline=1",
+        );
+        check_canonical(
+            "gen:hospital:pillars=0.125:ragged=-0",
+            "gen:hospital:seed=1:size=480x200:resolution=0.05:pillars=0.125",
+        );
+        let MapSpec::Generated(g) =
+            MapSpec::parse("gen:office:clutter=0.3:outline=1").expect("parses")
+        else {
+            panic!("expected a generator spec")
+        };
+        assert_eq!(
+            g.realism,
+            Realism {
+                clutter: 0.3,
+                outline: 1.0,
+                ..Realism::default()
+            }
+        );
+    }
+
+    #[test]
+    fn out_of_range_knobs_are_bad_options() {
+        for bad in ["1.5", "-0.1", "nan", "inf", "x", ""] {
+            for knob in Knob::ALL {
+                let spec = format!("gen:office:{}={bad}", knob.name());
+                let err = MapSpec::parse(&spec).expect_err(&spec);
+                assert!(
+                    matches!(&err, MapError::BadOption { key, .. } if key == knob.name()),
+                    "{spec}: {err:?}"
+                );
+                assert!(err.to_string().contains("between 0 and 1"), "{err}");
+            }
+        }
+        assert!(matches!(
+            MapSpec::parse("gen:office:clutter=0.2:clutter=0.3"),
+            Err(MapError::InvalidSpec { .. })
+        ));
+        let msg = MapSpec::parse("gen:office:clutterr=0.2")
+            .expect_err("unknown key")
+            .to_string();
+        assert!(msg.contains("clutter") && msg.contains("outline"), "{msg}");
     }
 
     #[test]

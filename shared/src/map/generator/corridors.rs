@@ -27,6 +27,17 @@ pub(super) struct CorridorRules {
     pub(super) position_jitter: f64,
 }
 
+impl CorridorRules {
+    /// The rules with cross corridors further apart as the `corridors` knob grows
+    /// (`intensity` 0 leaves them as they are).
+    pub(super) fn stretched(self, intensity: f64) -> CorridorRules {
+        CorridorRules {
+            max_length_m: self.max_length_m * (1.0 + super::shape::CORRIDOR_STRETCH * intensity),
+            ..self
+        }
+    }
+}
+
 /// Cuts `region` by corridors (added to the plan) and returns the blocks left between them.
 pub(super) fn subdivide(plan: &mut Plan, region: Rect, rules: &CorridorRules) -> Vec<Rect> {
     let mut blocks = Vec::new();

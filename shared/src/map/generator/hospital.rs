@@ -136,6 +136,7 @@ fn wing(plan: &mut Plan, strip: Rect, long: Axis) {
 
 /// Identical patient rooms along `along`, with a few halls of two or three rooms' width.
 fn fill_row(plan: &mut Plan, row: Rect, along: Axis, room_width: i32) {
+    plan.blocks.push(row);
     let pieces = plan.split_span(row.lo(along), row.hi(along), (room_width, room_width), 0.0);
     let n = pieces.len();
     let n_halls = if n >= MIN_ROOMS_FOR_HALL {

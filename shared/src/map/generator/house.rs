@@ -2,10 +2,12 @@
 //! longer side at 35-65 %), rooms are named by size and shape (the largest is the living
 //! room, the largest room next to it the kitchen, the smallest ones bathrooms, long narrow
 //! ones halls, the rest bedrooms), and doors join neighbouring rooms, starting from the
-//! living room. Large houses first get hallways. Sometimes a corner room is left out, which
+//! living room. Large houses first get hallways (and, with the `corridors` knob, a hallway
+//! along the house's long side). Sometimes a corner room is left out, which
 //! gives an L-shaped footprint.
 
 use super::corridors::{self, CorridorRules};
+use super::knobs::Knob;
 use super::plan::{Axis, DoorRules, Plan, Rect};
 
 /// Hallways, only in houses too big to be one cluster of rooms.
@@ -44,7 +46,12 @@ pub(super) const DOORS: DoorRules = DoorRules {
 /// Lays out a house.
 pub(super) fn lay_out(plan: &mut Plan) {
     let interior = plan.interior();
-    let blocks = corridors::subdivide(plan, interior, &HALLWAYS);
+    let corridors_knob = plan.realism.corridors;
+    let rules = CorridorRules {
+        spine: plan.knobs.chance(Knob::Corridors, corridors_knob),
+        ..HALLWAYS.stretched(corridors_knob)
+    };
+    let blocks = corridors::subdivide(plan, interior, &rules);
     let has_hallways = blocks.len() > 1;
     let mut pieces = Vec::new();
     let mut living_available = true;

@@ -11,6 +11,16 @@
 //! After the doors are cut, free cells outside the largest 4-connected component are filled
 //! (and their rooms dropped), so every free cell of a generated map is reachable.
 //!
+//! Realism knobs (see [`Knob`]; each an intensity in [0, 1], default 0) make plans look more
+//! like real SLAM maps. Three change the structure before the plan is built
+//! (`corridors`: longer corridors and long thin wings; `outline`: L, T or U outlines and cut
+//! corners; the big hall of `pillars`), and all invariants above hold for them. Three add
+//! obstacles after sealing (pillar grids, clutter, ragged walls): these only turn free cells
+//! occupied, may be one cell thin (speckles), keep clear of every door and opening, and never
+//! disconnect anything, so every free cell stays reachable, but a room's rectangle may then
+//! contain occupied cells. Knobs draw from their own random streams: with every knob at 0 the
+//! grid is bit-identical to the knob-free generator's.
+//!
 //! What `resolution` means here: `size` is always in cells, and the layout is built in
 //! metres. Rooms, corridors, walls and doors keep their metric sizes, so at a finer
 //! resolution the same number of cells holds a smaller building (fewer rooms), and at a
@@ -19,15 +29,20 @@
 mod corridors;
 mod hospital;
 mod house;
+mod knobs;
+mod obstacles;
 mod office;
 mod plan;
+mod shape;
 
 #[cfg(test)]
 mod tests;
 
-use super::{GenSpec, MapError, Room, WorldMap, largest_free_component};
+pub use knobs::{Knob, Realism};
+
+use super::{GenSpec, MapError, WorldMap, largest_free_component};
 use crate::grid::{Truth, TruthGrid};
-use plan::Plan;
+use plan::{Plan, Space};
 
 /// Smallest generated side, in cells.
 pub const MIN_SIZE_CELLS: u32 = 100;
@@ -127,7 +142,23 @@ impl Family {
 
 /// Generates the floor plan of `spec`.
 pub fn generate(spec: &GenSpec) -> Result<WorldMap, MapError> {
+    let (mut truth, spaces, mut knobs) = lay_out(spec);
+    obstacles::add(
+        &mut truth,
+        &spaces,
+        &spec.realism,
+        &mut knobs,
+        spec.resolution,
+    );
+    let rooms = spaces.iter().map(Space::room).collect();
+    WorldMap::from_truth(spec.to_string(), truth, spec.resolution, rooms)
+}
+
+/// The built and sealed plan of `spec` before any obstacle knob: the grid, the spaces left
+/// after sealing, and the knobs' random streams.
+fn lay_out(spec: &GenSpec) -> (TruthGrid, Vec<Space>, knobs::KnobRngs) {
     let mut plan = Plan::new(spec);
+    shape::narrow_to_wing(&mut plan, spec.family);
     let doors = match spec.family {
         Family::Office => {
             office::lay_out(&mut plan);
@@ -142,20 +173,22 @@ pub fn generate(spec: &GenSpec) -> Result<WorldMap, MapError> {
             hospital::DOORS
         }
     };
-    let (mut truth, mut rooms) = plan.build(doors);
-    seal_unreachable(&mut truth, &mut rooms);
-    WorldMap::from_truth(spec.to_string(), truth, spec.resolution, rooms)
+    shape::big_hall(&mut plan);
+    shape::cut_outline(&mut plan);
+    let (mut truth, mut spaces, knobs) = plan.build(doors);
+    seal_unreachable(&mut truth, &mut spaces);
+    (truth, spaces, knobs)
 }
 
-/// Fills free cells outside the largest free component and drops rooms left without free
+/// Fills free cells outside the largest free component and drops spaces left without free
 /// cells, so that every free cell is reachable.
-fn seal_unreachable(truth: &mut TruthGrid, rooms: &mut Vec<Room>) {
+fn seal_unreachable(truth: &mut TruthGrid, spaces: &mut Vec<Space>) {
     let reachable = largest_free_component(truth);
     for (idx, cell) in truth.cells_mut().iter_mut().enumerate() {
         if !reachable[idx] {
             *cell = Truth::Occupied;
         }
     }
-    // Rooms are solid rectangles of free space, so checking one corner suffices.
-    rooms.retain(|room| reachable.get(room.min).unwrap_or(false));
+    // Spaces are solid rectangles of free space, so checking one corner suffices.
+    spaces.retain(|space| reachable.get(space.room().min).unwrap_or(false));
 }

@@ -43,7 +43,8 @@ pub(super) const DOORS: DoorRules = DoorRules {
 
 /// Lays out an office floor.
 pub(super) fn lay_out(plan: &mut Plan) {
-    let blocks = corridors::subdivide(plan, plan.interior(), &CORRIDORS);
+    let rules = CORRIDORS.stretched(plan.realism.corridors);
+    let blocks = corridors::subdivide(plan, plan.interior(), &rules);
     let open_plan_allowed = blocks.len() >= MIN_BLOCKS_FOR_OPEN_PLAN;
     for block in blocks {
         furnish(plan, block, open_plan_allowed);
@@ -52,6 +53,7 @@ pub(super) fn lay_out(plan: &mut Plan) {
 
 /// Fills one block between corridors with offices, or leaves it open plan.
 fn furnish(plan: &mut Plan, block: Rect, open_plan_allowed: bool) {
+    plan.blocks.push(block);
     let area_m2 = block.area() as f64 * plan.resolution * plan.resolution;
     if open_plan_allowed && area_m2 <= OPEN_PLAN_MAX_AREA_M2 && plan.chance(OPEN_PLAN_PROB) {
         plan.add(block, "open_plan", false);

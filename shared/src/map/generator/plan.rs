@@ -10,6 +10,7 @@
 //! gap, so carving a door through it never touches a third space.
 
 use super::GenSpec;
+use super::knobs::{KnobRngs, Realism};
 use crate::grid::{Cell, Grid, Truth, TruthGrid};
 use crate::map::Room;
 use rand::{Rng, SeedableRng};
@@ -107,6 +108,41 @@ impl Rect {
         }
     }
 
+    /// True if the two rectangles share a cell.
+    pub(super) fn intersects(self, other: Rect) -> bool {
+        self.x0 < other.x1 && other.x0 < self.x1 && self.y0 < other.y1 && other.y0 < self.y1
+    }
+
+    /// True if every cell of `other` lies in `self`.
+    pub(super) fn contains_rect(self, other: Rect) -> bool {
+        other.x0 >= self.x0 && other.x1 <= self.x1 && other.y0 >= self.y0 && other.y1 <= self.y1
+    }
+
+    /// The rectangle grown by `by` cells on every side (shrunk if `by` is negative).
+    pub(super) fn expand(self, by: i32) -> Rect {
+        Rect {
+            x0: self.x0 - by,
+            y0: self.y0 - by,
+            x1: self.x1 + by,
+            y1: self.y1 + by,
+        }
+    }
+
+    /// The cells both rectangles share (possibly empty).
+    pub(super) fn intersection(self, other: Rect) -> Rect {
+        Rect {
+            x0: self.x0.max(other.x0),
+            y0: self.y0.max(other.y0),
+            x1: self.x1.min(other.x1),
+            y1: self.y1.min(other.y1),
+        }
+    }
+
+    /// The length of the shorter side, in cells.
+    pub(super) fn short_side(self) -> i32 {
+        self.len(Axis::X).min(self.len(Axis::Y))
+    }
+
     /// Number of cells.
     pub(super) fn area(self) -> i64 {
         i64::from(self.len(Axis::X).max(0)) * i64::from(self.len(Axis::Y).max(0))
@@ -135,6 +171,19 @@ pub(super) struct Space {
     /// Corridors (and lobbies) open fully into neighbouring corridors, and every room next
     /// to one gets its door there.
     pub(super) corridor: bool,
+    /// A hall that gets a grid of pillars (the `pillars` knob's big hall).
+    pub(super) pillared: bool,
+}
+
+impl Space {
+    /// The space as a map room.
+    pub(super) fn room(&self) -> Room {
+        Room {
+            name: self.kind.to_string(),
+            min: Cell::new(self.rect.x0, self.rect.y0),
+            max: Cell::new(self.rect.x1 - 1, self.rect.y1 - 1),
+        }
+    }
 }
 
 /// Where two spaces face each other across a wall.
@@ -188,6 +237,15 @@ pub(super) struct Plan {
     /// The space every room connects to when the plan has no corridor; defaults to the
     /// largest space.
     pub(super) hub: Option<usize>,
+    /// The area the building may use: the interior, unless the `corridors` knob made the
+    /// building a narrower wing.
+    pub(super) footprint: Rect,
+    /// Realism knob intensities.
+    pub(super) realism: Realism,
+    /// The knobs' random streams (never the base layout's `rng`).
+    pub(super) knobs: KnobRngs,
+    /// Blocks a family filled with rooms (candidates for the `pillars` knob's big hall).
+    pub(super) blocks: Vec<Rect>,
     spaces: Vec<Space>,
 }
 
@@ -202,21 +260,36 @@ impl Plan {
             wall: 0,
             outer_wall: 0,
             hub: None,
+            footprint: Rect {
+                x0: 0,
+                y0: 0,
+                x1: 0,
+                y1: 0,
+            },
+            realism: spec.realism,
+            knobs: KnobRngs::new(spec.seed),
+            blocks: Vec::new(),
             spaces: Vec::new(),
         };
         plan.wall = plan.cells(INTERIOR_WALL_M).max(MIN_INTERIOR_WALL_CELLS);
         plan.outer_wall = plan.cells(OUTER_WALL_M).max(MIN_OUTER_WALL_CELLS);
+        plan.footprint = plan.full_interior();
         plan
     }
 
-    /// The area inside the outer walls.
-    pub(super) fn interior(&self) -> Rect {
+    /// The area inside the outer walls of the whole grid.
+    pub(super) fn full_interior(&self) -> Rect {
         Rect {
             x0: self.outer_wall,
             y0: self.outer_wall,
             x1: self.width - self.outer_wall,
             y1: self.height - self.outer_wall,
         }
+    }
+
+    /// The area the layout fills: the building's footprint inside its outer walls.
+    pub(super) fn interior(&self) -> Rect {
+        self.footprint
     }
 
     /// `metres` in whole cells (rounded, at least 1).
@@ -258,8 +331,65 @@ impl Plan {
             rect,
             kind,
             corridor,
+            pillared: false,
         });
         Some(self.spaces.len() - 1)
+    }
+
+    /// The spaces placed so far.
+    pub(super) fn spaces(&self) -> &[Space] {
+        &self.spaces
+    }
+
+    /// Replaces the spaces; `origin[k]` is the index of the old space new space `k` comes
+    /// from (`None` for a new one), so that the hub follows its space (and is forgotten if
+    /// the space is gone).
+    pub(super) fn replace_spaces(&mut self, spaces: Vec<Space>, origin: &[Option<usize>]) {
+        debug_assert_eq!(spaces.len(), origin.len());
+        self.hub = self
+            .hub
+            .and_then(|hub| origin.iter().position(|&o| o == Some(hub)));
+        self.spaces = spaces;
+    }
+
+    /// Puts back spaces and hub saved before a [`Plan::replace_spaces`].
+    pub(super) fn restore_spaces(&mut self, spaces: Vec<Space>, hub: Option<usize>) {
+        self.spaces = spaces;
+        self.hub = hub;
+    }
+
+    /// The share of the spaces' area in the largest group of spaces that [`Plan::build`]
+    /// will connect (corridors facing each other, or any two spaces a door fits between):
+    /// what survives sealing. 1 for a plan without spaces.
+    pub(super) fn connected_area_fraction(&self) -> f64 {
+        let n = self.spaces.len();
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        for (i, j, wall) in self.shared_walls() {
+            let both_corridors = self.spaces[i].corridor && self.spaces[j].corridor;
+            if both_corridors || self.door_fits(wall) {
+                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                parent[a] = b;
+            }
+        }
+        let mut area_by_root = vec![0i64; n];
+        for i in 0..n {
+            let r = root(&mut parent, i);
+            area_by_root[r] += self.spaces[i].rect.area();
+        }
+        let total: i64 = area_by_root.iter().sum();
+        let largest = area_by_root.iter().copied().max().unwrap_or(0);
+        if total == 0 {
+            1.0
+        } else {
+            largest as f64 / total as f64
+        }
     }
 
     /// Splits the span `lo..hi` into pieces separated by `self.wall`, each close to the
@@ -303,23 +433,15 @@ impl Plan {
         pieces
     }
 
-    /// Carves every space, connects them with doors, and returns the grid and the rooms.
-    pub(super) fn build(mut self, rules: DoorRules) -> (TruthGrid, Vec<Room>) {
+    /// Carves every space, connects them with doors, and returns the grid, the spaces and
+    /// the knobs' random streams (the obstacle knobs continue with them).
+    pub(super) fn build(mut self, rules: DoorRules) -> (TruthGrid, Vec<Space>, KnobRngs) {
         let mut grid = Grid::new(self.width as u32, self.height as u32, Truth::Occupied);
         for space in &self.spaces {
             carve(&mut grid, space.rect);
         }
         self.connect(&mut grid, rules);
-        let rooms = self
-            .spaces
-            .iter()
-            .map(|s| Room {
-                name: s.kind.to_string(),
-                min: Cell::new(s.rect.x0, s.rect.y0),
-                max: Cell::new(s.rect.x1 - 1, s.rect.y1 - 1),
-            })
-            .collect();
-        (grid, rooms)
+        (grid, self.spaces, self.knobs)
     }
 
     /// Opens corridors into each other and gives rooms doors; see the module docs.
@@ -492,11 +614,8 @@ mod tests {
     #[test]
     fn split_span_covers_the_span_with_walls_between() {
         let spec = GenSpec {
-            family: super::super::Family::Office,
             seed: 3,
-            width: 200,
-            height: 200,
-            resolution: 0.05,
+            ..GenSpec::new(super::super::Family::Office)
         };
         let mut plan = Plan::new(&spec);
         let pieces = plan.split_span(10, 190, (50, 90), 0.2);

@@ -1,4 +1,5 @@
-//! Generator invariants: reachability, wall thickness, border, determinism, room kinds.
+//! Generator invariants: reachability, wall thickness, border, determinism, room kinds, and
+//! what still holds with the realism knobs on.
 
 use super::*;
 use crate::grid::Cell;
@@ -40,7 +41,8 @@ fn narrow_passage_cells(truth: &TruthGrid) -> Vec<Cell> {
         .collect()
 }
 
-/// Checks every invariant the generator promises.
+/// Checks every invariant the generator promises for maps without obstacle knobs (and for
+/// the structure of every map, before its obstacles).
 #[track_caller]
 fn check_invariants(map: &WorldMap) {
     let name = &map.name;
@@ -76,6 +78,82 @@ fn check_invariants(map: &WorldMap) {
             }
         }
     }
+}
+
+/// The built and sealed plan of `spec` before its obstacles, as a map.
+fn structure(spec: &GenSpec) -> WorldMap {
+    let (truth, spaces, _) = lay_out(spec);
+    let rooms = spaces.iter().map(Space::room).collect();
+    WorldMap::from_truth(format!("{spec} (structure)"), truth, spec.resolution, rooms)
+        .unwrap_or_else(|e| panic!("{spec}: {e}"))
+}
+
+/// Free cells of a structure outside every room: doors and corridor openings.
+fn door_cells(structure: &WorldMap) -> Vec<Cell> {
+    structure
+        .truth
+        .iter()
+        .filter(|&(c, t)| t == Truth::Free && !structure.rooms.iter().any(|r| r.contains(c)))
+        .map(|(c, _)| c)
+        .collect()
+}
+
+/// Checks what the generator promises with realism knobs on:
+/// - the structure (after `corridors`, `outline` and the big hall, before any obstacle)
+///   keeps every invariant of [`check_invariants`]: border, reachability, walls of at least
+///   2 cells, passages of at least 3 cells, rooms fully free;
+/// - obstacles (`pillars`, `clutter`, `ragged`) only turn free cells occupied (no hole in
+///   any wall), and may be one cell thin;
+/// - the border is occupied and every free cell is reachable;
+/// - every door and opening stays free and at least 3 cells wide (each of its cells lies in
+///   a fully free 3x3 window);
+/// - every room keeps free cells.
+#[track_caller]
+fn check_knobbed_invariants(spec: &GenSpec) {
+    let base = structure(spec);
+    check_invariants(&base);
+    let map = generate(spec).unwrap_or_else(|e| panic!("{spec}: {e}"));
+    let name = &map.name;
+    assert!(
+        border_is_occupied(&map.truth),
+        "{name}: border has a free cell"
+    );
+    assert_eq!(
+        map.n_reachable,
+        map.n_free(),
+        "{name}: unreachable free cells"
+    );
+    let opened: Vec<Cell> = map
+        .truth
+        .iter()
+        .filter(|&(c, t)| t == Truth::Free && base.truth[c] != Truth::Free)
+        .map(|(c, _)| c)
+        .collect();
+    assert!(opened.is_empty(), "{name}: walls opened at {opened:?}");
+    let side = plan::MIN_DOOR_CELLS;
+    let free = |c: Cell| map.truth.get(c) == Some(Truth::Free);
+    let window_free =
+        |corner: Cell| (0..side).all(|dy| (0..side).all(|dx| free(corner.offset(dx, dy))));
+    for door in door_cells(&base) {
+        let wide = (0..side).any(|dy| (0..side).any(|dx| window_free(door.offset(-dx, -dy))));
+        assert!(wide, "{name}: door cell {door:?} blocked or narrowed");
+    }
+    assert_eq!(map.rooms, base.rooms, "{name}: obstacles changed the rooms");
+    for room in &map.rooms {
+        let any_free = (room.min.y..=room.max.y)
+            .any(|y| (room.min.x..=room.max.x).any(|x| map.is_reachable(Cell::new(x, y))));
+        assert!(any_free, "{name}: room {room:?} filled");
+    }
+}
+
+/// `spec` with `knob` at `level` and every other knob at 0.
+fn with_knob(spec: &str, knob: Knob, level: f64) -> GenSpec {
+    let Ok(MapSpec::Generated(mut g)) = MapSpec::parse(spec) else {
+        panic!("{spec} is not a generator spec")
+    };
+    g.realism = Realism::default();
+    *g.realism.knob_mut(knob) = level;
+    g
 }
 
 fn kinds(map: &WorldMap) -> Vec<&str> {
@@ -237,22 +315,134 @@ fn family_names_round_trip() {
     assert_eq!(Family::from_name("castle"), None);
 }
 
+#[test]
+fn every_knob_changes_the_grid() {
+    // Floors big enough for the knob to have room to act: corridor wings and outlines need
+    // a building of some tens of metres, pillared halls rooms of 40 m2 (which houses
+    // rarely have, so houses are not asked for pillars).
+    let office = "gen:office:size=400x300:resolution=0.1";
+    let house = "gen:house:size=200x200:resolution=0.05";
+    let hospital = "gen:hospital:size=600x400:resolution=0.08";
+    let cases = [
+        (Knob::Clutter, [office, house, hospital]),
+        (Knob::Ragged, [office, house, hospital]),
+        (Knob::Pillars, [office, hospital, "gen:office"]),
+        (Knob::Corridors, [office, house, hospital]),
+        (Knob::Outline, [office, house, hospital]),
+    ];
+    for (knob, specs) in cases {
+        for spec in specs {
+            for seed in 1..=3 {
+                let spec = format!("{spec}:seed={seed}");
+                let plain = generated(&spec);
+                let knobbed = generate(&with_knob(&spec, knob, 1.0)).expect("generates");
+                assert!(
+                    plain.truth != knobbed.truth,
+                    "{spec}: {} changes nothing",
+                    knob.name()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn knobs_at_zero_change_nothing() {
+    let spec = "gen:hospital:seed=4";
+    let explicit = generated(&format!(
+        "{spec}:clutter=0:ragged=0:pillars=0:corridors=0:outline=0"
+    ));
+    assert_eq!(explicit.truth, generated(spec).truth);
+    assert_eq!(explicit.name, generated(spec).name);
+}
+
+#[test]
+fn obstacle_knobs_leave_the_layout_in_place() {
+    // Clutter and ragged walls draw from their own streams after the plan is built: the
+    // structure under them is the knob-free map, and they only add occupied cells.
+    for family in families() {
+        let plain = generated(&format!("gen:{}:seed=6", family.name));
+        let mut spec = with_knob(&format!("gen:{}:seed=6", family.name), Knob::Clutter, 1.0);
+        spec.realism.ragged = 1.0;
+        assert_eq!(structure(&spec).truth, plain.truth, "{spec}");
+        let knobbed = generate(&spec).expect("generates");
+        assert!(knobbed.n_free() < plain.n_free(), "{spec}");
+        check_knobbed_invariants(&spec);
+    }
+}
+
+#[test]
+fn big_knobbed_maps_keep_the_invariants() {
+    for family in families() {
+        for res in ["0.02", "0.1", "0.2"] {
+            let spec = format!("gen:{}:seed=7:size=500x500:resolution={res}", family.name);
+            let Ok(MapSpec::Generated(mut g)) = MapSpec::parse(&spec) else {
+                panic!("{spec}")
+            };
+            g.realism = Realism::uniform(1.0);
+            check_knobbed_invariants(&g);
+        }
+    }
+}
+
 fn any_spec() -> impl Strategy<Value = GenSpec> {
     let family = prop::sample::select(vec![Family::Office, Family::House, Family::Hospital]);
     let resolution = prop::sample::select(vec![0.02, 0.05, 0.1, 0.2]);
     (family, any::<u64>(), 100u32..=400, 100u32..=400, resolution).prop_map(
         |(family, seed, width, height, resolution)| GenSpec {
-            family,
             seed,
             width,
             height,
             resolution,
+            ..GenSpec::new(family)
         },
     )
 }
 
+/// A spec with every knob drawn: each is 0 a third of the time, otherwise in (0, 1].
+fn any_knobbed_spec() -> impl Strategy<Value = GenSpec> {
+    let level = prop_oneof![Just(0.0), 0.01f64..=1.0, 0.01f64..=1.0];
+    (
+        any_spec(),
+        [
+            level.clone(),
+            level.clone(),
+            level.clone(),
+            level.clone(),
+            level,
+        ],
+    )
+        .prop_map(|(spec, levels)| {
+            let mut realism = Realism::default();
+            for (knob, level) in Knob::ALL.into_iter().zip(levels) {
+                *realism.knob_mut(knob) = level;
+            }
+            GenSpec { realism, ..spec }
+        })
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(128))]
+
+    #[test]
+    fn knobbed_maps_keep_their_invariants(spec in any_knobbed_spec()) {
+        check_knobbed_invariants(&spec);
+    }
+
+    #[test]
+    fn knobbed_specs_round_trip_through_their_printed_form(spec in any_knobbed_spec()) {
+        let printed = spec.to_string();
+        let parsed = MapSpec::parse(&printed).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert_eq!(parsed, MapSpec::Generated(spec));
+    }
+
+    #[test]
+    fn knobbed_generation_is_deterministic(spec in any_knobbed_spec()) {
+        let a = generate(&spec).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let b = generate(&spec).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        prop_assert_eq!(a.truth, b.truth);
+        prop_assert_eq!(a.rooms, b.rooms);
+    }
 
     #[test]
     fn generated_maps_keep_every_invariant(spec in any_spec()) {
