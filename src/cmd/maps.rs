@@ -18,8 +18,9 @@ pub enum MapsCommand {
     /// space light grey. A ROS map's unknown cells are walls of the world and drawn black;
     /// unknown (mid grey) appears in belief maps, e.g. an explore run's final.png.
     Show {
-        /// Map spec: `gen:FAMILY[:seed=N][:size=WxH][:resolution=R]`, or a ROS map `.yaml`
-        /// or HouseExpo `.json` path with optional `:resolution=R` and `:margin=M`.
+        /// Map spec: `gen:FAMILY[:seed=N][:size=WxH][:resolution=R][:KNOB=F...]` (realism
+        /// knobs, see `dme maps list`), or a ROS map `.yaml` or HouseExpo `.json` path with
+        /// optional `:resolution=R` and `:margin=M`.
         spec: String,
         /// Where to write the PNG.
         #[arg(long)]
@@ -30,8 +31,9 @@ pub enum MapsCommand {
     },
     /// Print a map's size, resolution, free and reachable cells, and rooms.
     Stats {
-        /// Map spec: `gen:FAMILY[:seed=N][:size=WxH][:resolution=R]`, or a ROS map `.yaml`
-        /// or HouseExpo `.json` path with optional `:resolution=R` and `:margin=M`.
+        /// Map spec: `gen:FAMILY[:seed=N][:size=WxH][:resolution=R][:KNOB=F...]` (realism
+        /// knobs, see `dme maps list`), or a ROS map `.yaml` or HouseExpo `.json` path with
+        /// optional `:resolution=R` and `:margin=M`.
         spec: String,
         /// Print the statistics as one JSON object instead of text.
         #[arg(long)]
@@ -84,10 +86,15 @@ fn load(spec: &str) -> anyhow::Result<WorldMap> {
     map::load(spec).with_context(|| format!("loading map {spec}"))
 }
 
+/// The knobbed example spec `dme maps list` shows.
+const REALISM_EXAMPLE: &str =
+    "gen:office:seed=3:size=400x300:resolution=0.1:clutter=0.5:ragged=0.5:pillars=0.5:outline=1";
+
 /// The text of `dme maps list`.
 fn list_text() -> String {
-    let mut text =
-        String::from("Generator families (spec: gen:FAMILY[:seed=N][:size=WxH][:resolution=R]):\n");
+    let mut text = String::from(
+        "Generator families (spec: gen:FAMILY[:seed=N][:size=WxH][:resolution=R][:KNOB=F...]):\n",
+    );
     for family in map::families() {
         text.push_str(&format!(
             "  {:<10} {}x{} cells  {}\n  {:<10} example: {}\n",
@@ -107,6 +114,14 @@ fn list_text() -> String {
         map::generator::MIN_RESOLUTION_M,
         map::generator::MAX_RESOLUTION_M,
     ));
+    text.push_str(
+        "\nRealism knobs (intensity F in 0..=1, default 0; each draws from its own random stream, \
+         so with every knob at 0 a map is exactly the knob-free one):\n",
+    );
+    for knob in map::Knob::ALL {
+        text.push_str(&format!("  {:<10} {}\n", knob.name(), knob.description()));
+    }
+    text.push_str(&format!("  {:<10} example: {REALISM_EXAMPLE}\n", ""));
     text.push_str(
         "\nMap files (spec: PATH[:resolution=R][:margin=M]):\n  \
          .yaml  ROS map_server map (yaml + pgm/png image; negate, occupied_thresh, free_thresh \
@@ -229,6 +244,10 @@ mod tests {
             assert!(text.contains(&family.example_spec()), "{text}");
         }
         assert!(text.contains(".yaml") && text.contains(".json"), "{text}");
+        for knob in map::Knob::ALL {
+            assert!(text.contains(knob.name()), "{text}");
+        }
+        map::load(REALISM_EXAMPLE).expect("the knobbed example loads");
     }
 
     #[test]
