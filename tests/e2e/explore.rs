@@ -119,6 +119,21 @@ fn multi_process_run_matches_the_in_process_oracle() {
 }
 
 #[test]
+fn knobbed_generated_maps_explore_to_95_percent() {
+    // Clutter, pillars, ragged walls and outlines leave every free cell reachable, so a team
+    // still covers the map.
+    for spec in [
+        "gen:office:seed=4:size=160x160:clutter=1:ragged=1:pillars=1:outline=1",
+        "gen:house:seed=5:size=160x160:resolution=0.08:clutter=0.7:ragged=0.7:corridors=1",
+    ] {
+        let run = TestRun::new("knob");
+        let r = run.explore_ok(&["--map", spec, "--robots", "2"]);
+        assert!(r.failed_robots.is_empty(), "{spec}");
+        assert!(r.reached_95, "{spec}: coverage {}", r.explored_fraction);
+    }
+}
+
+#[test]
 fn each_repository_map_explores() {
     // Large real maps run to a tick limit; small ones to 95 %.
     let maps = [
