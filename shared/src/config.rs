@@ -7,6 +7,10 @@
 use crate::sensor::SensorConfig;
 use serde::{Deserialize, Serialize};
 
+mod maps;
+
+pub use maps::{EVAL_SEED_BASE, MapDistribution, MapDistributionParseError};
+
 /// An exploration policy, selectable by name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -269,40 +273,6 @@ impl Default for RunConfig {
             reward_distance: DEFAULT_REWARD_DISTANCE,
             epsilon: 0.0,
         }
-    }
-}
-
-/// The distribution of training maps: generated floor plans of the given families with
-/// map seeds drawn from an inclusive range.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MapDistribution {
-    /// Generator families (`office`, `house`, `hospital`).
-    pub families: Vec<String>,
-    /// Smallest map seed.
-    pub seed_lo: u64,
-    /// Largest map seed.
-    pub seed_hi: u64,
-    /// Optional `WxH` size for every map.
-    pub size: Option<(u32, u32)>,
-}
-
-impl MapDistribution {
-    /// The map spec of training episode `episode` of a run seeded with `seed`.
-    pub fn spec_for(&self, seed: u64, episode: u32) -> (String, u64) {
-        let h = crate::rng::derive_seed(seed, crate::rng::Stream::TrainMaps, u64::from(episode));
-        let family = &self.families[(h % self.families.len().max(1) as u64) as usize];
-        let span = self.seed_hi.saturating_sub(self.seed_lo) + 1;
-        let map_seed = self.seed_lo + crate::rng::splitmix64(h) % span;
-        let mut spec = format!("gen:{family}:seed={map_seed}");
-        if let Some((w, h)) = self.size {
-            spec.push_str(&format!(":size={w}x{h}"));
-        }
-        (spec, map_seed)
-    }
-
-    /// True if a map seed falls inside this distribution's range.
-    pub fn contains_seed(&self, map_seed: u64) -> bool {
-        (self.seed_lo..=self.seed_hi).contains(&map_seed)
     }
 }
 

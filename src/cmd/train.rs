@@ -17,8 +17,6 @@ use trainer::config::TrainConfig;
 /// Training episodes when `--episodes` is not given.
 pub const DEFAULT_EPISODES: u32 = 2000;
 
-/// First map seed of the held-out evaluation maps; training seed ranges must stay below.
-pub const EVAL_SEED_BASE: u64 = 1_000_000;
 /// First map seed of the validation maps that `dme train` evaluates on: above every
 /// training seed and disjoint from the held-out maps `dme eval` reports on
 /// (`EVAL_SEED_BASE + k` for small `k`), so picking the best checkpoint by them does not
@@ -64,9 +62,14 @@ pub struct TrainArgs {
     /// total, to extend a finished run.
     #[arg(long)]
     pub episodes: Option<u32>,
-    /// Training map distribution: `FAMILY[,FAMILY...]:LO-HI[:size=WxH]`, generated floor
-    /// plans of those families with map seeds LO..=HI (below 1000000: evaluation seeds are
-    /// 1000000 and up, disjoint and fixed).
+    /// Training map distribution:
+    /// `FAMILY[,FAMILY...]:LO-HI[:size=WxH|:size=LO-HI][:resolution=R|:resolution=LO-HI][:realism=F]`.
+    /// Generated floor plans of those families with map seeds LO..=HI (below 1000000:
+    /// evaluation seeds are 1000000 and up, disjoint and fixed). Per episode, `size=LO-HI`
+    /// draws each side from LO..=HI cells (100..=1000), `resolution=LO-HI` the metres per
+    /// cell (0.02..=0.2), and `realism=F` each realism knob (clutter, ragged, pillars,
+    /// corridors, outline; see `dme maps list`) from 0..=F. Example:
+    /// `office,house,hospital:1-100000:size=100-500:resolution=0.05-0.1:realism=1`.
     #[arg(long, default_value = "office,house:1-100000")]
     pub maps: String,
     /// Communication model during training.
@@ -101,8 +104,9 @@ pub struct TrainArgs {
     /// best/.
     #[arg(long, default_value_t = 100)]
     pub eval_every: u32,
-    /// Number of validation maps: generated floor plans of the training families with seeds
-    /// 1900000 and up, disjoint from training and from `dme eval`'s held-out maps.
+    /// Number of validation maps: generated floor plans of the training families, sizes,
+    /// resolutions and realism (spread evenly over the --maps ranges) with seeds 1900000 and
+    /// up, disjoint from training and from `dme eval`'s held-out maps.
     #[arg(long, default_value_t = 5)]
     pub eval_maps: u32,
     /// Write a checkpoint every this many episodes (and always at the end).
@@ -249,77 +253,16 @@ pub struct TrainSetup {
     pub net: NetConfig,
 }
 
-/// Parses `office,house:1-1000[:size=WxH]`.
+/// Parses a `--maps` distribution (see [`MapDistribution::parse`]).
 pub fn parse_maps(s: &str) -> Result<MapDistribution> {
-    let mut parts = s.split(':');
-    let families: Vec<String> = parts
-        .next()
-        .unwrap_or_default()
-        .split(',')
-        .map(|f| f.trim().to_string())
-        .filter(|f| !f.is_empty())
-        .collect();
-    if families.is_empty() {
-        bail!("--maps {s:?}: expected FAMILY[,FAMILY...]:LO-HI");
-    }
-    for f in &families {
-        if shared::map::Family::from_name(f).is_none() {
-            bail!("--maps {s:?}: unknown generator family {f:?} (see dme maps list)");
-        }
-    }
-    let range = parts
-        .next()
-        .with_context(|| format!("--maps {s:?}: expected a seed range LO-HI"))?;
-    let (lo, hi) = range
-        .split_once('-')
-        .with_context(|| format!("--maps {s:?}: expected a seed range LO-HI"))?;
-    let lo: u64 = lo
-        .trim()
-        .parse()
-        .with_context(|| format!("--maps {s:?}: bad LO"))?;
-    let hi: u64 = hi
-        .trim()
-        .parse()
-        .with_context(|| format!("--maps {s:?}: bad HI"))?;
-    if lo > hi || hi >= EVAL_SEED_BASE {
-        bail!("--maps {s:?}: need LO <= HI < {EVAL_SEED_BASE} (evaluation seeds start there)");
-    }
-    let mut size = None;
-    for p in parts {
-        let Some(v) = p.strip_prefix("size=") else {
-            bail!("--maps {s:?}: unknown option {p:?}");
-        };
-        let (w, h) = v
-            .split_once('x')
-            .with_context(|| format!("--maps {s:?}: size must be WxH"))?;
-        size = Some((
-            w.parse()
-                .with_context(|| format!("--maps {s:?}: bad width"))?,
-            h.parse()
-                .with_context(|| format!("--maps {s:?}: bad height"))?,
-        ));
-    }
-    Ok(MapDistribution {
-        families,
-        seed_lo: lo,
-        seed_hi: hi,
-        size,
-    })
+    MapDistribution::parse(s).with_context(|| format!("--maps {s:?}"))
 }
 
-/// The validation map specs: `n` maps of the training families with seeds from
-/// [`VALIDATION_SEED_BASE`] (never drawn in training, never reported by `dme eval`).
+/// The validation map specs: `n` maps spanning the training distribution (its families,
+/// sizes, resolutions and realism) with seeds from [`VALIDATION_SEED_BASE`] (never drawn in
+/// training, never reported by `dme eval`).
 pub fn eval_specs(dist: &MapDistribution, n: u32) -> Vec<String> {
-    (0..n)
-        .map(|k| {
-            let family = &dist.families[k as usize % dist.families.len()];
-            let mut spec = format!("gen:{family}:seed={}", VALIDATION_SEED_BASE + u64::from(k));
-            if let Some((w, h)) = dist.size {
-                spec.push_str(&format!(":size={w}x{h}"));
-            }
-            spec
-        })
-        .collect()
+    dist.validation_specs(VALIDATION_SEED_BASE, n)
 }
 
 /// The nearest-frontier baseline on each evaluation map, with the evaluation's start poses.

@@ -7,19 +7,16 @@ use std::path::Path;
 const TINY: &str = "office:1-50:size=100x100";
 
 fn train(run: &TestRun, out: &Path, extra: &[&str]) {
+    train_on(run, out, TINY, 1, extra);
+}
+
+/// A tiny training run on the maps distribution `maps` with `eval_maps` validation maps.
+fn train_on(run: &TestRun, out: &Path, maps: &str, eval_maps: u32, extra: &[&str]) {
     let status = dme()
         .args(["train", "--quiet", "--run-id", &run.id, "--out"])
         .arg(out)
-        .args([
-            "--maps",
-            TINY,
-            "--max-rounds",
-            "8",
-            "--eval-every",
-            "2",
-            "--eval-maps",
-            "1",
-        ])
+        .args(["--maps", maps, "--max-rounds", "8", "--eval-every", "2"])
+        .args(["--eval-maps", &eval_maps.to_string()])
         .args([
             "--warmup",
             "4",
@@ -114,6 +111,57 @@ fn a_short_training_run_writes_a_checkpoint_that_explore_can_use() {
         ckpt.to_str().expect("utf8"),
     ]);
     assert!(r.reached_95, "coverage {}", r.explored_fraction);
+}
+
+#[test]
+fn training_draws_sizes_resolutions_and_realism_from_the_maps_distribution() {
+    let run = TestRun::new("drawn");
+    let out = run.out.join("drawn");
+    let maps = "office,house:1-50:size=100-130:resolution=0.05-0.08:realism=1";
+    train_on(&run, &out, maps, 2, &["--episodes", "2"]);
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).expect("metrics");
+    assert_eq!(metrics.lines().count(), 3, "{metrics}");
+    let setup: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("train-config.json")).expect("train-config.json"),
+    )
+    .expect("json");
+    let dist: shared::config::MapDistribution =
+        serde_json::from_value(setup["plan"]["train_maps"].clone()).expect("distribution");
+    assert_eq!(dist.to_string(), maps);
+    let eval_maps: Vec<String> =
+        serde_json::from_value(setup["plan"]["eval_maps"].clone()).expect("eval maps");
+    assert_eq!(eval_maps, dist.validation_specs(1_900_000, 2));
+    for spec in &eval_maps {
+        shared::map::load(spec).expect("validation map loads");
+    }
+}
+
+#[test]
+fn bad_maps_distributions_fail_before_anything_starts() {
+    let cases = [
+        ("office,castle:1-5", "castle"),
+        ("office:5-1", "LO <= HI"),
+        ("office:1-1000000", "evaluation seeds"),
+        ("office:1-5:resolution=0.5", "0.2"),
+        ("office:1-5:size=100-2000", "1000"),
+        ("office:1-5:realism=2", "realism"),
+    ];
+    for (maps, needle) in cases {
+        let run = TestRun::new("badmaps");
+        let out = dme()
+            .args(["train", "--quiet", "--run-id", &run.id, "--out"])
+            .arg(run.out.join("never"))
+            .args(["--maps", maps])
+            .output()
+            .expect("dme train runs");
+        assert!(!out.status.success(), "--maps {maps} should fail");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("--maps") && err.contains(needle),
+            "{maps}: {err}"
+        );
+        assert!(!run.out.join("never").exists(), "{maps}: output written");
+    }
 }
 
 #[test]

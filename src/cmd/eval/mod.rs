@@ -17,7 +17,6 @@ mod stats;
 mod tests;
 
 use crate::cmd::explore::{preflight, shipped_checkpoint};
-use crate::cmd::train::EVAL_SEED_BASE;
 use crate::launch;
 use aggregate::{Lookup, Results};
 use anyhow::{Context, Result, bail};
@@ -26,6 +25,7 @@ use report::{MapFacts, ReportInput, Sections, TableContext};
 use rows::CsvWriter;
 use runner::{Job, RunnerOptions};
 use serde::{Deserialize, Serialize};
+use shared::config::EVAL_SEED_BASE;
 use shared::config::{
     CommModel, DEFAULT_COMM_PERIOD, DEFAULT_D1, DEFAULT_D2, PolicyKind, RunConfig, RunMode,
     Schedule,

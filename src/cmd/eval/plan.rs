@@ -5,7 +5,7 @@
 //! the extra maps, so a rerun with the same arguments plans exactly the same episodes (the
 //! resume logic relies on it).
 
-use crate::cmd::train::EVAL_SEED_BASE;
+use shared::config::EVAL_SEED_BASE;
 use shared::config::{CommModel, MapEncoding, PolicyKind};
 use std::collections::HashMap;
 
