@@ -1,5 +1,7 @@
 //! Criterion benchmarks of the exploration hot path: the ray-casting sensor, belief updates
-//! and merges, frontier extraction and clustering, A* and Dijkstra, and coverage tracking.
+//! and merges, frontier extraction and clustering, A* and Dijkstra, and coverage tracking;
+//! plus map generation of large maps with and without the realism knobs (training draws a
+//! new map every episode).
 //!
 //! Worlds come from the map generator (`gen:office:seed=1`, about 200x200, and its
 //! 1000x1000 variant). Beliefs are realistic partial explorations: the union of noise-free
@@ -231,9 +233,46 @@ fn benches(c: &mut Criterion) {
     }
 }
 
+/// Generation of 500x500 maps, plain and with every realism knob at 1.
+fn generation(c: &mut Criterion) {
+    let all_knobs = "clutter=1:ragged=1:pillars=1:corridors=1:outline=1";
+    let obstacles = "clutter=1:ragged=1:pillars=1";
+    let specs = [
+        (
+            "map/generate_500_office",
+            "gen:office:seed=3:size=500x500".to_string(),
+        ),
+        (
+            "map/generate_500_office_obstacle_knobs",
+            format!("gen:office:seed=3:size=500x500:{obstacles}"),
+        ),
+        (
+            "map/generate_500_office_all_knobs",
+            format!("gen:office:seed=3:size=500x500:{all_knobs}"),
+        ),
+        (
+            "map/generate_500_hospital_0.1_all_knobs",
+            format!("gen:hospital:seed=3:size=500x500:resolution=0.1:{all_knobs}"),
+        ),
+        (
+            "map/generate_500_house_0.2",
+            "gen:house:seed=3:size=500x500:resolution=0.2".to_string(),
+        ),
+        (
+            "map/generate_500_house_0.2_all_knobs",
+            format!("gen:house:seed=3:size=500x500:resolution=0.2:{all_knobs}"),
+        ),
+    ];
+    for (name, spec) in specs {
+        c.bench_function(name, |b| {
+            b.iter(|| black_box(shared::map::load(black_box(&spec)).map(|m| m.n_reachable)))
+        });
+    }
+}
+
 criterion_group! {
     name = hot_path;
     config = config();
-    targets = benches
+    targets = benches, generation
 }
 criterion_main!(hot_path);
