@@ -358,6 +358,17 @@ impl Plan {
         self.hub = hub;
     }
 
+    /// True if two corridors face each other along fewer than [`MIN_DOOR_CELLS`] cells:
+    /// the builder would open a passage narrower than a door between them (trimmed spaces
+    /// can do that; a family's layout never does).
+    pub(super) fn has_narrow_corridor_opening(&self) -> bool {
+        self.shared_walls().iter().any(|&(i, j, wall)| {
+            self.spaces[i].corridor
+                && self.spaces[j].corridor
+                && wall.overlap.1 - wall.overlap.0 < MIN_DOOR_CELLS
+        })
+    }
+
     /// The share of the spaces' area in the largest group of spaces that [`Plan::build`]
     /// will connect (corridors facing each other, or any two spaces a door fits between):
     /// what survives sealing. 1 for a plan without spaces.

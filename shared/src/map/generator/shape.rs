@@ -150,7 +150,9 @@ enum Outline {
 
 /// With probability `outline`, cuts the building to an L, T or U outline or cuts a corner:
 /// spaces in the cut part are dropped or trimmed. An outline that would disconnect much of
-/// the building is drawn again (a few times, then the plan stays rectangular).
+/// the building, cut away most of it or of its corridors, or leave two corridors facing
+/// each other along less than a door's width is drawn again (a few times, then the plan
+/// stays rectangular).
 pub(super) fn cut_outline(plan: &mut Plan) {
     if !plan.knobs.chance(Knob::Outline, plan.realism.outline) {
         return;
@@ -174,7 +176,8 @@ pub(super) fn cut_outline(plan: &mut Plan) {
         let kept = after.all > 0
             && after.all as f64 >= OUTLINE_MIN_KEPT * before.all as f64
             && after.corridors as f64 >= OUTLINE_MIN_CORRIDOR_KEPT * before.corridors as f64;
-        if kept && plan.connected_area_fraction() >= OUTLINE_MIN_CONNECTED {
+        let connected = plan.connected_area_fraction() >= OUTLINE_MIN_CONNECTED;
+        if kept && connected && !plan.has_narrow_corridor_opening() {
             return;
         }
         plan.restore_spaces(saved.0, saved.1);

@@ -385,6 +385,18 @@ fn big_knobbed_maps_keep_the_invariants() {
     }
 }
 
+#[test]
+fn outlines_never_leave_corridors_facing_through_a_narrow_gap() {
+    // Found by the property test below: a cut trimmed a hall until it overlapped the next
+    // one by a single cell, which the builder opened as a one-cell passage.
+    let spec = "gen:house:seed=4125208311325203771:size=362x289:resolution=0.2:\
+                corridors=0.033613063518306695:outline=0.807089316232015";
+    let Ok(MapSpec::Generated(g)) = MapSpec::parse(spec) else {
+        panic!("{spec}")
+    };
+    check_knobbed_invariants(&g);
+}
+
 fn any_spec() -> impl Strategy<Value = GenSpec> {
     let family = prop::sample::select(vec![Family::Office, Family::House, Family::Hospital]);
     let resolution = prop::sample::select(vec![0.02, 0.05, 0.1, 0.2]);
