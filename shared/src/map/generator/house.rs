@@ -19,6 +19,7 @@ const HALLWAYS: CorridorRules = CorridorRules {
     max_length_m: 16.0,
     min_block_m: 3.0,
     position_jitter: 0.2,
+    link_apart: false,
 };
 /// Narrowest room side (metres).
 const ROOM_MIN_M: f64 = 2.4;

@@ -157,6 +157,15 @@ pub fn generate(spec: &GenSpec) -> Result<WorldMap, MapError> {
 /// The built and sealed plan of `spec` before any obstacle knob: the grid, the spaces left
 /// after sealing, and the knobs' random streams.
 fn lay_out(spec: &GenSpec) -> (TruthGrid, Vec<Space>, knobs::KnobRngs) {
+    let (plan, doors) = plan_for(spec);
+    let (mut truth, mut spaces, knobs) = plan.build(doors);
+    seal_unreachable(&mut truth, &mut spaces);
+    (truth, spaces, knobs)
+}
+
+/// The plan of `spec` with every structural knob applied, ready to build, and its family's
+/// door rules.
+fn plan_for(spec: &GenSpec) -> (Plan, plan::DoorRules) {
     let mut plan = Plan::new(spec);
     shape::narrow_to_wing(&mut plan, spec.family);
     let doors = match spec.family {
@@ -175,9 +184,7 @@ fn lay_out(spec: &GenSpec) -> (TruthGrid, Vec<Space>, knobs::KnobRngs) {
     };
     shape::big_hall(&mut plan);
     shape::cut_outline(&mut plan);
-    let (mut truth, mut spaces, knobs) = plan.build(doors);
-    seal_unreachable(&mut truth, &mut spaces);
-    (truth, spaces, knobs)
+    (plan, doors)
 }
 
 /// Fills free cells outside the largest free component and drops spaces left without free

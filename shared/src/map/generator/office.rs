@@ -16,6 +16,7 @@ const CORRIDORS: CorridorRules = CorridorRules {
     max_length_m: 20.0,
     min_block_m: MIN_ROOM_DEPTH_M,
     position_jitter: 0.1,
+    link_apart: false,
 };
 /// Shallowest office (metres, measured away from the corridor).
 const MIN_ROOM_DEPTH_M: f64 = 2.5;

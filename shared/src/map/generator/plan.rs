@@ -369,33 +369,91 @@ impl Plan {
         })
     }
 
-    /// The share of the spaces' area in the largest group of spaces that [`Plan::build`]
-    /// will connect (corridors facing each other, or any two spaces a door fits between):
-    /// what survives sealing. 1 for a plan without spaces.
+    /// The share of the spaces' area that [`Plan::build`] and sealing are expected to keep:
+    /// the largest group of spaces joined the way the builder joins them (corridors open
+    /// into corridors they face; a room joins the corridor it shares its longest wall with if
+    /// a door fits there, otherwise a joined room a door fits to; rooms never join two
+    /// corridor networks, since each gets one door). The builder's random extra doors can
+    /// only join more. 1 for a plan without spaces.
     pub(super) fn connected_area_fraction(&self) -> f64 {
         let n = self.spaces.len();
-        let mut parent: Vec<usize> = (0..n).collect();
-        fn root(parent: &mut [usize], mut i: usize) -> usize {
-            while parent[i] != i {
-                parent[i] = parent[parent[i]];
-                i = parent[i];
+        if n == 0 {
+            return 1.0;
+        }
+        let walls = self.shared_walls();
+        let mut group: Vec<Option<usize>> = vec![None; n];
+        // Corridor networks, labelled by their first corridor.
+        for start in 0..n {
+            if !self.spaces[start].corridor || group[start].is_some() {
+                continue;
             }
-            i
-        }
-        for (i, j, wall) in self.shared_walls() {
-            let both_corridors = self.spaces[i].corridor && self.spaces[j].corridor;
-            if both_corridors || self.door_fits(wall) {
-                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
-                parent[a] = b;
+            group[start] = Some(start);
+            let mut stack = vec![start];
+            while let Some(i) = stack.pop() {
+                for &(a, b, _) in &walls {
+                    let other = if a == i {
+                        b
+                    } else if b == i {
+                        a
+                    } else {
+                        continue;
+                    };
+                    if self.spaces[other].corridor && group[other].is_none() {
+                        group[other] = Some(start);
+                        stack.push(other);
+                    }
+                }
             }
         }
-        let mut area_by_root = vec![0i64; n];
-        for i in 0..n {
-            let r = root(&mut parent, i);
-            area_by_root[r] += self.spaces[i].rect.area();
+        if group.iter().all(Option::is_none) {
+            let hub = self.hub.filter(|&h| h < n).or_else(|| self.largest_space());
+            if let Some(hub) = hub {
+                group[hub] = Some(hub);
+            }
         }
-        let total: i64 = area_by_root.iter().sum();
-        let largest = area_by_root.iter().copied().max().unwrap_or(0);
+        for room in 0..n {
+            if group[room].is_some() {
+                continue;
+            }
+            let best = walls
+                .iter()
+                .filter_map(|&(a, b, wall)| {
+                    let other = if a == room {
+                        b
+                    } else if b == room {
+                        a
+                    } else {
+                        return None;
+                    };
+                    self.spaces[other].corridor.then_some((other, wall))
+                })
+                .max_by_key(|(_, wall)| wall.overlap.1 - wall.overlap.0);
+            if let Some((corridor, wall)) = best
+                && self.door_fits(wall)
+            {
+                group[room] = group[corridor];
+            }
+        }
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for &(a, b, wall) in &walls {
+                if group[a].is_some() != group[b].is_some() && self.door_fits(wall) {
+                    let joined = group[a].or(group[b]);
+                    group[a] = joined;
+                    group[b] = joined;
+                    changed = true;
+                }
+            }
+        }
+        let mut area = vec![0i64; n];
+        for (space, g) in self.spaces.iter().zip(&group) {
+            if let Some(g) = g {
+                area[*g] += space.rect.area();
+            }
+        }
+        let total: i64 = self.spaces.iter().map(|s| s.rect.area()).sum();
+        let largest = area.iter().copied().max().unwrap_or(0);
         if total == 0 {
             1.0
         } else {

@@ -20,6 +20,12 @@ const WING_DEPTH_M: (f64, f64) = (9.0, 13.0);
 const WING_MIN_DEPTH_RATIO: f64 = 1.25;
 /// A wing is made only where it is at least this many times longer than deep.
 const WING_MIN_ASPECT: f64 = 2.5;
+/// A wing keeps at least this share of the building's depth, so that a big floor does not
+/// shrink to a sliver of its grid...
+const WING_MIN_DEPTH_SHARE: f64 = 0.4;
+/// ...and where that share would be deeper than this (metres), there is no wing: the floor
+/// only gets the longer corridors.
+const WING_MAX_DEPTH_M: f64 = 24.0;
 /// How much longer (times) a region may get before a cross corridor cuts it, at
 /// `corridors=1` (linear in the knob).
 pub(super) const CORRIDOR_STRETCH: f64 = 3.0;
@@ -62,7 +68,8 @@ const CORNER_CUT: (f64, f64) = (0.12, 0.25);
 const OUTLINE_WEIGHTS: [f64; 4] = [0.35, 0.2, 0.25, 0.2];
 
 /// With probability `corridors`, narrows the footprint of an office or hospital to one long
-/// wing (a corridor with rooms on both sides), where the building is deep and long enough.
+/// wing (a corridor with rooms on both sides, or a little deeper on deep floors), where the
+/// building is deep and long enough.
 pub(super) fn narrow_to_wing(plan: &mut Plan, family: Family) {
     if family == Family::House {
         return;
@@ -73,10 +80,14 @@ pub(super) fn narrow_to_wing(plan: &mut Plan, family: Family) {
     let rng = plan.knobs.get(Knob::Corridors);
     let depth_m = rng.random_range(WING_DEPTH_M.0..=WING_DEPTH_M.1);
     let along_draw: f64 = rng.random();
-    let depth = plan.cells(depth_m);
     let footprint = plan.footprint;
     let long = footprint.long_axis();
     let short = long.other();
+    let share_m = WING_MIN_DEPTH_SHARE * f64::from(footprint.len(short)) * plan.resolution;
+    if share_m > WING_MAX_DEPTH_M {
+        return;
+    }
+    let depth = plan.cells(depth_m.max(share_m));
     let deep_enough = f64::from(footprint.len(short)) >= WING_MIN_DEPTH_RATIO * f64::from(depth);
     let long_enough = f64::from(footprint.len(long)) >= WING_MIN_ASPECT * f64::from(depth);
     if !(deep_enough && long_enough) {

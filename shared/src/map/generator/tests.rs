@@ -346,6 +346,55 @@ fn every_knob_changes_the_grid() {
     }
 }
 
+/// The share of a plan's space area that survives building and sealing.
+fn kept_after_sealing(spec: &GenSpec) -> f64 {
+    let planned: i64 = plan_for(spec)
+        .0
+        .spaces()
+        .iter()
+        .map(|s| s.rect.area())
+        .sum();
+    let kept: i64 = lay_out(spec).1.iter().map(|s| s.rect.area()).sum();
+    kept as f64 / planned as f64
+}
+
+#[test]
+fn long_corridors_stay_one_network() {
+    // With fewer cross corridors, parallel corridors would meet only through rooms (which
+    // get one door each, so never join them); the knob links them, so that sealing loses
+    // (almost) nothing.
+    for spec in [
+        "gen:office:size=500x500:resolution=0.1",
+        "gen:office:size=1000x600:resolution=0.2",
+        "gen:house:size=400x400:resolution=0.1",
+    ] {
+        for seed in 1..=6 {
+            let spec = with_knob(&format!("{spec}:seed={seed}"), Knob::Corridors, 1.0);
+            let (plan, _) = plan_for(&spec);
+            let predicted = plan.connected_area_fraction();
+            assert!(predicted > 0.97, "{spec}: only {predicted} connected");
+            let kept = kept_after_sealing(&spec);
+            assert!(kept > 0.97, "{spec}: sealing kept only {kept}");
+        }
+    }
+}
+
+#[test]
+fn outlines_keep_the_building_connected() {
+    // An outline that would cut the building apart is drawn again.
+    for family in families() {
+        for seed in 1..=8 {
+            let spec = format!(
+                "gen:{}:seed={seed}:size=400x300:resolution=0.1",
+                family.name
+            );
+            let spec = with_knob(&spec, Knob::Outline, 1.0);
+            let kept = kept_after_sealing(&spec);
+            assert!(kept > 0.85, "{spec}: sealing kept only {kept}");
+        }
+    }
+}
+
 #[test]
 fn knobs_at_zero_change_nothing() {
     let spec = "gen:hospital:seed=4";
