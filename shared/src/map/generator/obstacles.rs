@@ -58,6 +58,8 @@ const SHELF_PROB: f64 = 0.4;
 const TABLE_PROB: f64 = 0.35;
 /// Probability that a table stands free rather than against a wall.
 const TABLE_FREE_STANDING_PROB: f64 = 0.7;
+/// Probability that a box against a wall is pushed into a corner of it.
+const BOX_IN_CORNER_PROB: f64 = 0.5;
 /// Boxes in corridors are at most this share of the corridor's width deep.
 const CORRIDOR_BOX_MAX_SHARE: f64 = 0.25;
 
@@ -461,7 +463,7 @@ fn draw_piece(
     // Nothing takes more than half of the room either way.
     let fits = |len: i32, max: i32| len <= max / 2;
     if free_standing {
-        let horizontal = rng.random_bool(0.5);
+        let horizontal: bool = rng.random();
         let (w, h) = if horizontal {
             (length, depth)
         } else {
@@ -489,9 +491,8 @@ fn draw_piece(
     if !fits(length, span) || !fits(depth, across) {
         return None;
     }
-    // A box goes into a corner one time in two.
-    let from = if kind >= SHELF_PROB + TABLE_PROB && rng.random_bool(0.5) {
-        if rng.random_bool(0.5) {
+    let from = if kind >= SHELF_PROB + TABLE_PROB && rng.random_bool(BOX_IN_CORNER_PROB) {
+        if rng.random() {
             side.lo
         } else {
             side.hi - length

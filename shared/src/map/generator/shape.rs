@@ -62,6 +62,8 @@ const T_CUT_ACROSS: (f64, f64) = (0.3, 0.55);
 const U_CUT_ALONG: (f64, f64) = (0.25, 0.45);
 /// ...and of the depth it takes across it.
 const U_CUT_ACROSS: (f64, f64) = (0.3, 0.55);
+/// Where a U's notch lies along its side, as a fraction of the room left beside it.
+const U_NOTCH_POSITION: (f64, f64) = (0.25, 0.75);
 /// Fractions of the building a cut corner takes (per side).
 const CORNER_CUT: (f64, f64) = (0.12, 0.25);
 /// Relative weights of the L, T, U and cut-corner outlines.
@@ -210,11 +212,7 @@ fn draw_outline(plan: &mut Plan) -> Vec<Rect> {
     let shape = pick_outline(rng.random_range(0.0..OUTLINE_WEIGHTS.iter().sum::<f64>()));
     // The side the cuts come from: the cut reaches from it across `across`, and its
     // extent along the side runs along `along`.
-    let along = if rng.random_bool(0.5) {
-        Axis::X
-    } else {
-        Axis::Y
-    };
+    let along = if rng.random() { Axis::X } else { Axis::Y };
     let across = along.other();
     let (along_range, across_range) = match shape {
         Outline::L => (L_CUT, L_CUT),
@@ -226,9 +224,9 @@ fn draw_outline(plan: &mut Plan) -> Vec<Rect> {
         (rng.random_range(along_range.0..=along_range.1) * f64::from(fp.len(along))) as i32;
     let cut_across =
         (rng.random_range(across_range.0..=across_range.1) * f64::from(fp.len(across))) as i32;
-    let high_side = rng.random_bool(0.5);
-    let high_end = rng.random_bool(0.5);
-    let centre_draw: f64 = rng.random_range(0.25..=0.75);
+    let high_side: bool = rng.random();
+    let high_end: bool = rng.random();
+    let centre_draw: f64 = rng.random_range(U_NOTCH_POSITION.0..=U_NOTCH_POSITION.1);
     if cut_along < min_cut || cut_across < min_cut {
         return Vec::new();
     }

@@ -249,6 +249,26 @@ fn default_maps_do_not_change_by_accident() {
 }
 
 #[test]
+fn knobbed_maps_do_not_change_by_accident() {
+    let all: Vec<String> = families()
+        .iter()
+        .map(|f| {
+            let spec = format!(
+                "{}:size=400x300:resolution=0.1:clutter=0.5:ragged=0.5:pillars=0.5:\
+                 corridors=0.5:outline=0.5",
+                f.example_spec()
+            );
+            fingerprint(&generated(&spec))
+        })
+        .collect();
+    expect_test::expect![[r#"
+        400x300 free=41406 rooms=20 hash=6f01e28c38384631
+        400x300 free=101236 rooms=81 hash=8772bdd149426195
+        400x300 free=42233 rooms=16 hash=cf8b06b4118cb61a"#]]
+    .assert_eq(&all.join("\n"));
+}
+
+#[test]
 fn every_family_has_its_room_kinds() {
     let office = generated("gen:office:seed=2:size=400x400");
     check_invariants(&office);
