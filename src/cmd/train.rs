@@ -7,8 +7,8 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use robot_agent::actor::{LearnedKind, NetConfig};
 use shared::config::{
-    CommModel, DEFAULT_D1, DEFAULT_D2, EVAL_EPISODE_BASE, EVAL_SEED_BASE, MapDistribution,
-    PolicyKind, RunConfig, RunMode, Schedule, TrainPlan, VALIDATION_SEED_BASE,
+    CommModel, DEFAULT_D1, DEFAULT_D2, EVAL_EPISODE_BASE, MapDistribution, PolicyKind, RunConfig,
+    RunMode, Schedule, TrainPlan, VALIDATION_SEED_BASE,
 };
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -84,9 +84,14 @@ pub struct TrainArgs {
     /// total, to extend a finished run.
     #[arg(long)]
     pub episodes: Option<u32>,
-    /// Training map distribution: `FAMILY[,FAMILY...]:LO-HI[:size=WxH]`, generated floor
-    /// plans of those families with map seeds LO..=HI (below 1000000: evaluation seeds are
-    /// 1000000 and up, disjoint and fixed).
+    /// Training map distribution:
+    /// `FAMILY[,FAMILY...]:LO-HI[:size=WxH|:size=LO-HI][:resolution=R|:resolution=LO-HI][:realism=F]`.
+    /// Generated floor plans of those families with map seeds LO..=HI (below 1000000:
+    /// evaluation seeds are 1000000 and up, disjoint and fixed). Per episode, `size=LO-HI`
+    /// draws each side from LO..=HI cells (100..=1000), `resolution=LO-HI` the metres per
+    /// cell (0.02..=0.2), and `realism=F` each realism knob (clutter, ragged, pillars,
+    /// corridors, outline; see `dme maps list`) from 0..=F. Example:
+    /// `office,house,hospital:1-100000:size=100-500:resolution=0.05-0.1:realism=1`.
     #[arg(long, default_value = "office,house:1-100000")]
     pub maps: String,
     /// Communication model during training.
@@ -282,77 +287,16 @@ pub struct TrainSetup {
     pub net: NetConfig,
 }
 
-/// Parses `office,house:1-1000[:size=WxH]`.
+/// Parses a `--maps` distribution (see [`MapDistribution::parse`]).
 pub fn parse_maps(s: &str) -> Result<MapDistribution> {
-    let mut parts = s.split(':');
-    let families: Vec<String> = parts
-        .next()
-        .unwrap_or_default()
-        .split(',')
-        .map(|f| f.trim().to_string())
-        .filter(|f| !f.is_empty())
-        .collect();
-    if families.is_empty() {
-        bail!("--maps {s:?}: expected FAMILY[,FAMILY...]:LO-HI");
-    }
-    for f in &families {
-        if shared::map::Family::from_name(f).is_none() {
-            bail!("--maps {s:?}: unknown generator family {f:?} (see dme maps list)");
-        }
-    }
-    let range = parts
-        .next()
-        .with_context(|| format!("--maps {s:?}: expected a seed range LO-HI"))?;
-    let (lo, hi) = range
-        .split_once('-')
-        .with_context(|| format!("--maps {s:?}: expected a seed range LO-HI"))?;
-    let lo: u64 = lo
-        .trim()
-        .parse()
-        .with_context(|| format!("--maps {s:?}: bad LO"))?;
-    let hi: u64 = hi
-        .trim()
-        .parse()
-        .with_context(|| format!("--maps {s:?}: bad HI"))?;
-    if lo > hi || hi >= EVAL_SEED_BASE {
-        bail!("--maps {s:?}: need LO <= HI < {EVAL_SEED_BASE} (evaluation seeds start there)");
-    }
-    let mut size = None;
-    for p in parts {
-        let Some(v) = p.strip_prefix("size=") else {
-            bail!("--maps {s:?}: unknown option {p:?}");
-        };
-        let (w, h) = v
-            .split_once('x')
-            .with_context(|| format!("--maps {s:?}: size must be WxH"))?;
-        size = Some((
-            w.parse()
-                .with_context(|| format!("--maps {s:?}: bad width"))?,
-            h.parse()
-                .with_context(|| format!("--maps {s:?}: bad height"))?,
-        ));
-    }
-    Ok(MapDistribution {
-        families,
-        seed_lo: lo,
-        seed_hi: hi,
-        size,
-    })
+    MapDistribution::parse(s).with_context(|| format!("--maps {s:?}"))
 }
 
-/// The validation map specs: `n` maps of the training families with seeds from
-/// [`VALIDATION_SEED_BASE`] (never drawn in training, never reported by `dme eval`).
+/// The validation map specs: `n` maps spanning the training distribution (its families,
+/// sizes, resolutions and realism) with seeds from [`VALIDATION_SEED_BASE`] (never drawn in
+/// training, never reported by `dme eval`).
 pub fn eval_specs(dist: &MapDistribution, n: u32) -> Vec<String> {
-    (0..n)
-        .map(|k| {
-            let family = &dist.families[k as usize % dist.families.len()];
-            let mut spec = format!("gen:{family}:seed={}", VALIDATION_SEED_BASE + u64::from(k));
-            if let Some((w, h)) = dist.size {
-                spec.push_str(&format!(":size={w}x{h}"));
-            }
-            spec
-        })
-        .collect()
+    dist.validation_specs(VALIDATION_SEED_BASE, n)
 }
 
 /// The nearest-frontier baseline on each validation episode (map `j / starts`, start
