@@ -60,6 +60,30 @@ pub fn interrupted() -> bool {
     INTERRUPTED.load(Ordering::SeqCst)
 }
 
+/// Creates and returns a new directory named `base`, or `base-2`, `base-3`, ... if that
+/// exists: the default output directory of a command, which two runs started in the same
+/// second must not share (`create_dir` is atomic, so concurrent runs get distinct ones).
+pub fn fresh_dir(base: &str) -> Result<PathBuf> {
+    let base = PathBuf::from(base);
+    if let Some(parent) = base.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    for n in 1u32.. {
+        let dir = if n == 1 {
+            base.clone()
+        } else {
+            PathBuf::from(format!("{}-{n}", base.display()))
+        };
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e).with_context(|| format!("creating {}", dir.display())),
+        }
+    }
+    bail!("no free directory name for {}", base.display())
+}
+
 /// A fresh run id, unique across processes and within this one; short, because it ends up
 /// in unix socket paths.
 pub fn new_run_id() -> String {
@@ -395,5 +419,25 @@ impl Run {
 impl Drop for Run {
     fn drop(&mut self) {
         self.cleanup();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fresh_dir_never_hands_out_a_name_twice() {
+        let root = std::env::temp_dir().join(format!("dme-fresh-{}", std::process::id()));
+        let base = root.join("runs").join("explore__nf-lc__1__100");
+        let base = base.to_string_lossy();
+        let a = fresh_dir(&base).expect("first");
+        let b = fresh_dir(&base).expect("second");
+        let c = fresh_dir(&base).expect("third");
+        assert_eq!(a.to_string_lossy(), base);
+        assert_eq!(b.to_string_lossy(), format!("{base}-2"));
+        assert_eq!(c.to_string_lossy(), format!("{base}-3"));
+        assert!(a.is_dir() && b.is_dir() && c.is_dir());
+        std::fs::remove_dir_all(&root).expect("cleanup");
     }
 }

@@ -105,7 +105,8 @@ pub struct ExploreArgs {
     /// Episode options.
     #[command(flatten)]
     pub episode: EpisodeArgs,
-    /// Output directory (default: `runs/explore__POLICY-COMM__SEED__UNIXTIME`).
+    /// Output directory (default: a new `runs/explore__POLICY-COMM__SEED__UNIXTIME`, with a
+    /// `-N` suffix when another run started in the same second).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Print the result object as JSON on stdout and nothing else there.
@@ -175,11 +176,13 @@ impl EpisodeArgs {
     }
 }
 
-fn default_out(cfg: &RunConfig) -> PathBuf {
+/// A new directory `runs/explore__POLICY-COMM__SEED__UNIXTIME` (with a `-N` suffix if a
+/// run started in the same second took that name).
+fn default_out(cfg: &RunConfig) -> Result<PathBuf> {
     let unix = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    PathBuf::from(format!(
+    crate::launch::fresh_dir(&format!(
         "runs/explore__{}-{}__{}__{unix}",
         cfg.policy.name(),
         cfg.comm.name(),
@@ -192,7 +195,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let mut cfg = args.episode.to_config();
     cfg.gif = args.gif;
     let map = preflight(&cfg)?;
-    let out = args.out.clone().unwrap_or_else(|| default_out(&cfg));
+    let out = match &args.out {
+        Some(out) => out.clone(),
+        None => default_out(&cfg)?,
+    };
     if !args.json {
         eprintln!(
             "dme explore: {} ({}x{} cells at {} m), {} robots, policy {}, comm {}; starting {} processes",

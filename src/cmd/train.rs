@@ -504,13 +504,14 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         let unix = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs());
-        let out = args.out.clone().unwrap_or_else(|| {
-            PathBuf::from(format!(
+        let out = match &args.out {
+            Some(out) => out.clone(),
+            None => crate::launch::fresh_dir(&format!(
                 "runs/train__{}__{}__{unix}",
                 args.policy.kind().name(),
                 args.seed
-            ))
-        });
+            ))?,
+        };
         args.setup(&out)?
     };
     let t0 = Instant::now();

@@ -179,3 +179,45 @@ fn the_shipped_checkpoints_reach_95_percent_on_the_default_map() {
         }
     }
 }
+
+#[test]
+fn runs_started_together_without_out_get_their_own_directories() {
+    // Two `dme explore` started at once with the same policy and seed used to share
+    // `runs/explore__...__UNIXTIME`, and one could not find its result.json.
+    let a = TestRun::new("outa");
+    let b = TestRun::new("outb");
+    std::fs::create_dir_all(&a.out).expect("work dir");
+    let start = |run: &TestRun| {
+        crate::util::dme()
+            .current_dir(&a.out)
+            .args([
+                "explore", "--json", "--map", SMALL, "--policy", "nf", "--run-id",
+            ])
+            .arg(&run.id)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("dme starts")
+    };
+    let (ca, cb) = (start(&a), start(&b));
+    for child in [ca, cb] {
+        let out = child.wait_with_output().expect("dme runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let dirs: Vec<_> = std::fs::read_dir(a.out.join("runs"))
+        .expect("runs/")
+        .map(|e| e.expect("entry").path())
+        .collect();
+    assert_eq!(dirs.len(), 2, "{dirs:?}");
+    for d in &dirs {
+        assert!(
+            d.join("result.json").exists(),
+            "{} has no result",
+            d.display()
+        );
+    }
+}
