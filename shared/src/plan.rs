@@ -107,6 +107,71 @@ fn entry_index(entry: u128) -> usize {
     (!entry) as u32 as usize
 }
 
+/// Buckets in the ring of [`Search::dijkstra`]. While the bucket of whole-cell cost `k` is
+/// settled, every key pushed lies in `[k + 1, k + 1 + sqrt(2))`, so only buckets `k + 1` and
+/// `k + 2` can be non-empty besides `k` itself; four slots never alias.
+const RING: usize = 4;
+
+/// One settled node's relaxation of its neighbours in [`Search::dijkstra`].
+struct Relax<'a> {
+    nodes: &'a mut [NodeState],
+    buckets: &'a mut [Vec<u32>; RING],
+    pending: &'a mut usize,
+    parent: u32,
+    orth: u32,
+    diag: u32,
+    open: u32,
+    closed: u32,
+}
+
+impl Relax<'_> {
+    /// Offers the passable neighbour `n` a path through the settled node, one orthogonal or
+    /// diagonal step away. A strictly cheaper path replaces the old one; between two paths of
+    /// equal cost the parent with the smaller `(key, index)` wins, which is the parent the
+    /// heap search keeps (it settles nodes in `(key, index)` order, and the first optimal
+    /// parent settled is never replaced), whatever order the bucket is settled in.
+    #[inline(always)]
+    fn step(&mut self, n: usize, diagonal: bool) {
+        let state = self.nodes[n];
+        if state.stamp == self.closed {
+            return;
+        }
+        let (orth, diag) = if diagonal {
+            (self.orth, self.diag + 1)
+        } else {
+            (self.orth + 1, self.diag)
+        };
+        let key = key_of(orth, diag);
+        let improves = if state.stamp != self.open {
+            true
+        } else {
+            let old = key_of(state.orth, state.diag);
+            if key != old {
+                key < old
+            } else {
+                let rival = self.nodes[state.parent as usize];
+                let rival_key = key_of(rival.orth, rival.diag);
+                let own_key = key_of(self.orth, self.diag);
+                (own_key, self.parent) < (rival_key, state.parent)
+            }
+        };
+        if improves {
+            let fresh =
+                state.stamp != self.open || key_of(state.orth, state.diag) >> 32 != key >> 32;
+            self.nodes[n] = NodeState {
+                orth,
+                diag,
+                parent: self.parent,
+                stamp: self.open,
+            };
+            if fresh {
+                self.buckets[(key >> 32) as usize % RING].push(n as u32);
+                *self.pending += 1;
+            }
+        }
+    }
+}
+
 /// The best-first search engine behind [`Planner`] and [`DistanceField`].
 #[derive(Debug, Clone, Default)]
 struct Search {
@@ -114,6 +179,10 @@ struct Search {
     height: u32,
     nodes: Vec<NodeState>,
     heap: BinaryHeap<u128>,
+    /// The bucket ring of [`Search::dijkstra`] (cell indices).
+    buckets: [Vec<u32>; RING],
+    /// The bucket being settled (taken out of the ring while it is processed).
+    batch: Vec<u32>,
     /// This search's open stamp; its closed stamp is `open + 1`.
     open: u32,
     start: Option<u32>,
@@ -248,6 +317,182 @@ impl Search {
                         .push(open_entry(n_g + heuristic(nx, ny), n_g, n_idx as u32));
                 }
             }
+        }
+        None
+    }
+
+    /// Dijkstra from `start` with a bucket queue: the same search as [`Search::run`] with a
+    /// zero heuristic (the same costs, the same parents, the same goal, the same cells
+    /// settled by a full or cut-off search), without a binary heap and without sorting.
+    ///
+    /// Why the results are the same: the heap settles nodes in `(key, index)` order. Every
+    /// step costs at least one whole cell (`ORTH`), so a node settled from the bucket of
+    /// whole-cell cost `k` can only push keys of whole part `k + 1` or more: when the bucket
+    /// of `k` comes up, its keys are final, and its nodes cannot change each other's. The
+    /// order inside a bucket therefore changes nothing but which of two equally cheap
+    /// parents a node keeps, and [`Relax::step`] breaks that tie by `(key, index)`, the
+    /// heap's choice. A goal search returns the goal with the smallest `(key, index)` of the
+    /// first bucket that holds one, the first goal the heap would pop; the cutoff is applied
+    /// per node as the heap applies it.
+    fn dijkstra(
+        &mut self,
+        passable: impl Fn(usize) -> bool,
+        start: usize,
+        is_goal: Option<impl Fn(usize) -> bool>,
+        max_cost: f64,
+    ) -> Option<usize> {
+        for bucket in &mut self.buckets {
+            bucket.clear();
+        }
+        let mut batch = std::mem::take(&mut self.batch);
+        let found = self.settle_buckets(&passable, start, is_goal.as_ref(), max_cost, &mut batch);
+        batch.clear();
+        self.batch = batch;
+        found
+    }
+
+    fn settle_buckets(
+        &mut self,
+        passable: &impl Fn(usize) -> bool,
+        start: usize,
+        is_goal: Option<&impl Fn(usize) -> bool>,
+        max_cost: f64,
+        batch: &mut Vec<u32>,
+    ) -> Option<usize> {
+        let (open, closed) = (self.open, self.closed());
+        let (w, h) = (self.width as usize, self.height as usize);
+        self.start = Some(start as u32);
+        self.nodes[start] = NodeState {
+            orth: 0,
+            diag: 0,
+            parent: start as u32,
+            stamp: open,
+        };
+        self.buckets[0].push(start as u32);
+        let mut pending = 1usize;
+        let mut whole = 0usize;
+        // Division by the width without a divide instruction (exact for 32-bit indices):
+        // `idx / w == (idx * ceil(2^64 / w)) >> 64`.
+        let magic = (1u128 << 64) / w as u128 + 1;
+        let row_of = |idx: usize| ((magic * idx as u128) >> 64) as usize;
+        while pending > 0 {
+            std::mem::swap(batch, &mut self.buckets[whole % RING]);
+            pending -= batch.len();
+            // Every key in this bucket is final (see above). The heap search would settle
+            // the bucket in `(key, index)` order and stop at the first goal or at the first
+            // cost beyond the cutoff: find that goal first, and settle only what it would.
+            let below_cutoff = (whole + 1) as f64 <= max_cost + COST_EPS;
+            if let Some(is_goal) = is_goal {
+                let mut best: Option<(u64, usize)> = None;
+                for &entry in batch.iter() {
+                    let idx = entry as usize;
+                    let node = self.nodes[idx];
+                    if node.stamp == closed || !is_goal(idx) {
+                        continue;
+                    }
+                    let key = (key_of(node.orth, node.diag), idx);
+                    if best.is_none_or(|b| key < b) {
+                        best = Some(key);
+                    }
+                }
+                if let Some((_, idx)) = best {
+                    let node = self.nodes[idx];
+                    if cost_of(node.orth, node.diag) > max_cost + COST_EPS {
+                        // Cheaper cells beyond the cutoff come first in the heap's order.
+                        return None;
+                    }
+                    self.nodes[idx].stamp = closed;
+                    return Some(idx);
+                }
+            }
+            let mut beyond_cutoff = false;
+            for &entry in batch.iter() {
+                let idx = entry as usize;
+                let node = self.nodes[idx];
+                if node.stamp == closed {
+                    continue;
+                }
+                if !below_cutoff && cost_of(node.orth, node.diag) > max_cost + COST_EPS {
+                    beyond_cutoff = true;
+                    continue;
+                }
+                self.nodes[idx].stamp = closed;
+                let mut relax = Relax {
+                    nodes: &mut self.nodes,
+                    buckets: &mut self.buckets,
+                    pending: &mut pending,
+                    parent: idx as u32,
+                    orth: node.orth,
+                    diag: node.diag,
+                    open,
+                    closed,
+                };
+                let y = row_of(idx);
+                let x = idx - y * w;
+                if x > 0 && y > 0 && x + 1 < w && y + 1 < h {
+                    // Interior cell: no bounds checks. N8 order: E, S, W, N, then the
+                    // diagonals, each needing both orthogonal cells it passes between.
+                    let (east, south, west, north) = (idx + 1, idx + w, idx - 1, idx - w);
+                    let pe = passable(east);
+                    let ps = passable(south);
+                    let pw = passable(west);
+                    let pn = passable(north);
+                    if pe {
+                        relax.step(east, false);
+                    }
+                    if ps {
+                        relax.step(south, false);
+                    }
+                    if pw {
+                        relax.step(west, false);
+                    }
+                    if pn {
+                        relax.step(north, false);
+                    }
+                    if pe && ps && passable(south + 1) {
+                        relax.step(south + 1, true);
+                    }
+                    if pw && ps && passable(south - 1) {
+                        relax.step(south - 1, true);
+                    }
+                    if pw && pn && passable(north - 1) {
+                        relax.step(north - 1, true);
+                    }
+                    if pe && pn && passable(north + 1) {
+                        relax.step(north + 1, true);
+                    }
+                    continue;
+                }
+                let mut ortho_ok = [false; 4];
+                for (k, &(dx, dy)) in N8.iter().enumerate() {
+                    let (nx, ny) = (x as isize + dx as isize, y as isize + dy as isize);
+                    if nx < 0 || ny < 0 || nx >= w as isize || ny >= h as isize {
+                        continue;
+                    }
+                    let n_idx = ny as usize * w + nx as usize;
+                    let diagonal = k >= 4;
+                    if diagonal {
+                        // Corner rule: both orthogonal cells passed between must be passable.
+                        let horizontal = if dx > 0 { 0 } else { 2 };
+                        let vertical = if dy > 0 { 1 } else { 3 };
+                        if !(ortho_ok[horizontal] && ortho_ok[vertical]) {
+                            continue;
+                        }
+                    }
+                    if !passable(n_idx) {
+                        continue;
+                    }
+                    if !diagonal {
+                        ortho_ok[k] = true;
+                    }
+                    relax.step(n_idx, diagonal);
+                }
+            }
+            batch.clear();
+            if beyond_cutoff {
+                return None;
+            }
+            whole += 1;
         }
         None
     }
@@ -401,8 +646,109 @@ impl Planner {
     ) -> Option<Path> {
         search.begin(width, height);
         let start_idx = search.index(start)?;
-        let reached = search.run(passable, start_idx, |_, _| 0, is_goal, f64::INFINITY)?;
+        let reached = search.dijkstra(passable, start_idx, Some(is_goal), f64::INFINITY)?;
         search.path_to(reached)
+    }
+}
+
+/// The cells reachable from one start, without their costs: a flood fill, several times
+/// cheaper than a [`DistanceField`] when only reachability matters.
+///
+/// A diagonal step needs both orthogonal cells it passes between to be passable (no corner
+/// cutting), so it can always be replaced by two orthogonal steps: the cells reachable
+/// under the planner's 8-connected model are exactly the 4-connected component of passable
+/// cells around the start, which is what the fill visits. The start itself always counts,
+/// passable or not, as in [`DistanceField`].
+#[derive(Debug, Clone, Default)]
+pub struct Reachable {
+    width: u32,
+    height: u32,
+    stamp: Vec<u32>,
+    epoch: u32,
+    stack: Vec<u32>,
+}
+
+impl Reachable {
+    /// An empty set; it grows to the first grid it fills.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Fills from `start` over `belief` cells passable under `traversal`.
+    pub fn compute(&mut self, belief: &BeliefGrid, start: Cell, traversal: Traversal) {
+        let cells = belief.cells();
+        self.compute_by(
+            belief.width(),
+            belief.height(),
+            |i| traversal.passable(cells[i]),
+            start,
+        );
+    }
+
+    /// Fills from `start` on a `width` x `height` grid with passability `passable`. A start
+    /// outside the grid leaves the set empty.
+    pub fn compute_by(
+        &mut self,
+        width: u32,
+        height: u32,
+        passable: impl Fn(usize) -> bool,
+        start: Cell,
+    ) {
+        let n_cells = width as usize * height as usize;
+        self.width = width;
+        self.height = height;
+        if self.stamp.len() != n_cells {
+            self.stamp.resize(n_cells, 0);
+        }
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            self.stamp.fill(0);
+            self.epoch = 1;
+        }
+        let inside =
+            start.x >= 0 && start.y >= 0 && (start.x as u32) < width && (start.y as u32) < height;
+        if !inside {
+            return;
+        }
+        let (w, epoch) = (width as usize, self.epoch);
+        let start_idx = start.y as usize * w + start.x as usize;
+        self.stamp[start_idx] = epoch;
+        self.stack.clear();
+        self.stack.push(start_idx as u32);
+        while let Some(idx) = self.stack.pop() {
+            let idx = idx as usize;
+            let x = idx % w;
+            let visit = |n: usize, stamp: &mut [u32], stack: &mut Vec<u32>| {
+                if stamp[n] != epoch && passable(n) {
+                    stamp[n] = epoch;
+                    stack.push(n as u32);
+                }
+            };
+            if x + 1 < w {
+                visit(idx + 1, &mut self.stamp, &mut self.stack);
+            }
+            if idx + w < n_cells {
+                visit(idx + w, &mut self.stamp, &mut self.stack);
+            }
+            if x > 0 {
+                visit(idx - 1, &mut self.stamp, &mut self.stack);
+            }
+            if idx >= w {
+                visit(idx - w, &mut self.stamp, &mut self.stack);
+            }
+        }
+    }
+
+    /// True if the cell with row-major index `idx` is reachable.
+    pub fn contains_index(&self, idx: usize) -> bool {
+        self.epoch != 0 && self.stamp.get(idx) == Some(&self.epoch)
+    }
+
+    /// True if `c` is reachable.
+    pub fn contains(&self, c: Cell) -> bool {
+        let inside =
+            c.x >= 0 && c.y >= 0 && (c.x as u32) < self.width && (c.y as u32) < self.height;
+        inside && self.contains_index(c.y as usize * self.width as usize + c.x as usize)
     }
 }
 
@@ -445,7 +791,7 @@ impl DistanceField {
         self.search.begin(width, height);
         if let Some(start_idx) = self.search.index(start) {
             self.search
-                .run(passable, start_idx, |_, _| 0, |_| false, max_cost);
+                .dijkstra(passable, start_idx, None::<fn(usize) -> bool>, max_cost);
         }
     }
 
@@ -828,6 +1174,60 @@ mod tests {
                 found.map(|p| (p.cells.last().copied().unwrap_or(start), p.cost)),
                 brute
             );
+        }
+
+        #[test]
+        fn bucket_dijkstra_settles_like_the_heap_search(
+            (grid, start, _goal) in arb_grid(40),
+            picks in proptest::collection::vec(any::<proptest::sample::Index>(), 0..6),
+            cutoff in prop_oneof![Just(f64::INFINITY), 0.0f64..30.0],
+        ) {
+            let cells = grid.cells();
+            let passable = |i: usize| cells[i];
+            let (w, h) = (grid.width(), grid.height());
+            let start_idx = grid.index_of(start);
+            let goals: Vec<usize> = picks.iter().map(|p| p.index(grid.len())).collect();
+            let is_goal = |i: usize| goals.contains(&i);
+            // The heap search with a zero heuristic is the reference (the code before the
+            // bucket queue). A field settles the same cells with the same costs and parents;
+            // a goal search finds the same goal with the same path.
+            let mut heap = Search::default();
+            let mut bucket = Search::default();
+            heap.begin(w, h);
+            bucket.begin(w, h);
+            let a = heap.run(passable, start_idx, |_, _| 0, |_| false, cutoff);
+            let b = bucket.dijkstra(passable, start_idx, None::<fn(usize) -> bool>, cutoff);
+            prop_assert_eq!(a, b);
+            for idx in 0..grid.len() {
+                prop_assert_eq!(heap.settled(idx), bucket.settled(idx), "cell {}", idx);
+                if heap.settled(idx) {
+                    let (p, q) = (heap.nodes[idx], bucket.nodes[idx]);
+                    prop_assert_eq!((p.orth, p.diag, p.parent), (q.orth, q.diag, q.parent));
+                }
+            }
+            heap.begin(w, h);
+            bucket.begin(w, h);
+            let a = heap.run(passable, start_idx, |_, _| 0, is_goal, cutoff);
+            let b = bucket.dijkstra(passable, start_idx, Some(is_goal), cutoff);
+            prop_assert_eq!(a, b);
+            if let Some(goal) = a {
+                prop_assert_eq!(heap.path_to(goal), bucket.path_to(goal));
+            }
+        }
+
+        #[test]
+        fn flood_fill_reaches_exactly_the_cells_the_distance_field_reaches(
+            (grid, start, _goal) in arb_grid(30),
+        ) {
+            let cells = grid.cells();
+            let (w, h) = (grid.width(), grid.height());
+            let mut field = DistanceField::new();
+            field.compute_by(w, h, |i| cells[i], start, f64::INFINITY);
+            let mut reach = Reachable::new();
+            reach.compute_by(w, h, |i| cells[i], start);
+            for (c, _) in grid.iter() {
+                prop_assert_eq!(reach.contains(c), field.dist(c).is_some(), "{}", c);
+            }
         }
 
         #[test]
