@@ -72,6 +72,170 @@ pub fn frontier_cells(belief: &BeliefGrid, out: &mut Vec<Cell>) {
     }
 }
 
+/// The frontier cells of one belief map, kept up to date from the cells that change instead
+/// of being extracted from the whole map again.
+///
+/// Whether a cell is a frontier depends only on it and its 4-neighbours, so after a change
+/// of cell `i` only `i` and its 4-neighbours can change status: [`FrontierSet::update`]
+/// re-evaluates exactly those. The set is one bit per cell, so listing it in row-major order
+/// ([`FrontierSet::cells_into`]) is a scan of `cells / 64` words, and membership is one bit
+/// test. After any sequence of belief changes, each followed by an `update` of the changed
+/// index (in any order, repeated or not), the set equals [`frontier_cells`] of the map.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FrontierSet {
+    width: u32,
+    height: u32,
+    bits: Vec<u64>,
+    count: usize,
+}
+
+impl FrontierSet {
+    /// An empty set for a map of `width` x `height` cells, all unknown (no frontiers).
+    pub fn new(width: u32, height: u32) -> Self {
+        let mut set = Self::default();
+        set.reset(width, height);
+        set
+    }
+
+    /// The frontier set of `belief`, extracted from scratch.
+    pub fn from_belief(belief: &BeliefGrid) -> Self {
+        let mut set = Self::new(belief.width(), belief.height());
+        let mut cells = Vec::new();
+        frontier_cells(belief, &mut cells);
+        for c in cells {
+            set.insert(belief.index_of(c));
+        }
+        set
+    }
+
+    /// Empties the set for a map of `width` x `height` cells (reusing its memory).
+    pub fn reset(&mut self, width: u32, height: u32) {
+        let n_cells = width as usize * height as usize;
+        self.width = width;
+        self.height = height;
+        self.bits.clear();
+        self.bits.resize(n_cells.div_ceil(64), 0);
+        self.count = 0;
+    }
+
+    /// Number of frontier cells.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// True if there is no frontier cell.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// True if the cell with row-major index `idx` is a frontier cell.
+    pub fn contains_index(&self, idx: usize) -> bool {
+        self.bits
+            .get(idx / 64)
+            .is_some_and(|w| w >> (idx % 64) & 1 == 1)
+    }
+
+    /// True if `c` is a frontier cell.
+    pub fn contains(&self, c: Cell) -> bool {
+        let inside =
+            c.x >= 0 && c.y >= 0 && (c.x as u32) < self.width && (c.y as u32) < self.height;
+        inside && self.contains_index(c.y as usize * self.width as usize + c.x as usize)
+    }
+
+    fn insert(&mut self, idx: usize) {
+        let (word, bit) = (&mut self.bits[idx / 64], 1u64 << (idx % 64));
+        if *word & bit == 0 {
+            *word |= bit;
+            self.count += 1;
+        }
+    }
+
+    fn remove(&mut self, idx: usize) {
+        let (word, bit) = (&mut self.bits[idx / 64], 1u64 << (idx % 64));
+        if *word & bit != 0 {
+            *word &= !bit;
+            self.count -= 1;
+        }
+    }
+
+    /// Re-evaluates the status of cell `idx` of `belief` (the map this set follows, of the
+    /// same size) and of its 4-neighbours, after `idx` changed.
+    pub fn update(&mut self, belief: &BeliefGrid, idx: usize) {
+        debug_assert_eq!(
+            (belief.width(), belief.height()),
+            (self.width, self.height),
+            "frontier set of another map size"
+        );
+        let w = self.width as usize;
+        let cells = belief.cells();
+        if idx >= cells.len() {
+            return;
+        }
+        let (x, y) = (idx % w, idx / w);
+        self.refresh(cells, idx);
+        if x > 0 {
+            self.refresh(cells, idx - 1);
+        }
+        if x + 1 < w {
+            self.refresh(cells, idx + 1);
+        }
+        if y > 0 {
+            self.refresh(cells, idx - w);
+        }
+        if idx + w < cells.len() {
+            self.refresh(cells, idx + w);
+        }
+    }
+
+    /// Sets the bit of `idx` from the cells' current states.
+    fn refresh(&mut self, cells: &[Belief], idx: usize) {
+        let w = self.width as usize;
+        let frontier = cells[idx] == Belief::Free && {
+            let x = idx % w;
+            let unknown = |i: usize| cells[i] == Belief::Unknown;
+            (x > 0 && unknown(idx - 1))
+                || (x + 1 < w && unknown(idx + 1))
+                || (idx >= w && unknown(idx - w))
+                || (idx + w < cells.len() && unknown(idx + w))
+        };
+        if frontier {
+            self.insert(idx);
+        } else {
+            self.remove(idx);
+        }
+    }
+
+    /// The frontier cells in row-major order.
+    pub fn iter(&self) -> impl Iterator<Item = Cell> + '_ {
+        let w = self.width as usize;
+        self.bits.iter().enumerate().flat_map(move |(k, &word)| {
+            let mut rest = word;
+            std::iter::from_fn(move || {
+                (rest != 0).then(|| {
+                    let idx = k * 64 + rest.trailing_zeros() as usize;
+                    rest &= rest - 1;
+                    Cell::new((idx % w) as i32, (idx / w) as i32)
+                })
+            })
+        })
+    }
+
+    /// Replaces the contents of `out` with the frontier cells in row-major order (the same
+    /// list as [`frontier_cells`]).
+    pub fn cells_into(&self, out: &mut Vec<Cell>) {
+        out.clear();
+        let w = self.width as usize;
+        for (k, &word) in self.bits.iter().enumerate() {
+            let mut rest = word;
+            while rest != 0 {
+                let idx = k * 64 + rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                out.push(Cell::new((idx % w) as i32, (idx / w) as i32));
+            }
+        }
+    }
+}
+
 /// One 8-connected cluster of frontier cells.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Frontier {
@@ -488,6 +652,38 @@ mod tests {
                 .filter(|&c| is_frontier(&belief, c))
                 .collect();
             prop_assert_eq!(cells, expected);
+        }
+
+        #[test]
+        fn incremental_frontier_set_equals_extraction_after_every_change(
+            belief in arb_belief(),
+            changes in proptest::collection::vec((any::<proptest::sample::Index>(), 0u8..3), 0..80),
+        ) {
+            let mut belief = belief;
+            let mut set = FrontierSet::from_belief(&belief);
+            let mut scratch = Vec::new();
+            for (at, code) in changes {
+                let idx = at.index(belief.len());
+                belief[idx] = Belief::from_code(code);
+                set.update(&belief, idx);
+                let mut expected = Vec::new();
+                frontier_cells(&belief, &mut expected);
+                set.cells_into(&mut scratch);
+                prop_assert_eq!(&scratch, &expected);
+                prop_assert_eq!(&set.iter().collect::<Vec<_>>(), &expected);
+                prop_assert_eq!(set.len(), expected.len());
+                for (c, _) in belief.iter() {
+                    prop_assert_eq!(set.contains(c), is_frontier(&belief, c));
+                }
+            }
+            // A set built by updates from an all-unknown map equals one built from scratch.
+            let mut grown = FrontierSet::new(belief.width(), belief.height());
+            let mut replay = Grid::new(belief.width(), belief.height(), Belief::Unknown);
+            for idx in 0..belief.len() {
+                replay[idx] = belief[idx];
+                grown.update(&replay, idx);
+            }
+            prop_assert_eq!(grown, FrontierSet::from_belief(&belief));
         }
 
         #[test]
