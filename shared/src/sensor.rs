@@ -130,6 +130,8 @@ pub struct Sensor {
     /// Per-cell position in the output of the current scan (noisy scans only).
     slot: Vec<u32>,
     epoch: u32,
+    /// A scan buffer for [`Sensor::scan_changes`] with noise.
+    scratch: Vec<(u32, Belief)>,
 }
 
 impl Sensor {
@@ -173,6 +175,7 @@ impl Sensor {
             stamp: Vec::new(),
             slot: Vec::new(),
             epoch: 0,
+            scratch: Vec::new(),
         };
         sensor.ray_start.push(0);
         for k in 0..n_full {
@@ -356,15 +359,97 @@ impl Sensor {
         }
     }
 
-    /// Number of cells of the template slice `start..end` that lie inside the grid; since
-    /// the grid is convex, they form a prefix.
+    /// Number of cells of the template slice `start..end` that lie inside the grid. A ray
+    /// moves monotonically in `x` and in `y`, so they form a prefix, found by bisection.
     fn in_grid_prefix(&self, truth: &TruthGrid, pose: Cell, start: usize, end: usize) -> usize {
-        (start..end)
-            .position(|k| {
-                let c = pose.offset(i32::from(self.dx[k]), i32::from(self.dy[k]));
-                !truth.contains(c)
-            })
-            .unwrap_or(end - start)
+        let (dx, dy) = (&self.dx[start..end], &self.dy[start..end]);
+        let mut lo = 0;
+        let mut hi = end - start;
+        // Invariant: cells before `lo` are inside, cells from `hi` on are outside.
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            let c = pose.offset(i32::from(dx[mid]), i32::from(dy[mid]));
+            if truth.contains(c) {
+                lo = mid + 1;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    }
+
+    /// Scans `truth` from `pose` like [`Sensor::scan`] and keeps only what is news to
+    /// `known` (a map of what earlier scans of the same robot reported): every revealed cell
+    /// whose report differs from `known` is written into `known` and appended to `out`, in
+    /// the order [`Sensor::scan`] would report it. Without noise a report always equals the
+    /// truth, so the beams are walked once and cells already known are skipped without
+    /// deduplication; with noise this is [`Sensor::scan`] followed by the comparison.
+    pub fn scan_changes(
+        &mut self,
+        truth: &TruthGrid,
+        pose: Cell,
+        heading_rad: f64,
+        rng: &mut impl Rng,
+        known: &mut [Belief],
+        out: &mut Vec<(u32, Belief)>,
+    ) {
+        debug_assert_eq!(known.len(), truth.len(), "known map of another size");
+        if self.cfg.noise_std > 0.0 || known.len() != truth.len() {
+            let mut scan = std::mem::take(&mut self.scratch);
+            scan.clear();
+            self.scan(truth, pose, heading_rad, rng, &mut scan);
+            for &(idx, b) in &scan {
+                if let Some(k) = known.get_mut(idx as usize)
+                    && *k != b
+                {
+                    *k = b;
+                    out.push((idx, b));
+                }
+            }
+            self.scratch = scan;
+            return;
+        }
+        if !truth.contains(pose) {
+            return;
+        }
+        debug_assert!(
+            truth[pose] == Truth::Free,
+            "pose {pose} is inside an obstacle"
+        );
+        self.prepare(truth, false);
+        let pose_idx = truth.index_of(pose);
+        if known[pose_idx] != Belief::Free {
+            known[pose_idx] = Belief::Free;
+            out.push((pose_idx as u32, Belief::Free));
+        }
+        let reach = self.reach;
+        let inside = pose.x >= reach
+            && pose.y >= reach
+            && i64::from(pose.x) + i64::from(reach) < i64::from(truth.width())
+            && i64::from(pose.y) + i64::from(reach) < i64::from(truth.height());
+        let n_full = self.n_templates();
+        let (first, count) = self.beam_window(heading_rad);
+        let cells = truth.cells();
+        for j in 0..count {
+            let ray = (first + j) % n_full;
+            let start = self.ray_start[ray] as usize;
+            let mut end = self.ray_start[ray + 1] as usize;
+            if !inside {
+                end = start + self.in_grid_prefix(truth, pose, start, end);
+            }
+            for &offset in &self.lin[start..end] {
+                let idx = pose_idx.wrapping_add_signed(offset);
+                let state = cells[idx];
+                let b = Belief::from(state);
+                if known[idx] != b {
+                    known[idx] = b;
+                    out.push((idx as u32, b));
+                }
+                if state == Truth::Occupied {
+                    break;
+                }
+            }
+        }
     }
 
     /// Casts one noise-free beam over the in-grid template cells `start..end`.
@@ -748,6 +833,39 @@ mod tests {
                 } else if noise == 0.0 {
                     prop_assert_eq!(b, Belief::Free);
                 }
+            }
+        }
+
+        #[test]
+        fn scan_changes_reports_what_a_scan_changes_in_the_known_map(
+            (truth, pose, range) in arb_world(),
+            poses in proptest::collection::vec((0i32..64, 0i32..64), 1..6),
+            noise in prop_oneof![Just(0.0f64), 0.5f64..2.0],
+        ) {
+            let cfg = SensorConfig { range, noise_std: noise, ..SensorConfig::default() };
+            let mut sensor = Sensor::new(cfg);
+            let mut rng_a = ChaCha8Rng::seed_from_u64(7);
+            let mut rng_b = ChaCha8Rng::seed_from_u64(7);
+            let mut known_a = vec![Belief::Unknown; truth.len()];
+            let mut known_b = known_a.clone();
+            let free: Vec<Cell> = truth.iter().filter(|&(_, t)| t == Truth::Free).map(|(c, _)| c).collect();
+            let mut route = vec![pose];
+            route.extend(poses.iter().map(|&(x, y)| free[(x * 64 + y) as usize % free.len()]));
+            for p in route {
+                // Reference: a full scan, then the cells whose report differs, in scan order.
+                let mut scan = Vec::new();
+                sensor.scan(&truth, p, 0.0, &mut rng_a, &mut scan);
+                let mut expected = Vec::new();
+                for (idx, b) in scan {
+                    if known_a[idx as usize] != b {
+                        known_a[idx as usize] = b;
+                        expected.push((idx, b));
+                    }
+                }
+                let mut got = Vec::new();
+                sensor.scan_changes(&truth, p, 0.0, &mut rng_b, &mut known_b, &mut got);
+                prop_assert_eq!(&got, &expected);
+                prop_assert_eq!(&known_a, &known_b);
             }
         }
 

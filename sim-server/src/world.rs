@@ -28,7 +28,7 @@ use shared::msg::{
 };
 use shared::rng::{Stream, hash_unit, rng_for};
 use shared::sensor::Sensor;
-use std::collections::{HashMap, VecDeque};
+use std::collections::VecDeque;
 use std::time::Instant;
 
 /// A wake-up to deliver to one agent.
@@ -105,13 +105,63 @@ const GIF_FIRST_INTERVAL: u64 = 4;
 /// Most GIF frames kept.
 const GIF_MAX_FRAMES: usize = 240;
 
+/// The cells an agent asked to be woken for, with the states it believes they have: one
+/// byte per map cell, so a scan checks each changed cell in constant time.
+#[derive(Debug)]
+struct WatchList {
+    /// Per cell, [`WatchList::NONE`] or the belief code the agent holds.
+    state: Vec<u8>,
+    /// The watched cells (to clear them).
+    cells: Vec<u32>,
+}
+
+impl WatchList {
+    const NONE: u8 = u8::MAX;
+
+    fn new(n_cells: usize) -> Self {
+        Self {
+            state: vec![Self::NONE; n_cells],
+            cells: Vec::new(),
+        }
+    }
+
+    fn clear(&mut self) {
+        for &idx in &self.cells {
+            self.state[idx as usize] = Self::NONE;
+        }
+        self.cells.clear();
+    }
+
+    /// Watches `idx`, believed to be `b` (indices outside the map are ignored).
+    fn insert(&mut self, idx: u32, b: Belief) {
+        if let Some(slot) = self.state.get_mut(idx as usize) {
+            if *slot == Self::NONE {
+                self.cells.push(idx);
+            }
+            *slot = b.code();
+        }
+    }
+
+    /// Records that `idx` is now `b`; true if it is watched and the agent believed
+    /// otherwise.
+    fn observe(&mut self, idx: u32, b: Belief) -> bool {
+        match self.state.get_mut(idx as usize) {
+            Some(slot) if *slot != Self::NONE && *slot != b.code() => {
+                *slot = b.code();
+                true
+            }
+            _ => false,
+        }
+    }
+}
+
 #[derive(Debug)]
 struct Robot {
     pose: Cell,
     start: Cell,
     heading: f64,
     path: VecDeque<Cell>,
-    watch: HashMap<u32, Belief>,
+    watch: WatchList,
     idle: bool,
     macro_done: bool,
     /// What this robot's own scans have reported, cell by cell.
@@ -201,7 +251,7 @@ impl World {
                 start,
                 heading: 0.0,
                 path: VecDeque::new(),
-                watch: HashMap::new(),
+                watch: WatchList::new(w as usize * h as usize),
                 idle: false,
                 macro_done: false,
                 own: Grid::new(w, h, Belief::Unknown),
@@ -378,25 +428,22 @@ impl World {
         if scan {
             let r = &mut self.robots[i];
             self.scan_buf.clear();
-            self.sensor.scan(
+            // Only what differs from the robot's own earlier reports matters: the record
+            // for the agent, the team map, the watch list and coverage (a cell reported
+            // free before was counted then).
+            self.sensor.scan_changes(
                 &self.map.truth,
                 r.pose,
                 r.heading,
                 &mut r.noise_rng,
+                r.own.cells_mut(),
                 &mut self.scan_buf,
             );
             for &(idx, b) in &self.scan_buf {
-                let cell = &mut r.own[idx as usize];
-                if *cell != b {
-                    *cell = b;
-                    self.changed_buf.push(pack_cell(idx, b));
-                    self.team[idx as usize] = b;
-                    if let Some(w) = r.watch.get_mut(&idx)
-                        && *w != b
-                    {
-                        *w = b;
-                        r.reasons |= REASON_WATCH;
-                    }
+                self.changed_buf.push(pack_cell(idx, b));
+                self.team[idx as usize] = b;
+                if r.watch.observe(idx, b) {
+                    r.reasons |= REASON_WATCH;
                 }
             }
             self.coverage.observe(i, &self.scan_buf);
@@ -718,6 +765,7 @@ impl World {
                 } else {
                     0.0
                 },
+                batch: None,
             },
             pids: shared::metrics::Pids {
                 launcher: 0,
