@@ -10,8 +10,15 @@
 //! rejected step, and, in the async schedule, when its target is reached, stops being a
 //! frontier, or its path becomes blocked, and when it is idle and its map changed. In the
 //! rounds schedule the macro-action ends when the path is walked or blocked (the paper's
-//! Algorithm 1 moves along the whole path), and the robot waits for the next round. Each commitment carries a watch list (the target, its 4-neighbours and
-//! the path cells, with their current states), so the server knows when to call again.
+//! Algorithm 1 moves along the whole path), and the robot waits for the next round. A policy
+//! that commits to its target (`rf`, as the reference's random baseline) ignores whether the
+//! target is still a frontier: when its path is blocked it plans a new path to the same
+//! target, and only a reached or unreachable target ends the commitment. Each commitment
+//! carries a watch list (the target and its 4-neighbours unless the policy commits to it,
+//! and the path cells, with their current states), so the server knows when to call again.
+//!
+//! The frontier set is kept up to date from the cells each scan record and map merge
+//! changes (see `shared::frontier::FrontierSet`), never extracted from the whole map.
 //!
 //! Communication: when the robot decides, it sends to each linked peer a map message (if the
 //! link allows maps) or a position message (if it allows positions); on communication ticks
@@ -21,11 +28,11 @@
 
 use crate::policy::{
     Choice, CostUtility, DecisionCtx, DecisionView, EpisodeStart, NearestFrontier, Policy,
-    RandomFrontier, Scratch, SectorGreedy, StepOut, Teammate,
+    RandomFrontier, Scratch, SectorGreedy, StepOut, Teammate, shortest_path,
 };
 use rand_chacha::ChaCha8Rng;
 use shared::config::{Fault, MapEncoding, PlanMode, PolicyKind, RunConfig, Schedule};
-use shared::frontier::{frontier_cells, is_frontier};
+use shared::frontier::FrontierSet;
 use shared::grid::{Belief, BeliefGrid, Cell, Grid};
 use shared::mapcodec::{MapDecodeError, decode_delta, decode_full, encode_delta, encode_full};
 use shared::msg::{
@@ -34,7 +41,7 @@ use shared::msg::{
     WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED, WAKE_FLAG_TERMINAL, WakeHeader, WakeKind, WakeView,
     pack_cell,
 };
-use shared::plan::{DistanceField, Planner, Traversal};
+use shared::plan::{DistanceField, Planner, Reachable, Traversal};
 use shared::rng::{Stream, rng_for};
 use std::collections::VecDeque;
 
@@ -117,8 +124,12 @@ pub struct Agent {
     policy: Box<dyn Policy>,
     rng: ChaCha8Rng,
     field: DistanceField,
+    reach: Reachable,
     planner: Planner,
-    frontiers: Vec<Cell>,
+    /// The frontier cells of `belief`, kept up to date from `changed`.
+    frontiers: FrontierSet,
+    /// Cells of `belief` changed since the frontier set was last updated.
+    changed: Vec<u32>,
     candidates: Vec<Cell>,
     peers: Vec<PeerState>,
     teammates: Vec<Teammate>,
@@ -190,8 +201,10 @@ impl Agent {
             dirty: false,
             policy,
             field: DistanceField::default(),
+            reach: Reachable::new(),
             planner: Planner::new(),
-            frontiers: Vec::new(),
+            frontiers: FrontierSet::default(),
+            changed: Vec::new(),
             candidates: Vec::new(),
             peers: vec![PeerState::default(); n_robots],
             teammates: vec![Teammate::default(); n_robots],
@@ -278,6 +291,12 @@ impl Agent {
             epsilon: f64::from(start.epsilon),
         });
         self.belief = Grid::new(width, height, Belief::Unknown);
+        self.frontiers.reset(width, height);
+        self.changed.clear();
+        self.fault_pending = self
+            .cfg
+            .fault
+            .is_some_and(|f| f.robot as usize == self.robot);
         self.stamp = vec![0; self.belief.len()];
         self.source = vec![0; self.belief.len()];
         self.path.clear();
@@ -333,11 +352,17 @@ impl Agent {
                     self.belief[idx] = b;
                     self.stamp[idx] = seq;
                     self.source[idx] = 0;
+                    self.changed.push(idx as u32);
                     self.dirty = true;
                 }
             }
         }
         if matches!(kind, WakeKind::End | WakeKind::Shutdown) {
+            // Messages still waiting were sent in this episode's last phases and will never
+            // be consumed; dropping them keeps them out of the next episode (whose index may
+            // be the same in a batch of episodes on other maps).
+            inbox.clear();
+            self.stash.clear();
             if kind == WakeKind::End && self.mode == EpisodeMode::Train {
                 let done = if header.flags & WAKE_FLAG_TERMINAL != 0 {
                     1
@@ -354,8 +379,13 @@ impl Agent {
             self.fault_pending = false;
         }
         self.consume_messages(seq, inbox);
+        self.sync_frontiers();
 
         let round_start = matches!(kind, WakeKind::Start | WakeKind::RoundStart);
+        let committed = self.policy.commits_to_target();
+        if committed && !round_start && !rejected && !self.idle && !self.macro_done {
+            self.replan_if_blocked();
+        }
         let mut decide = false;
         match self.cfg.schedule {
             Schedule::Async => {
@@ -397,21 +427,51 @@ impl Agent {
         c
     }
 
+    /// Brings the frontier set up to date with the belief changes since the last call.
+    fn sync_frontiers(&mut self) {
+        for &idx in &self.changed {
+            self.frontiers.update(&self.belief, idx as usize);
+        }
+        self.changed.clear();
+    }
+
     /// True when the current commitment has ended: path walked, target no longer a
-    /// frontier, or path blocked.
+    /// frontier (unless the policy commits to its target), or path blocked.
     fn commitment_over(&self) -> bool {
         match self.target {
-            Some(target) => !is_frontier(&self.belief, target) || self.path_over(),
+            Some(_) if self.policy.commits_to_target() => self.path_over(),
+            Some(target) => !self.frontiers.contains(target) || self.path_over(),
             None => true,
         }
     }
 
-    /// True when the path is walked or blocked (the end of a macro-action in the rounds
-    /// schedule, as in the paper's Algorithm 1: the robot walks its whole path).
-    fn path_over(&self) -> bool {
-        if self.path.is_empty() {
-            return true;
+    /// For a policy that commits to its target: when a cell of the path turned out not to be
+    /// passable, plans a new path to the same target; if there is none (the target is
+    /// unreachable, or no longer passable itself), drops the path so that the robot decides
+    /// again.
+    fn replan_if_blocked(&mut self) {
+        let Some(target) = self.target else {
+            return;
+        };
+        if self.path.is_empty() || !self.path_blocked() {
+            return;
         }
+        let traversal = self.traversal();
+        let path = shortest_path(
+            &mut self.planner,
+            &self.belief,
+            self.pose,
+            target,
+            traversal,
+        );
+        self.path.clear();
+        if let Some(p) = path {
+            self.path.extend(p.cells);
+        }
+    }
+
+    /// True if a cell of the remaining path is not passable in the current belief.
+    fn path_blocked(&self) -> bool {
         let passable = |b: Belief| match self.cfg.plan {
             PlanMode::Known => b == Belief::Free,
             PlanMode::Optimistic => b != Belief::Occupied,
@@ -420,6 +480,12 @@ impl Agent {
             .path
             .iter()
             .all(|&c| self.belief.get(c).is_some_and(passable))
+    }
+
+    /// True when the path is walked or blocked (the end of a macro-action in the rounds
+    /// schedule, as in the paper's Algorithm 1: the robot walks its whole path).
+    fn path_over(&self) -> bool {
+        self.path.is_empty() || self.path_blocked()
     }
 
     fn traversal(&self) -> Traversal {
@@ -440,9 +506,8 @@ impl Agent {
 
     /// Runs `f` with the policy and a decision context over the current belief.
     fn with_policy<R>(&mut self, f: impl FnOnce(&mut dyn Policy, &mut DecisionCtx<'_>) -> R) -> R {
-        frontier_cells(&self.belief, &mut self.frontiers);
+        self.sync_frontiers();
         let pose = self.pose;
-        self.frontiers.retain(|&c| c != pose);
         let traversal = self.traversal();
         let Self {
             robot,
@@ -454,6 +519,7 @@ impl Agent {
             rng,
             planner,
             field,
+            reach,
             candidates,
             policy,
             ..
@@ -473,6 +539,7 @@ impl Agent {
             Scratch {
                 planner,
                 field,
+                reach,
                 reachable: candidates,
             },
         );
@@ -593,6 +660,7 @@ impl Agent {
         let belief = &mut self.belief;
         let stamp = &mut self.stamp;
         let source = &mut self.source;
+        let changed_cells = &mut self.changed;
         // Robot indices are below MAX_ROBOTS (64), so `from + 1` fits a byte.
         let from = (h.from as u8).saturating_add(1);
         let mut changed = false;
@@ -601,6 +669,7 @@ impl Agent {
                 belief[idx] = b;
                 stamp[idx] = seq;
                 source[idx] = from;
+                changed_cells.push(idx as u32);
                 changed = true;
             }
         };
@@ -698,10 +767,13 @@ impl Agent {
         if kind == IntentKind::Commit {
             words.extend(self.path.iter().map(|&c| self.belief.index_of(c) as u32));
             if let Some(t) = self.target.filter(|_| !self.idle && !self.macro_done) {
-                // The rounds schedule ignores whether the target is still a frontier.
+                // The rounds schedule, and a policy that commits to its target, ignore
+                // whether the target is still a frontier.
                 let around = match self.cfg.schedule {
-                    Schedule::Async => Some(std::iter::once(t).chain(t.neighbors4())),
-                    Schedule::Rounds => None,
+                    Schedule::Async if !self.policy.commits_to_target() => {
+                        Some(std::iter::once(t).chain(t.neighbors4()))
+                    }
+                    _ => None,
                 };
                 for c in around
                     .into_iter()

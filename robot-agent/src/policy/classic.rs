@@ -6,11 +6,17 @@ use rand::Rng;
 use shared::frontier::sector_of;
 use shared::grid::Cell;
 
-/// `rf`: a uniformly random reachable frontier cell (the reference's random frontier).
+/// `rf`: a uniformly random reachable frontier cell (the reference's random frontier). As in
+/// the reference, the robot then walks to it: it keeps the target until it is reached or
+/// found unreachable (see [`Policy::commits_to_target`]), under either schedule.
 #[derive(Debug, Default)]
 pub struct RandomFrontier;
 
 impl Policy for RandomFrontier {
+    fn commits_to_target(&self) -> bool {
+        true
+    }
+
     fn choose(&mut self, ctx: &mut DecisionCtx<'_>) -> Option<Choice> {
         let n = ctx.reachable_frontiers().len();
         if n == 0 {

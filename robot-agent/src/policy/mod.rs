@@ -2,9 +2,10 @@
 //! it heard from teammates, pick the next target.
 //!
 //! Every policy is decentralized: it runs inside the robot's process and sees only that
-//! robot's belief map and messages. The agent extracts the frontier cells once per decision;
-//! path costs over the robot's own map come from the context on demand, and only reachable
-//! frontiers are ever chosen.
+//! robot's belief map and messages. The agent keeps the frontier set up to date from the
+//! cells each scan and merge change; reachability, path costs and paths over the robot's
+//! own map come from the context on demand, each computed at most once per decision and only
+//! as far as needed, and only reachable frontiers are ever chosen.
 
 mod classic;
 mod learned;
@@ -15,8 +16,9 @@ pub use learned::LearnedPolicy;
 pub use utility::CostUtility;
 
 use rand_chacha::ChaCha8Rng;
+use shared::frontier::FrontierSet;
 use shared::grid::{BeliefGrid, Cell};
-use shared::plan::{DistanceField, Path, Planner, Traversal};
+use shared::plan::{DistanceField, Path, Planner, Reachable, Traversal};
 
 /// What the agent knows about a teammate from its messages.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -38,8 +40,9 @@ pub struct DecisionView<'a> {
     pub belief: &'a BeliefGrid,
     /// This robot's cell.
     pub pose: Cell,
-    /// Frontier cells other than the robot's own cell, row-major (reachable or not).
-    pub frontiers: &'a [Cell],
+    /// The frontier cells of `belief` (reachable or not; the robot's own cell is never a
+    /// candidate even when it is a frontier cell).
+    pub frontiers: &'a FrontierSet,
     /// Per robot index, what this robot heard (its own entry is empty).
     pub teammates: &'a [Teammate],
     /// Sensor range in cells.
@@ -58,17 +61,21 @@ pub struct Scratch<'a> {
     pub planner: &'a mut Planner,
     /// The distance field.
     pub field: &'a mut DistanceField,
+    /// The reachability flood fill.
+    pub reach: &'a mut Reachable,
     /// The reachable frontier cells.
     pub reachable: &'a mut Vec<Cell>,
 }
 
 /// Everything a policy may look at when it decides. Path costs are computed on demand:
-/// [`DecisionCtx::nearest`] stops at the first frontier it reaches, while
-/// [`DecisionCtx::field`] settles every reachable cell once per decision.
+/// [`DecisionCtx::nearest`] stops at the first frontier it reaches,
+/// [`DecisionCtx::reachable_frontiers`] needs only a flood fill, and [`DecisionCtx::field`]
+/// settles every reachable cell, once per decision.
 pub struct DecisionCtx<'a> {
     view: DecisionView<'a>,
     scratch: Scratch<'a>,
     field_ready: bool,
+    reachable_ready: bool,
     /// A path found by [`DecisionCtx::nearest`], reused if that target is chosen.
     found: Option<Path>,
 }
@@ -87,6 +94,7 @@ impl<'a> DecisionCtx<'a> {
             view,
             scratch,
             field_ready: false,
+            reachable_ready: false,
             found: None,
         }
     }
@@ -101,22 +109,36 @@ impl<'a> DecisionCtx<'a> {
         if !self.field_ready {
             let v = &self.view;
             self.scratch.field.compute(v.belief, v.pose, v.traversal);
-            self.scratch.reachable.clear();
-            let field = &*self.scratch.field;
-            self.scratch.reachable.extend(
-                v.frontiers
-                    .iter()
-                    .copied()
-                    .filter(|&c| field.dist(c).is_some()),
-            );
             self.field_ready = true;
         }
         self.scratch.field
     }
 
-    /// The reachable frontier cells, row-major.
+    /// The reachable frontier cells other than the robot's own, row-major: from the field if
+    /// it is already computed, else from a flood fill (same set, without the costs).
     pub fn reachable_frontiers(&mut self) -> &[Cell] {
-        self.field();
+        if !self.reachable_ready {
+            let v = &self.view;
+            let pose = v.pose;
+            self.scratch.reachable.clear();
+            if self.field_ready {
+                let field = &*self.scratch.field;
+                self.scratch.reachable.extend(
+                    v.frontiers
+                        .iter()
+                        .filter(|&c| c != pose && field.dist(c).is_some()),
+                );
+            } else {
+                self.scratch.reach.compute(v.belief, pose, v.traversal);
+                let reach = &*self.scratch.reach;
+                self.scratch.reachable.extend(
+                    v.frontiers
+                        .iter()
+                        .filter(|&c| c != pose && reach.contains(c)),
+                );
+            }
+            self.reachable_ready = true;
+        }
         self.scratch.reachable
     }
 
@@ -124,17 +146,24 @@ impl<'a> DecisionCtx<'a> {
     /// found by a search that stops there.
     pub fn nearest(&mut self) -> Option<Cell> {
         let v = &self.view;
-        let path = self
-            .scratch
-            .planner
-            .nearest(v.belief, v.pose, v.traversal, v.frontiers)?;
+        let (belief, frontiers, traversal) = (v.belief, v.frontiers, v.traversal);
+        let pose_idx = belief.contains(v.pose).then(|| belief.index_of(v.pose));
+        let cells = belief.cells();
+        let path = self.scratch.planner.nearest_by(
+            belief.width(),
+            belief.height(),
+            |i| traversal.passable(cells[i]),
+            v.pose,
+            |i| Some(i) != pose_idx && frontiers.contains_index(i),
+        )?;
         let target = *path.cells.last()?;
         self.found = Some(path);
         Some(target)
     }
 
-    /// The path to `target`: from the search that found it, else from the field, else a
-    /// fresh A* query.
+    /// The path to `target`: from the search that found it, else from the field, else from a
+    /// search stopped at `target` (the same path the field would give: it settles the same
+    /// cells in the same order up to there).
     pub fn path_to(&mut self, target: Cell) -> Option<Path> {
         if let Some(p) = self.found.take()
             && p.cells.last() == Some(&target)
@@ -145,10 +174,31 @@ impl<'a> DecisionCtx<'a> {
             return self.scratch.field.path_to(target);
         }
         let v = &self.view;
-        self.scratch
-            .planner
-            .astar(v.belief, v.pose, target, v.traversal)
+        shortest_path(self.scratch.planner, v.belief, v.pose, target, v.traversal)
     }
+}
+
+/// The shortest path from `start` to `goal` on `belief`, the one a [`DistanceField`] from
+/// `start` gives (a search that stops when it settles `goal`); `None` if unreachable.
+pub fn shortest_path(
+    planner: &mut Planner,
+    belief: &BeliefGrid,
+    start: Cell,
+    goal: Cell,
+    traversal: Traversal,
+) -> Option<Path> {
+    if !belief.contains(goal) {
+        return None;
+    }
+    let goal_idx = belief.index_of(goal);
+    let cells = belief.cells();
+    planner.nearest_by(
+        belief.width(),
+        belief.height(),
+        |i| traversal.passable(cells[i]),
+        start,
+        |i| i == goal_idx,
+    )
 }
 
 /// A policy's decision.
@@ -195,6 +245,13 @@ pub trait Policy {
 
     /// Called when an episode starts.
     fn start_episode(&mut self, _start: &EpisodeStart) {}
+
+    /// True if the robot keeps its target until it reaches it or finds it unreachable (the
+    /// reference's random baseline walks its whole path), rather than deciding again as soon
+    /// as the target stops being a frontier (the async schedule's default).
+    fn commits_to_target(&self) -> bool {
+        false
+    }
 
     /// The observation at the end of an episode (learned policies, for the trainer).
     fn final_observation(&mut self, _ctx: &mut DecisionCtx<'_>) -> Option<StepOut> {
