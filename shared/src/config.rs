@@ -377,6 +377,94 @@ impl TrainPlan {
     }
 }
 
+/// The episodes one persistent episode service plays in a row on one set of processes
+/// (world server plus one process per robot), in order.
+///
+/// The robot processes read the run's configuration once, at start-up, so every episode of a
+/// service must have the same [`RunConfig::process_config`]: what may change from one
+/// episode to the next is what only the world server uses (the map, the start configuration,
+/// the limits, the link model, the outputs). The world server resets the world for each
+/// episode and the robots reset their state at its first wake-up, so an episode played in a
+/// service gives exactly the result it gives alone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ServicePlan {
+    /// Every episode's full configuration.
+    pub episodes: Vec<RunConfig>,
+}
+
+impl ServicePlan {
+    /// The plan file of run `run_id`.
+    pub fn path(run_id: &str) -> String {
+        format!("{}episodes.json", crate::msg::run_dir(run_id))
+    }
+
+    /// Reads a plan file.
+    pub fn read(path: &str) -> Result<Self, ConfigFileError> {
+        read_json(path)
+    }
+
+    /// Writes a plan file.
+    pub fn write(&self, path: &str) -> Result<(), ConfigFileError> {
+        write_json(self, path)
+    }
+
+    /// The directory of run `run_id` where the server reports each finished episode.
+    pub fn done_dir(run_id: &str) -> String {
+        format!("{}done/", crate::msg::run_dir(run_id))
+    }
+
+    /// The report file of the episode at position `index` of the plan of run `run_id`.
+    pub fn done_path(run_id: &str, index: usize) -> String {
+        format!("{}{index}.json", Self::done_dir(run_id))
+    }
+}
+
+/// What the world server reports about one episode of a [`ServicePlan`] once it is over (its
+/// outputs, `result.json` included, are written before this report).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeReport {
+    /// Position in the plan.
+    pub index: usize,
+    /// Why the episode could not be played (bad map, no room for the robots, a transport
+    /// failure), or `None` when it was played and its outputs were written.
+    pub error: Option<String>,
+    /// True if the service stops after this episode (a robot failed or the transport
+    /// broke): the processes cannot be trusted with another episode.
+    pub last: bool,
+    /// When the server started preparing the episode, nanoseconds since the Unix epoch.
+    pub started_unix_ns: u64,
+    /// When its outputs were written, nanoseconds since the Unix epoch.
+    pub finished_unix_ns: u64,
+}
+
+impl RunConfig {
+    /// The part of this configuration the robot processes depend on. The fields only the
+    /// world server reads per episode (map, episode index, limits, link model, sensor noise
+    /// and outputs) are reset to their defaults, so two configurations with equal process
+    /// configurations can share one set of processes ([`ServicePlan`]).
+    pub fn process_config(&self) -> RunConfig {
+        let defaults = RunConfig::default();
+        RunConfig {
+            map: defaults.map,
+            comm: defaults.comm,
+            d1: defaults.d1,
+            d2: defaults.d2,
+            max_ticks: defaults.max_ticks,
+            max_rounds: defaults.max_rounds,
+            los: defaults.los,
+            dropout: defaults.dropout,
+            coverage_target: defaults.coverage_target,
+            out_dir: defaults.out_dir,
+            gif: defaults.gif,
+            result_only: defaults.result_only,
+            episode: defaults.episode,
+            weights_version: defaults.weights_version,
+            epsilon: defaults.epsilon,
+            ..self.clone()
+        }
+    }
+}
+
 /// A configuration that cannot run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]

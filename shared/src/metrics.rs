@@ -52,6 +52,29 @@ pub struct Timing {
     pub rtt_us: Percentiles,
     /// Ticks simulated per second of episode wall time.
     pub ticks_per_second: f64,
+    /// For an episode played in a batch by a persistent episode service: where it stood in
+    /// the batch. `None` for a run of its own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub batch: Option<BatchTiming>,
+}
+
+/// The timing of one episode of a batch played by a persistent episode service (one world
+/// server and one process per robot for many episodes).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct BatchTiming {
+    /// Position of the episode in the batch (0-based).
+    pub index: usize,
+    /// Episodes in the batch.
+    pub episodes: usize,
+    /// Seconds from the launcher starting the batch's processes to this episode's end.
+    pub since_start_s: f64,
+    /// Seconds from the previous episode's end (for the first: from the launcher starting
+    /// the processes, so start-up is included) to this episode's end: the episode's share
+    /// of the batch's wall time.
+    pub share_s: f64,
+    /// Times the processes were started for this batch so far (more than once after a
+    /// robot failure ended a service early).
+    pub starts: u32,
 }
 
 /// Process ids of the run's roles.

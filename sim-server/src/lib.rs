@@ -1,17 +1,18 @@
 //! The world-server process: owns the ground truth, the true poses and the sensor model,
 //! runs the tick clock and the link model, measures coverage, and writes the episode's
-//! outputs. The pure tick loop is [`world`]; [`ipc`] is the only module that touches
+//! outputs. The pure tick loop is [`world`]; [`service`] plays many episodes in a row on
+//! one set of processes, [`train`] a training run; [`ipc`] is the only module that touches
 //! iceoryx2; [`output`] writes files.
 
 pub mod ipc;
 pub mod output;
+pub mod service;
 pub mod train;
 pub mod world;
 
 use anyhow::{Context, Result};
-use shared::config::{RunConfig, config_path};
+use shared::config::{RunConfig, ServicePlan, config_path};
 use std::path::PathBuf;
-use std::time::Duration;
 
 /// Command-line arguments of the world server.
 #[derive(Debug, Clone, clap::Args)]
@@ -39,27 +40,21 @@ pub fn mark_running(run_id: &str, pids: &[u32]) -> Result<()> {
     std::fs::write(&path, serde_json::to_string(pids)?).with_context(|| format!("writing {path}"))
 }
 
-/// Runs one episode as the world server of run `args.run_id`.
+/// Runs the world server of run `args.run_id`: a training run, or the episodes of its
+/// service plan (see [`service`]; without a plan file, the configured episode alone).
 pub fn run(args: &ServerArgs) -> Result<()> {
     let cfg = RunConfig::read(&config_path(&args.run_id))?;
     if cfg.mode == shared::config::RunMode::Train {
         let plan = shared::config::TrainPlan::read(&shared::config::TrainPlan::path(&args.run_id))?;
         return train::run(&args.run_id, &cfg, &plan);
     }
-    let map = shared::map::load(&cfg.map).with_context(|| format!("loading map {}", cfg.map))?;
-    let n = cfg.robots as usize;
-    let mut world = world::World::new(map, cfg.clone())?;
-    let mut ports =
-        ipc::ServerPorts::create(&args.run_id, n, Duration::from_millis(cfg.agent_timeout_ms))?;
-    let pids = ports.wait_hello()?;
-    mark_running(&args.run_id, &pids)?;
-    for (i, pid) in pids.into_iter().enumerate() {
-        world.set_pid(i, pid);
-    }
-    let outputs = world.run(&mut ports)?;
-    output::write_all(&output_dir(&cfg, &args.run_id), &outputs)?;
-    let live: Vec<usize> = (0..n)
-        .filter(|&i| !outputs.result.per_robot[i].failed)
-        .collect();
-    ports.shutdown(&live, u64::MAX)
+    let plan_path = ServicePlan::path(&args.run_id);
+    let plan = if std::path::Path::new(&plan_path).exists() {
+        ServicePlan::read(&plan_path)?
+    } else {
+        ServicePlan {
+            episodes: vec![cfg.clone()],
+        }
+    };
+    service::run(&args.run_id, &cfg, &plan)
 }

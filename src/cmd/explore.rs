@@ -1,6 +1,8 @@
-//! `dme explore`: one exploration episode, one OS process per robot plus the world server.
+//! `dme explore`: exploration episodes, one OS process per robot plus the world server; with
+//! `--episodes N`, N start configurations in a row on one set of processes (a persistent
+//! episode service), one result per episode.
 
-use crate::episode::{preflight, run_episode};
+use crate::episode::{preflight, run_batch, run_episode};
 use anyhow::Result;
 use shared::config::{
     CommModel, DEFAULT_COMM_PERIOD, DEFAULT_D1, DEFAULT_D2, Fault, FaultSpec, MapEncoding,
@@ -109,9 +111,17 @@ pub struct ExploreArgs {
     /// `-N` suffix when another run started in the same second).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Print the result object as JSON on stdout and nothing else there.
+    /// Print the result object as JSON on stdout and nothing else there (with
+    /// `--episodes`, one object per line and episode, JSON Lines, as each episode ends; a
+    /// failed episode prints `{"episode": K, "error": "..."}`).
     #[arg(long)]
     pub json: bool,
+    /// Play this many start configurations, `--episode` to `--episode + N - 1`, one after
+    /// the other on one set of processes (the world server and the robots reset between
+    /// episodes; each result equals that of a separate run). With N > 1 each episode writes
+    /// into `OUT/episode-K/`.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub episodes: u32,
     /// Also write an animated GIF of the episode (`episode.gif`).
     #[arg(long)]
     pub gif: bool,
@@ -201,7 +211,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     };
     if !args.json {
         eprintln!(
-            "dme explore: {} ({}x{} cells at {} m), {} robots, policy {}, comm {}; starting {} processes",
+            "dme explore: {} ({}x{} cells at {} m), {} robots, policy {}, comm {}; starting {} processes{}",
             map.name,
             map.truth.width(),
             map.truth.height(),
@@ -209,15 +219,101 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
             cfg.robots,
             cfg.policy.name(),
             cfg.comm.name(),
-            cfg.robots + 1
+            cfg.robots + 1,
+            if args.episodes > 1 {
+                format!(" for {} episodes", args.episodes)
+            } else {
+                String::new()
+            }
         );
     }
     drop(map);
+    if args.episodes > 1 {
+        return run_many(args, &cfg, &out);
+    }
     let result = run_episode(&cfg, &out, args.episode.run_id.as_deref())?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&result)?);
+        println!("{}", serde_json::to_string(&result)?);
     } else {
         print_summary(&result, &out, args.gif);
+    }
+    Ok(())
+}
+
+/// `dme explore --episodes N`: the start configurations in a row on one set of processes.
+fn run_many(args: &ExploreArgs, cfg: &RunConfig, out: &Path) -> Result<()> {
+    let first = cfg.episode;
+    let episodes: Vec<RunConfig> = (0..args.episodes)
+        .map(|k| {
+            let episode = first + k;
+            RunConfig {
+                episode,
+                out_dir: Some(
+                    out.join(format!("episode-{episode}"))
+                        .to_string_lossy()
+                        .into_owned(),
+                ),
+                ..cfg.clone()
+            }
+        })
+        .collect();
+    let mut episode_s = Vec::new();
+    let mut distances = Vec::new();
+    let mut failures = 0;
+    let stats = run_batch(&episodes, args.episode.run_id.as_deref(), |k, result| {
+        let episode = first + k as u32;
+        match result {
+            Ok(r) => {
+                episode_s.push(r.timing.wall_time_s);
+                distances.push(r.distance_cells);
+                if args.json {
+                    match serde_json::to_string(&r) {
+                        Ok(line) => println!("{line}"),
+                        Err(e) => eprintln!("episode {episode}: {e}"),
+                    }
+                } else {
+                    println!(
+                        "episode {episode}: coverage {:.1} % after {} ticks, distance {:.1} cells ({:.2} m), episode {:.1} ms, batch share {:.1} ms",
+                        100.0 * r.explored_fraction,
+                        r.ticks,
+                        r.distance_cells,
+                        r.distance_m,
+                        1e3 * r.timing.wall_time_s,
+                        1e3 * r.timing.launcher_wall_time_s
+                    );
+                }
+            }
+            Err(e) => {
+                failures += 1;
+                if args.json {
+                    println!(
+                        "{}",
+                        serde_json::json!({ "episode": episode, "error": format!("{e:#}") })
+                    );
+                } else {
+                    eprintln!("episode {episode} failed: {e:#}");
+                }
+            }
+        }
+    })?;
+    if !args.json {
+        episode_s.sort_by(f64::total_cmp);
+        let median = episode_s.get(episode_s.len() / 2).copied().unwrap_or(0.0);
+        let mean = distances.iter().sum::<f64>() / distances.len().max(1) as f64;
+        println!(
+            "dme explore: {} episodes ({} failed) in {:.2} s on {} process start(s): {:.1} episodes/s, median episode {:.1} ms, mean distance {:.1} cells; outputs in {}/episode-K/",
+            stats.episodes,
+            failures,
+            stats.wall_s,
+            stats.starts,
+            stats.episodes as f64 / stats.wall_s.max(1e-9),
+            1e3 * median,
+            mean,
+            out.display()
+        );
+    }
+    if failures > 0 {
+        anyhow::bail!("{failures} of {} episodes failed", stats.episodes);
     }
     Ok(())
 }

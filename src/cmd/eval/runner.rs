@@ -1,13 +1,19 @@
-//! Runs the planned episodes, each as its own process group (world server plus one process
-//! per robot, through `episode::run_episode`), several at once, writing every finished
-//! episode's rows to `episodes.csv` as soon as it ends.
+//! Runs the planned episodes on persistent episode services (`episode::run_batch`: one world
+//! server and one process per robot play many episodes in a row), several services at once,
+//! writing every finished episode's rows to `episodes.csv` as soon as it ends.
 //!
-//! Ctrl-C stops the scheduling of new episodes; the episodes already running are stopped
-//! by their own supervisors, and are not recorded (a rerun plays them again).
+//! The episodes that share a process configuration (robots, policy, checkpoint, map
+//! encoding, ...) are grouped into batches, each batch one service; a group is split into
+//! about as many batches as there are workers, so the workers stay busy. A failed episode is
+//! recorded as failed and the batch goes on.
+//!
+//! Ctrl-C stops the scheduling of new batches; the services already running are stopped
+//! by their own supervisors, and their episodes not yet finished are not recorded (a rerun
+//! plays them again).
 
 use super::plan::{PlannedEpisode, RowKey};
 use super::rows::{CsvWriter, Metrics, Outcome, Row};
-use crate::episode::run_episode;
+use crate::episode::run_batch;
 use crate::launch;
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -89,6 +95,35 @@ fn rows_of(job: &Job, outcome: &Outcome, seed: u64) -> Vec<Row> {
         .collect()
 }
 
+/// Most episodes in one batch: a batch's episodes are recorded as they finish, but a smaller
+/// batch lets an interrupted or failing service lose less.
+const MAX_BATCH: usize = 200;
+
+/// Splits the jobs into batches of job indices: jobs with equal process configurations go
+/// together (in plan order), and each group into `workers` batches of about equal size (at
+/// most [`MAX_BATCH`] each).
+pub fn batches(jobs: &[Job], workers: usize) -> Vec<Vec<usize>> {
+    let mut groups: Vec<(RunConfig, Vec<usize>)> = Vec::new();
+    for (i, job) in jobs.iter().enumerate() {
+        let key = job.cfg.process_config();
+        match groups.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, members)) => members.push(i),
+            None => groups.push((key, vec![i])),
+        }
+    }
+    let mut out = Vec::new();
+    for (_, members) in groups {
+        let n_batches = members
+            .len()
+            .div_ceil(MAX_BATCH)
+            .max(workers.max(1))
+            .min(members.len());
+        let size = members.len().div_ceil(n_batches.max(1));
+        out.extend(members.chunks(size.max(1)).map(<[usize]>::to_vec));
+    }
+    out
+}
+
 fn progress_bar(total: usize) -> ProgressBar {
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
@@ -111,21 +146,43 @@ pub fn run_jobs(jobs: &[Job], opts: &RunnerOptions, writer: &mut CsvWriter) -> R
     let mut stats = RunStats::default();
     let mut first_error: Option<anyhow::Error> = None;
     let mut last_plain_percent = 0;
+    let batches = batches(jobs, opts.jobs);
     std::thread::scope(|scope| {
         let (tx, rx) = mpsc::channel::<(usize, Result<EpisodeResult>)>();
         for _ in 0..opts.jobs.max(1) {
             let tx = tx.clone();
-            let (next, stop) = (&next, &stop);
+            let (next, stop, batches) = (&next, &stop, &batches);
             scope.spawn(move || {
                 loop {
                     if launch::interrupted() || stop.load(Ordering::SeqCst) {
                         break;
                     }
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(job) = jobs.get(i) else { break };
-                    let result = run_episode(&job.cfg, &job.out_dir, None);
-                    if tx.send((i, result)).is_err() {
-                        break;
+                    let b = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(batch) = batches.get(b) else { break };
+                    let episodes: Vec<RunConfig> = batch
+                        .iter()
+                        .map(|&i| RunConfig {
+                            out_dir: Some(jobs[i].out_dir.to_string_lossy().into_owned()),
+                            ..jobs[i].cfg.clone()
+                        })
+                        .collect();
+                    let mut reported = vec![false; batch.len()];
+                    let ran = run_batch(&episodes, None, |k, result| {
+                        reported[k] = true;
+                        let _ = tx.send((batch[k], result));
+                    });
+                    if let Err(e) = ran {
+                        // The processes could not start, or the user interrupted: report
+                        // the episodes this batch did not get to.
+                        if launch::interrupted() {
+                            break;
+                        }
+                        let text = format!("{e:#}");
+                        for (&i, _) in batch.iter().zip(&reported).filter(|(_, r)| !**r) {
+                            if tx.send((i, Err(anyhow::anyhow!("{text}")))).is_err() {
+                                break;
+                            }
+                        }
                     }
                 }
             });

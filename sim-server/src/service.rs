@@ -1,0 +1,154 @@
+//! The persistent episode service: one world server and one process per robot play the
+//! episodes of a [`ServicePlan`] in a row, instead of starting their processes again for
+//! every episode.
+//!
+//! Each episode gets a fresh [`World`] (ground truth, poses, sensor, coverage) and the robots
+//! reset their whole state at its first wake-up, exactly as in a training run, so an episode
+//! played here gives the result it gives alone. After each episode the server writes its
+//! outputs and then an [`EpisodeReport`] into the run directory (atomically, by rename), which
+//! the launcher watches to stream results as they come.
+//!
+//! A failed episode does not poison the next: an episode that cannot be set up (its map does
+//! not load, it has no room for the robots) is reported and the next one starts; an episode
+//! in which a robot failed, or the transport broke, is reported as the service's last, and
+//! the launcher starts fresh processes for the episodes left.
+
+use crate::ipc::ServerPorts;
+use crate::world::World;
+use anyhow::{Context, Result};
+use shared::config::{EpisodeReport, RunConfig, ServicePlan};
+use shared::map::WorldMap;
+use std::collections::HashMap;
+use std::time::Duration;
+
+/// Nanoseconds since the Unix epoch (0 if the clock is before it).
+pub fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// How one episode of the plan went, as far as the service is concerned.
+enum Played {
+    /// Played and its outputs written; `failed` lists the robots that failed in it.
+    Done { failed: Vec<u32> },
+    /// Could not be set up; the processes are unaffected.
+    Skipped(anyhow::Error),
+    /// The transport broke or the outputs could not be written: the service stops.
+    Broken(anyhow::Error),
+}
+
+/// The maps of the plan, each loaded once.
+#[derive(Default)]
+struct MapCache {
+    maps: HashMap<String, WorldMap>,
+}
+
+impl MapCache {
+    fn get(&mut self, spec: &str) -> Result<WorldMap> {
+        if let Some(map) = self.maps.get(spec) {
+            return Ok(map.clone());
+        }
+        let map = shared::map::load(spec).with_context(|| format!("loading map {spec}"))?;
+        self.maps.insert(spec.to_string(), map.clone());
+        Ok(map)
+    }
+}
+
+/// The episode's world, freshly set up.
+fn setup(cfg: &RunConfig, maps: &mut MapCache) -> Result<World> {
+    let map = maps.get(&cfg.map)?;
+    Ok(World::new(map, cfg.clone())?)
+}
+
+fn play(
+    ports: &mut ServerPorts,
+    pids: &[u32],
+    cfg: &RunConfig,
+    maps: &mut MapCache,
+    run_id: &str,
+) -> Played {
+    let mut world = match setup(cfg, maps) {
+        Ok(world) => world,
+        Err(e) => return Played::Skipped(e),
+    };
+    for (i, &pid) in pids.iter().enumerate() {
+        world.set_pid(i, pid);
+    }
+    let outputs = match world.run(ports) {
+        Ok(outputs) => outputs,
+        Err(e) => return Played::Broken(e),
+    };
+    if let Err(e) = crate::output::write_all(&crate::output_dir(cfg, run_id), &outputs) {
+        return Played::Broken(e);
+    }
+    Played::Done {
+        failed: outputs.result.failed_robots.clone(),
+    }
+}
+
+/// Writes `report` to its file in the run directory, atomically.
+fn write_report(run_id: &str, report: &EpisodeReport) -> Result<()> {
+    let path = ServicePlan::done_path(run_id, report.index);
+    let tmp = format!("{path}.tmp");
+    std::fs::write(&tmp, serde_json::to_string(report)?)
+        .with_context(|| format!("writing {tmp}"))?;
+    std::fs::rename(&tmp, &path).with_context(|| format!("renaming {tmp} to {path}"))
+}
+
+/// Plays the episodes of `plan` as the world server of run `run_id`, whose robot processes
+/// were started with configuration `cfg`.
+pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
+    let n = cfg.robots as usize;
+    let process = cfg.process_config();
+    if let Some(k) = plan
+        .episodes
+        .iter()
+        .position(|e| e.process_config() != process)
+    {
+        anyhow::bail!(
+            "episode {k} of the plan needs other robot processes than the run's configuration"
+        );
+    }
+    let done_dir = ServicePlan::done_dir(run_id);
+    std::fs::create_dir_all(&done_dir).with_context(|| format!("creating {done_dir}"))?;
+    let mut ports = ServerPorts::create(run_id, n, Duration::from_millis(cfg.agent_timeout_ms))?;
+    let pids = ports.wait_hello()?;
+    crate::mark_running(run_id, &pids)?;
+    let mut maps = MapCache::default();
+    let mut broken = None;
+    let mut live: Vec<usize> = (0..n).collect();
+    for (index, episode) in plan.episodes.iter().enumerate() {
+        let started_unix_ns = unix_ns();
+        let played = play(&mut ports, &pids, episode, &mut maps, run_id);
+        let (error, last) = match played {
+            Played::Done { failed } => {
+                live.retain(|&i| !failed.contains(&(i as u32)));
+                (None, !failed.is_empty())
+            }
+            Played::Skipped(e) => (Some(format!("{e:#}")), false),
+            Played::Broken(e) => {
+                let text = format!("{e:#}");
+                broken = Some(e);
+                (Some(text), true)
+            }
+        };
+        write_report(
+            run_id,
+            &EpisodeReport {
+                index,
+                error,
+                last,
+                started_unix_ns,
+                finished_unix_ns: unix_ns(),
+            },
+        )?;
+        if last {
+            break;
+        }
+    }
+    if let Some(e) = broken {
+        return Err(e.context("the episode service stopped"));
+    }
+    ports.shutdown(&live, u64::MAX)
+}
