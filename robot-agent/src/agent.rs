@@ -124,7 +124,10 @@ pub struct Agent {
     policy: Box<dyn Policy>,
     rng: ChaCha8Rng,
     field: DistanceField,
+    /// The cells reachable from the robot, grown as cells become passable.
     reach: Reachable,
+    /// True if `reach` is up to date with `belief`.
+    reach_fresh: bool,
     planner: Planner,
     /// The frontier cells of `belief`, kept up to date from `changed`.
     frontiers: FrontierSet,
@@ -202,6 +205,7 @@ impl Agent {
             policy,
             field: DistanceField::default(),
             reach: Reachable::new(),
+            reach_fresh: false,
             planner: Planner::new(),
             frontiers: FrontierSet::default(),
             changed: Vec::new(),
@@ -293,6 +297,7 @@ impl Agent {
         self.belief = Grid::new(width, height, Belief::Unknown);
         self.frontiers.reset(width, height);
         self.changed.clear();
+        self.reach_fresh = false;
         self.fault_pending = self
             .cfg
             .fault
@@ -427,10 +432,23 @@ impl Agent {
         c
     }
 
-    /// Brings the frontier set up to date with the belief changes since the last call.
+    /// Brings the frontier set, and the reachable set if it is kept, up to date with the
+    /// belief changes since the last call. A cell that became passable can only grow the
+    /// reachable set; a reachable cell that stopped being passable (sensor noise, or an
+    /// unknown cell found occupied when planning optimistically) makes it stale.
     fn sync_frontiers(&mut self) {
+        let traversal = self.traversal();
+        let cells = self.belief.cells();
         for &idx in &self.changed {
-            self.frontiers.update(&self.belief, idx as usize);
+            let idx = idx as usize;
+            self.frontiers.update(&self.belief, idx);
+            if self.reach_fresh {
+                if traversal.passable(cells[idx]) {
+                    self.reach.grow_by(|i| traversal.passable(cells[i]), idx);
+                } else if self.reach.contains_index(idx) {
+                    self.reach_fresh = false;
+                }
+            }
         }
         self.changed.clear();
     }
@@ -520,6 +538,7 @@ impl Agent {
             planner,
             field,
             reach,
+            reach_fresh,
             candidates,
             policy,
             ..
@@ -540,6 +559,7 @@ impl Agent {
                 planner,
                 field,
                 reach,
+                reach_fresh,
                 reachable: candidates,
             },
         );

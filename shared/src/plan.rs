@@ -710,11 +710,38 @@ impl Reachable {
         if !inside {
             return;
         }
-        let (w, epoch) = (width as usize, self.epoch);
-        let start_idx = start.y as usize * w + start.x as usize;
-        self.stamp[start_idx] = epoch;
+        let start_idx = start.y as usize * width as usize + start.x as usize;
+        self.stamp[start_idx] = self.epoch;
         self.stack.clear();
         self.stack.push(start_idx as u32);
+        self.fill(&passable);
+    }
+
+    /// Extends the set after the cell with row-major index `idx` became passable: if it
+    /// touches the set, it joins, with everything passable it connects to. As long as
+    /// cells only ever become passable (never the other way), the set then equals a fresh
+    /// [`Reachable::compute_by`] from any cell of it.
+    pub fn grow_by(&mut self, passable: impl Fn(usize) -> bool, idx: usize) {
+        let (w, n_cells) = (self.width as usize, self.stamp.len());
+        if self.epoch == 0 || idx >= n_cells || self.contains_index(idx) || !passable(idx) {
+            return;
+        }
+        let x = idx % w;
+        let touches = (x + 1 < w && self.contains_index(idx + 1))
+            || (idx + w < n_cells && self.contains_index(idx + w))
+            || (x > 0 && self.contains_index(idx - 1))
+            || (idx >= w && self.contains_index(idx - w));
+        if touches {
+            self.stamp[idx] = self.epoch;
+            self.stack.clear();
+            self.stack.push(idx as u32);
+            self.fill(&passable);
+        }
+    }
+
+    /// Floods from the cells on the stack (already in the set) over passable cells.
+    fn fill(&mut self, passable: &impl Fn(usize) -> bool) {
+        let (w, epoch, n_cells) = (self.width as usize, self.epoch, self.stamp.len());
         while let Some(idx) = self.stack.pop() {
             let idx = idx as usize;
             let x = idx % w;
@@ -1227,6 +1254,31 @@ mod tests {
             reach.compute_by(w, h, |i| cells[i], start);
             for (c, _) in grid.iter() {
                 prop_assert_eq!(reach.contains(c), field.dist(c).is_some(), "{}", c);
+            }
+        }
+
+        #[test]
+        fn growing_the_reachable_set_equals_filling_again(
+            (grid, start, _goal) in arb_grid(24),
+            opened in proptest::collection::vec(any::<proptest::sample::Index>(), 0..40),
+        ) {
+            let mut grid = grid;
+            let (w, h) = (grid.width(), grid.height());
+            let mut grown = Reachable::new();
+            {
+                let cells = grid.cells();
+                grown.compute_by(w, h, |i| cells[i], start);
+            }
+            for pick in opened {
+                let idx = pick.index(grid.len());
+                grid[idx] = true;
+                let cells = grid.cells();
+                grown.grow_by(|i| cells[i], idx);
+                let mut fresh = Reachable::new();
+                fresh.compute_by(w, h, |i| cells[i], start);
+                for i in 0..grid.len() {
+                    prop_assert_eq!(grown.contains_index(i), fresh.contains_index(i), "cell {}", i);
+                }
             }
         }
 

@@ -132,6 +132,8 @@ pub struct Sensor {
     epoch: u32,
     /// A scan buffer for [`Sensor::scan_changes`] with noise.
     scratch: Vec<(u32, Belief)>,
+    /// Per template, how many leading cells it shares with the template before it.
+    shared_prefix: Vec<u32>,
 }
 
 impl Sensor {
@@ -176,6 +178,7 @@ impl Sensor {
             slot: Vec::new(),
             epoch: 0,
             scratch: Vec::new(),
+            shared_prefix: Vec::new(),
         };
         sensor.ray_start.push(0);
         for k in 0..n_full {
@@ -190,6 +193,18 @@ impl Sensor {
             .map(|d| i32::from(*d).abs())
             .max()
             .unwrap_or(0);
+        sensor.shared_prefix = (0..n_full)
+            .map(|k| {
+                let before = (k + n_full - 1) % n_full;
+                let a = sensor.ray_start[before] as usize..sensor.ray_start[before + 1] as usize;
+                let b = sensor.ray_start[k] as usize..sensor.ray_start[k + 1] as usize;
+                a.zip(b)
+                    .take_while(|&(i, j)| {
+                        (sensor.dx[i], sensor.dy[i]) == (sensor.dx[j], sensor.dy[j])
+                    })
+                    .count() as u32
+            })
+            .collect();
         sensor
     }
 
@@ -381,9 +396,12 @@ impl Sensor {
     /// Scans `truth` from `pose` like [`Sensor::scan`] and keeps only what is news to
     /// `known` (a map of what earlier scans of the same robot reported): every revealed cell
     /// whose report differs from `known` is written into `known` and appended to `out`, in
-    /// the order [`Sensor::scan`] would report it. Without noise a report always equals the
-    /// truth, so the beams are walked once and cells already known are skipped without
-    /// deduplication; with noise this is [`Sensor::scan`] followed by the comparison.
+    /// the order [`Sensor::scan`] would report it. With noise this is [`Sensor::scan`]
+    /// followed by the comparison. Without noise a report always equals the truth, which
+    /// allows two shortcuts: no deduplication (a cell seen again compares equal), and a beam
+    /// skips the cells it shares with the beam before it (once that beam has written them,
+    /// they are known; if that beam stopped at an obstacle or at the grid's edge inside the
+    /// shared cells, this beam stops there too and reveals nothing new).
     pub fn scan_changes(
         &mut self,
         truth: &TruthGrid,
@@ -430,14 +448,34 @@ impl Sensor {
         let n_full = self.n_templates();
         let (first, count) = self.beam_window(heading_rad);
         let cells = truth.cells();
+        // How far the previous beam got: cells walked, whether an obstacle stopped it, and
+        // its template's length (walking less without an obstacle: the grid's edge).
+        let mut previous: Option<(usize, bool, usize)> = None;
         for j in 0..count {
             let ray = (first + j) % n_full;
             let start = self.ray_start[ray] as usize;
-            let mut end = self.ray_start[ray + 1] as usize;
-            if !inside {
-                end = start + self.in_grid_prefix(truth, pose, start, end);
+            let end = self.ray_start[ray + 1] as usize;
+            let mut skip = 0;
+            if let Some((walked, blocked, length)) = previous {
+                let shared = self.shared_prefix[ray] as usize;
+                let at_obstacle = blocked && walked <= shared;
+                let at_edge = !blocked && walked < length && walked < shared;
+                if at_obstacle || at_edge {
+                    // The previous beam stopped at a cell the two share (an obstacle, or the
+                    // first cell outside the grid): so does this one, after the same cells.
+                    previous = Some((walked, blocked, end - start));
+                    continue;
+                }
+                skip = shared;
             }
-            for &offset in &self.lin[start..end] {
+            let end = if inside {
+                end
+            } else {
+                start + self.in_grid_prefix(truth, pose, start, end)
+            };
+            let mut walked = end - start;
+            let mut blocked = false;
+            for (k, &offset) in self.lin[start..end].iter().enumerate().skip(skip) {
                 let idx = pose_idx.wrapping_add_signed(offset);
                 let state = cells[idx];
                 let b = Belief::from(state);
@@ -446,9 +484,12 @@ impl Sensor {
                     out.push((idx as u32, b));
                 }
                 if state == Truth::Occupied {
+                    walked = k + 1;
+                    blocked = true;
                     break;
                 }
             }
+            previous = Some((walked, blocked, self.ray_start[ray + 1] as usize - start));
         }
     }
 
@@ -841,8 +882,10 @@ mod tests {
             (truth, pose, range) in arb_world(),
             poses in proptest::collection::vec((0i32..64, 0i32..64), 1..6),
             noise in prop_oneof![Just(0.0f64), 0.5f64..2.0],
+            fov_deg in prop_oneof![Just(360.0f64), 30.0f64..330.0],
+            heading in 0.0f64..7.0,
         ) {
-            let cfg = SensorConfig { range, noise_std: noise, ..SensorConfig::default() };
+            let cfg = SensorConfig { range, noise_std: noise, fov_deg, ..SensorConfig::default() };
             let mut sensor = Sensor::new(cfg);
             let mut rng_a = ChaCha8Rng::seed_from_u64(7);
             let mut rng_b = ChaCha8Rng::seed_from_u64(7);
@@ -854,7 +897,7 @@ mod tests {
             for p in route {
                 // Reference: a full scan, then the cells whose report differs, in scan order.
                 let mut scan = Vec::new();
-                sensor.scan(&truth, p, 0.0, &mut rng_a, &mut scan);
+                sensor.scan(&truth, p, heading, &mut rng_a, &mut scan);
                 let mut expected = Vec::new();
                 for (idx, b) in scan {
                     if known_a[idx as usize] != b {
@@ -863,7 +906,7 @@ mod tests {
                     }
                 }
                 let mut got = Vec::new();
-                sensor.scan_changes(&truth, p, 0.0, &mut rng_b, &mut known_b, &mut got);
+                sensor.scan_changes(&truth, p, heading, &mut rng_b, &mut known_b, &mut got);
                 prop_assert_eq!(&got, &expected);
                 prop_assert_eq!(&known_a, &known_b);
             }

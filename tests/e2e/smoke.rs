@@ -132,7 +132,7 @@ fn eval_real_quick_plays_the_smallest_real_maps_within_their_tick_budgets() {
 fn benches_run_quick_and_write_json() {
     let run = TestRun::new("bench");
     std::fs::create_dir_all(&run.out).expect("dir");
-    for (bench, key) in [("ipc", "tick"), ("sim", "rows"), ("train", "rows")] {
+    for (bench, key) in [("ipc", "tick"), ("sim", "reference"), ("train", "rows")] {
         let file = run.out.join(format!("{bench}.json"));
         let status = dme()
             .args(["bench", bench, "--quick", "--out"])
@@ -147,6 +147,15 @@ fn benches_run_quick_and_write_json() {
         assert!(!rows.is_empty(), "bench {bench}: no rows");
         assert!(doc["machine"]["nproc"].as_u64().is_some());
     }
+    // The simulator bench reports its ratios against the reference and the in-process
+    // bound, and its scaling rows.
+    let sim = json(&run.out.join("sim.json"));
+    for row in sim["reference"].as_array().expect("reference rows") {
+        for key in ["batch_ratio", "command_ratio", "over_inproc"] {
+            assert!(row[key].as_f64().is_some_and(|v| v > 0.0), "sim: {key}");
+        }
+    }
+    assert!(sim["scaling"].as_array().is_some_and(|r| !r.is_empty()));
     let ipc = json(&run.out.join("ipc.json"));
     assert!(ipc["leftovers"].as_array().is_some_and(Vec::is_empty));
     // Both transports measured in the same run, with the ratio.

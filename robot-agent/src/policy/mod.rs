@@ -61,8 +61,11 @@ pub struct Scratch<'a> {
     pub planner: &'a mut Planner,
     /// The distance field.
     pub field: &'a mut DistanceField,
-    /// The reachability flood fill.
+    /// The cells reachable from the robot, kept by the agent across decisions.
     pub reach: &'a mut Reachable,
+    /// True if `reach` is up to date with the belief (the agent grows it as cells become
+    /// passable); otherwise the context fills it again when it needs it.
+    pub reach_fresh: &'a mut bool,
     /// The reachable frontier cells.
     pub reachable: &'a mut Vec<Cell>,
 }
@@ -129,7 +132,10 @@ impl<'a> DecisionCtx<'a> {
                         .filter(|&c| c != pose && field.dist(c).is_some()),
                 );
             } else {
-                self.scratch.reach.compute(v.belief, pose, v.traversal);
+                if !*self.scratch.reach_fresh || !self.scratch.reach.contains(pose) {
+                    self.scratch.reach.compute(v.belief, pose, v.traversal);
+                    *self.scratch.reach_fresh = true;
+                }
                 let reach = &*self.scratch.reach;
                 self.scratch.reachable.extend(
                     v.frontiers
