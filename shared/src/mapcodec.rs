@@ -22,6 +22,10 @@ pub enum MapDecodeError {
     /// A full map message has the wrong number of bytes.
     #[error("full map message of {0} bytes for a map of {1} cells")]
     WrongSize(usize, usize),
+    /// A cell carries a code that is no belief state (full maps: a byte above 2; delta
+    /// maps: the 2-bit code 3).
+    #[error("map message holds the invalid cell code {0}")]
+    BadCode(u8),
 }
 
 fn push_varint(out: &mut Vec<u8>, mut v: u64) {
@@ -101,7 +105,8 @@ pub fn encode_delta(
     n
 }
 
-/// Calls `sink(index, belief)` for every known cell of a full map message.
+/// Calls `sink(index, belief)` for every known cell of a full map message. A message that
+/// is refused calls `sink` for no cell.
 pub fn decode_full(
     bytes: &[u8],
     n_cells: usize,
@@ -109,6 +114,9 @@ pub fn decode_full(
 ) -> Result<(), MapDecodeError> {
     if bytes.len() != n_cells {
         return Err(MapDecodeError::WrongSize(bytes.len(), n_cells));
+    }
+    if let Some(&bad) = bytes.iter().find(|&&b| b > 2) {
+        return Err(MapDecodeError::BadCode(bad));
     }
     for (i, &b) in bytes.iter().enumerate() {
         let belief = Belief::from_code(b);
@@ -119,7 +127,8 @@ pub fn decode_full(
     Ok(())
 }
 
-/// Calls `sink(index, belief)` for every cell of a delta message.
+/// Calls `sink(index, belief)` for every cell of a delta message. A message that is
+/// refused calls `sink` for no cell.
 pub fn decode_delta(
     bytes: &[u8],
     n_cells: usize,
@@ -145,11 +154,14 @@ pub fn decode_delta(
     if packed.len() != total.div_ceil(4) {
         return Err(MapDecodeError::Malformed);
     }
+    let code_of = |n: usize| (packed[n / 4] >> (2 * (n % 4))) & 3;
+    if (0..total).any(|n| code_of(n) == 3) {
+        return Err(MapDecodeError::BadCode(3));
+    }
     let mut n = 0usize;
     for (start, len) in runs {
         for idx in start..start + len {
-            let code = (packed[n / 4] >> (2 * (n % 4))) & 3;
-            sink(idx, Belief::from_code(code));
+            sink(idx, Belief::from_code(code_of(n)));
             n += 1;
         }
     }
@@ -192,6 +204,20 @@ mod tests {
     }
 
     #[test]
+    fn invalid_cell_codes_are_rejected() {
+        assert_eq!(
+            decode_full(&[1, 7, 2], 3, |_, _| {}),
+            Err(MapDecodeError::BadCode(7))
+        );
+        // One run of one cell with code 3.
+        assert_eq!(
+            decode_delta(&[1, 0, 1, 0b11], 10, |_, _| {}),
+            Err(MapDecodeError::BadCode(3))
+        );
+        assert_eq!(decode_delta(&[1, 0, 1, 0b10], 10, |_, _| {}), Ok(()));
+    }
+
+    #[test]
     fn delta_out_of_range_is_rejected() {
         let g = Grid::new(10, 10, Belief::Free);
         let mut out = Vec::new();
@@ -221,10 +247,57 @@ mod tests {
             prop_assert_eq!(got, want);
         }
 
+        /// Random bytes decode to cells inside the map or to a typed error, and a refused
+        /// message touches no cell.
         #[test]
-        fn garbage_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..64)) {
-            let _ = decode_delta(&bytes, 100, |_, _| {});
-            let _ = decode_full(&bytes, 100, |_, _| {});
+        fn garbage_decodes_inside_the_map_or_is_refused_whole(
+            bytes in proptest::collection::vec(any::<u8>(), 0..600),
+            n_cells in 1usize..500,
+        ) {
+            for full in [false, true] {
+                let mut touched = Vec::new();
+                let sink = |i: usize, b: Belief| touched.push((i, b));
+                let result = if full {
+                    decode_full(&bytes, n_cells, sink)
+                } else {
+                    decode_delta(&bytes, n_cells, sink)
+                };
+                match result {
+                    Ok(()) => prop_assert!(touched.iter().all(|&(i, _)| i < n_cells)),
+                    Err(e) => {
+                        prop_assert!(touched.is_empty(), "{e}: cells applied before the error");
+                        prop_assert!(matches!(
+                            e,
+                            MapDecodeError::Malformed
+                                | MapDecodeError::OutOfRange(_, _)
+                                | MapDecodeError::WrongSize(_, _)
+                                | MapDecodeError::BadCode(_)
+                        ));
+                    }
+                }
+            }
+        }
+
+        /// A valid delta message with one byte changed still decodes inside the map or is
+        /// refused whole.
+        #[test]
+        fn mutated_delta_messages_are_decoded_or_refused_whole(
+            codes in proptest::collection::vec(0u8..3, 16..300),
+            mask in proptest::collection::vec(any::<bool>(), 300),
+            at in any::<usize>(),
+            value in any::<u8>(),
+        ) {
+            let n = codes.len();
+            let g = grid_from(&codes, n as u32);
+            let mut msg = Vec::new();
+            encode_delta(&g, |i| mask[i], &mut msg);
+            let k = at % msg.len();
+            msg[k] = value;
+            let mut touched = Vec::new();
+            match decode_delta(&msg, n, |i, b| touched.push((i, b))) {
+                Ok(()) => prop_assert!(touched.iter().all(|&(i, _)| i < n)),
+                Err(_) => prop_assert!(touched.is_empty()),
+            }
         }
     }
 }

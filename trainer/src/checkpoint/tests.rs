@@ -113,7 +113,36 @@ fn a_checkpoint_of_another_format_is_refused() {
         serde_json::to_string(&meta).expect("json"),
     )
     .expect("write");
-    assert!(Maddpg::load(dir.path()).is_err());
+    let err = Maddpg::load(dir.path()).err().expect("refused");
+    assert!(
+        format!("{err:#}").contains(&format!("checkpoint format {}", CHECKPOINT_FORMAT + 1)),
+        "{err:#}"
+    );
+}
+
+#[test]
+fn a_checkpoint_of_another_network_layout_is_refused_with_a_clear_error() {
+    // See: issue 13. A checkpoint whose network differs from the one its metadata names
+    // (here: made for a 4-frame actor, relabelled as 3 frames) is refused by name.
+    let dir = ScratchDir::new("ckpt-layout");
+    let net = tiny_net(LearnedKind::DmeDrl);
+    let m = Maddpg::new(net, 2, tiny_cfg(1)).expect("maddpg");
+    let mut meta = m
+        .save(dir.path(), &CheckpointExtra::default())
+        .expect("save");
+    meta.net.hidden += 4;
+    std::fs::write(
+        dir.path().join(META_FILE),
+        serde_json::to_string(&meta).expect("json"),
+    )
+    .expect("write");
+    let err = Maddpg::load(dir.path()).err().expect("refused");
+    assert!(format!("{err:#}").contains("layout"), "{err:#}");
+    // The robots' loader refuses it too, naming the file.
+    let err = robot_agent::checkpoint::load_actor(dir.path())
+        .err()
+        .expect("refused");
+    assert!(format!("{err:#}").contains("actor.safetensors"), "{err:#}");
 }
 
 #[test]

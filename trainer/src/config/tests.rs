@@ -27,35 +27,61 @@ fn json_round_trip_is_exact_and_missing_fields_take_defaults() {
     let partial: TrainConfig = serde_json::from_str(r#"{"gamma": 0.9}"#).expect("parse");
     assert_eq!(partial.gamma, 0.9);
     assert_eq!(partial.tau, 0.01);
-    assert!(serde_json::from_str::<TrainConfig>(r#"{"gama": 0.9}"#).is_err());
+    let err = serde_json::from_str::<TrainConfig>(r#"{"gama": 0.9}"#).expect_err("a typo");
+    assert!(err.to_string().contains("unknown field `gama`"), "{err}");
 }
 
 #[test]
 fn validation_refuses_values_that_cannot_train() {
     let bad = [
-        TrainConfig {
-            gamma: 1.5,
-            ..TrainConfig::default()
-        },
-        TrainConfig {
-            tau: 0.0,
-            ..TrainConfig::default()
-        },
-        TrainConfig {
-            lr_actor: f64::NAN,
-            ..TrainConfig::default()
-        },
-        TrainConfig {
-            batch_size: 0,
-            ..TrainConfig::default()
-        },
-        TrainConfig {
-            adam_beta2: 1.0,
-            ..TrainConfig::default()
-        },
+        (
+            TrainConfig {
+                gamma: 1.5,
+                ..TrainConfig::default()
+            },
+            "gamma",
+        ),
+        (
+            TrainConfig {
+                tau: 0.0,
+                ..TrainConfig::default()
+            },
+            "tau",
+        ),
+        (
+            TrainConfig {
+                lr_actor: f64::NAN,
+                ..TrainConfig::default()
+            },
+            "lr_actor",
+        ),
+        (
+            TrainConfig {
+                batch_size: 0,
+                ..TrainConfig::default()
+            },
+            "batch_size",
+        ),
+        (
+            TrainConfig {
+                adam_beta2: 1.0,
+                ..TrainConfig::default()
+            },
+            "adam_beta2",
+        ),
+        (
+            TrainConfig {
+                ema_decay: 1.0,
+                ..TrainConfig::default()
+            },
+            "ema_decay",
+        ),
     ];
-    for c in bad {
-        assert!(c.validate().is_err(), "{c:?}");
+    for (c, field) in bad {
+        match c.validate() {
+            Err(ConfigError::OutOfRange { field: got, .. }) => assert_eq!(got, field, "{c:?}"),
+            other => panic!("{field}: expected an out-of-range error, got {other:?}"),
+        }
     }
 }
 
