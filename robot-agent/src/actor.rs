@@ -23,7 +23,7 @@
 
 use crate::kernels::encoder::{EncoderShape, PATCH1, PATCH2, encode};
 use crate::kernels::gru::{GruShape, gru_last};
-use crate::obs::{AUX_DIM, LASER_BEAMS, ObsSpec};
+use crate::obs::{AUX_DIM, GLOBAL_FEATURES, LASER_BEAMS, ObsSpec, SECTOR_FEATURES, SF_IS_NEAREST};
 use candle_core::{D, DType, Device, Module, Result, Tensor};
 use candle_nn::{GRU, GRUConfig, Linear, RNN, VarBuilder, VarMap, linear};
 use rand::Rng;
@@ -44,7 +44,7 @@ pub enum LearnedKind {
 }
 
 /// Network sizes and inputs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct NetConfig {
     /// Which policy.
     pub kind: LearnedKind,
@@ -63,6 +63,12 @@ pub struct NetConfig {
     pub embed: usize,
     /// Hidden width of the GRU and the MLP heads.
     pub hidden: usize,
+    /// Weight `beta` of a fixed nearest-frontier prior added to the logits: `beta` on the
+    /// sector holding the nearest reachable frontier (the aux vector's
+    /// `SF_IS_NEAREST` feature), so that an untrained actor already acts like nearest
+    /// frontier and learning adds a residual (0: off, the paper's actor).
+    #[serde(default)]
+    pub nf_prior: f32,
 }
 
 impl NetConfig {
@@ -77,6 +83,7 @@ impl NetConfig {
             enc2: 32,
             embed: 128,
             hidden: 128,
+            nf_prior: 0.0,
         }
     }
 
@@ -347,9 +354,22 @@ impl Actor {
         };
         let h = self.h1.forward(&x)?.relu()?;
         let h = self.h2.forward(&h)?.relu()?;
-        let logits = self.out.forward(&h)?;
+        let mut logits = self.out.forward(&h)?;
+        if self.cfg.nf_prior != 0.0 {
+            logits = (logits
+                + (nearest_sector_indicator(&input.vector)? * f64::from(self.cfg.nf_prior))?)?;
+        }
         mask_logits(&logits, &input.mask)
     }
+}
+
+/// `(B, 8)`: the aux vector's "target is the nearest of all sectors" feature of each
+/// sector (a constant of the observation, not differentiated).
+fn nearest_sector_indicator(vector: &Tensor) -> Result<Tensor> {
+    let cols: Vec<Tensor> = (0..N_SECTORS)
+        .map(|k| vector.narrow(1, GLOBAL_FEATURES + SECTOR_FEATURES * k + SF_IS_NEAREST, 1))
+        .collect::<Result<_>>()?;
+    Ok(Tensor::cat(&cols, 1)?.detach())
 }
 
 /// Sets logits of masked sectors (mask 0) to [`MASKED_LOGIT`]; gradients flow only through
@@ -555,6 +575,32 @@ mod tests {
                 } else {
                     assert_eq!(*v as f64, MASKED_LOGIT as f32 as f64);
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn a_strong_nf_prior_makes_an_untrained_actor_pick_the_nearest_sector() {
+        use crate::obs::{GLOBAL_FEATURES, SECTOR_FEATURES, SF_IS_NEAREST};
+        for kind in [LearnedKind::DmeDrl, LearnedKind::Maddpg] {
+            let cfg = NetConfig {
+                nf_prior: 50.0,
+                ..NetConfig::new(kind)
+            };
+            let rt = ActorRuntime::new(&cfg, 1).expect("actor");
+            let frames = vec![0.5; cfg.obs.frames * cfg.obs.frame_len()];
+            for nearest in [1, 6] {
+                let mut vector = vec![0.1; cfg.vector_len()];
+                for k in 0..N_SECTORS {
+                    vector[GLOBAL_FEATURES + SECTOR_FEATURES * k + SF_IS_NEAREST] =
+                        if k == nearest { 1.0 } else { 0.0 };
+                }
+                let mask = [true; N_SECTORS];
+                let l = rt.logits(&frames, &vector, &mask).expect("logits");
+                let best = (0..N_SECTORS)
+                    .max_by(|&a, &b| l[a].total_cmp(&l[b]))
+                    .expect("a sector");
+                assert_eq!(best, nearest, "{kind:?}: {l:?}");
             }
         }
     }

@@ -203,6 +203,11 @@ pub struct TrainArgs {
     /// view only, as in the paper).
     #[arg(long, default_value_t = NetConfig::new(LearnedKind::DmeDrl).obs.local_window)]
     pub local_window: usize,
+    /// Weight of a fixed nearest-frontier prior added to the actor's logits (on the sector
+    /// of the nearest reachable frontier), so that an untrained actor acts like nearest
+    /// frontier and training learns a residual (0: off, the paper's actor).
+    #[arg(long, default_value_t = 0.0)]
+    pub nf_prior: f32,
     /// Train an ablation of DME-DRL: no-cnn (no map input: the actor is an MLP over the
     /// aux vector), no-gru (one frame, K = 1), no-mates (frames without the teammate
     /// channel).
@@ -359,6 +364,13 @@ impl TrainArgs {
         net.obs.frames = self.frames;
         net.obs.local_window = self.local_window;
         net.hidden = self.hidden;
+        if !(self.nf_prior.is_finite() && self.nf_prior >= 0.0) {
+            bail!(
+                "--nf-prior must be a finite number >= 0, not {}",
+                self.nf_prior
+            );
+        }
+        net.nf_prior = self.nf_prior;
         if self.ablation != Ablation::None {
             if kind != LearnedKind::DmeDrl {
                 bail!("--ablation applies to --policy dme-drl only");
