@@ -177,7 +177,7 @@ pub struct BenchIpcArgs {
     #[arg(long, value_enum, default_value_t = Part::All)]
     pub part: Part,
     /// Where to write the JSON report
-    #[arg(long, value_name = "FILE", default_value = "bench-ipc.json")]
+    #[arg(long, value_name = "FILE", default_value = "runs/bench-ipc.json")]
     pub out: PathBuf,
     /// Skip the iceoryx2 busy-polling rows (each busy-polling process burns a core)
     #[arg(long)]
@@ -760,6 +760,9 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
     };
     print_report(&doc, &args.out);
     let json = serde_json::to_string_pretty(&doc).context("serialising the report")?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     std::fs::write(&args.out, json + "\n")
         .with_context(|| format!("writing {}", args.out.display()))?;
     if !doc.leftovers.is_empty() {
