@@ -1,7 +1,25 @@
 //! Smoke tests of the evaluation suites and the benchmarks as a user runs them (`--quick`):
 //! they complete, write their JSON and report files, and leave nothing behind.
 
-use crate::util::{TestRun, dme};
+use crate::util::{TestRun, dme, left_behind, run_ids_of};
+use std::path::Path;
+
+/// Runs `dme eval ARGS --out OUT` to success and checks that no run of it left shared
+/// memory or a run directory behind (its run ids are its own, made from its pid).
+fn eval_ok(args: &[&str], out: &Path) {
+    let child = dme()
+        .arg("eval")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .spawn()
+        .expect("dme eval starts");
+    let pid = child.id();
+    let status = child.wait_with_output().expect("dme eval runs").status;
+    assert!(status.success(), "dme eval {args:?}: {status}");
+    let left = left_behind(&run_ids_of(pid));
+    assert!(left.is_empty(), "dme eval {args:?} left {left:?}");
+}
 
 fn json(path: &std::path::Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -12,14 +30,8 @@ fn json(path: &std::path::Path) -> serde_json::Value {
 fn eval_quick_writes_the_report_tables_and_figures() {
     let run = TestRun::new("evq");
     let out = run.out.join("eval");
-    let status = dme()
-        .args([
-            "eval", "--suite", "paper", "--quick", "--jobs", "2", "--out",
-        ])
-        .arg(&out)
-        .status()
-        .expect("dme eval runs");
-    assert!(status.success());
+    let args = ["--suite", "paper", "--quick", "--jobs", "2"];
+    eval_ok(&args, &out);
     for f in [
         "episodes.csv",
         "report.md",
@@ -36,36 +48,45 @@ fn eval_quick_writes_the_report_tables_and_figures() {
     let rows = std::fs::read_to_string(out.join("episodes.csv")).expect("csv");
     let n = rows.lines().count();
     assert!(n > 10, "only {n} rows");
-    // Rerunning resumes: nothing new to run, same rows.
-    let status = dme()
-        .args([
-            "eval", "--suite", "paper", "--quick", "--jobs", "2", "--out",
-        ])
-        .arg(&out)
-        .status()
-        .expect("dme eval reruns");
-    assert!(status.success());
+    // Rerunning resumes: nothing new to run, the same rows byte for byte.
+    eval_ok(&args, &out);
     assert_eq!(
-        std::fs::read_to_string(out.join("episodes.csv"))
-            .expect("csv")
-            .lines()
-            .count(),
-        n
+        std::fs::read_to_string(out.join("episodes.csv")).expect("csv"),
+        rows
     );
+    // An interrupted evaluation (rows deleted) runs exactly the missing episodes again,
+    // with the same results.
+    let kept: String = rows.lines().take(n - 3).map(|l| format!("{l}\n")).collect();
+    std::fs::write(out.join("episodes.csv"), kept).expect("truncate");
+    eval_ok(&args, &out);
+    let mut again: Vec<String> = std::fs::read_to_string(out.join("episodes.csv"))
+        .expect("csv")
+        .lines()
+        .map(|l| strip_wall_time(l, &rows))
+        .collect();
+    let mut want: Vec<String> = rows.lines().map(|l| strip_wall_time(l, &rows)).collect();
+    again.sort();
+    want.sort();
+    assert_eq!(again, want, "the re-run rows differ from the first run's");
+}
+
+/// A CSV row without its wall-time columns (the only ones a re-run may change).
+fn strip_wall_time(line: &str, csv: &str) -> String {
+    let header: Vec<&str> = csv.lines().next().unwrap_or_default().split(',').collect();
+    line.split(',')
+        .zip(&header)
+        .filter(|(_, h)| !h.contains("wall"))
+        .map(|(v, _)| v)
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 #[test]
 fn eval_real_quick_plays_the_smallest_real_maps_within_their_tick_budgets() {
     let run = TestRun::new("evr");
     let out = run.out.join("eval");
-    let eval = || {
-        dme()
-            .args(["eval", "--suite", "real", "--quick", "--jobs", "2", "--out"])
-            .arg(&out)
-            .status()
-            .expect("dme eval runs")
-    };
-    assert!(eval().success());
+    let args = ["--suite", "real", "--quick", "--jobs", "2"];
+    eval_ok(&args, &out);
     for f in [
         "episodes.csv",
         "report.md",
@@ -122,10 +143,10 @@ fn eval_real_quick_plays_the_smallest_real_maps_within_their_tick_budgets() {
     assert!(doc["results"].get("comm").is_none());
     let report = std::fs::read_to_string(out.join("report.md")).expect("report");
     assert!(report.contains("ceil(0.5 x reachable cells)"));
-    // Rerunning resumes: nothing new to run, same rows.
-    assert!(eval().success());
+    // Rerunning resumes: nothing new to run, the same rows byte for byte.
+    eval_ok(&args, &out);
     let again = std::fs::read_to_string(out.join("episodes.csv")).expect("csv");
-    assert_eq!(again.lines().count(), n);
+    assert_eq!(again, rows);
 }
 
 #[test]

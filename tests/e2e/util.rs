@@ -1,7 +1,6 @@
 //! Helpers for the end-to-end tests: find the `dme` binary, give every test its own run id
 //! and output directory, and check that nothing is left in `/dev/shm` afterwards.
 
-use dme::launch::leftovers;
 use shared::metrics::EpisodeResult;
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -56,9 +55,46 @@ impl TestRun {
     }
 }
 
+/// What a run left in `/dev/shm` and in the runs root (`/tmp/dme-iox2/`): every entry whose
+/// name contains `needle` (a run id, or the `r<pid>x` start of the ids a launcher makes).
+/// Reads the directories itself rather than through the code under test, and fails the
+/// test if `/dev/shm` cannot be read (an empty answer must mean "nothing left").
+pub fn left_behind(needle: &str) -> Vec<String> {
+    let shm = std::fs::read_dir("/dev/shm").unwrap_or_else(|e| panic!("reading /dev/shm: {e}"));
+    let mut left: Vec<String> = shm
+        .map(|e| {
+            e.expect("a /dev/shm entry")
+                .file_name()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .filter(|n| n.contains(needle))
+        .map(|n| format!("/dev/shm/{n}"))
+        .collect();
+    if let Ok(runs) = std::fs::read_dir(shared::msg::RUNS_ROOT) {
+        left.extend(
+            runs.map(|e| {
+                e.expect("a runs-root entry")
+                    .file_name()
+                    .to_string_lossy()
+                    .into_owned()
+            })
+            .filter(|n| n.contains(needle))
+            .map(|n| format!("{}{n}", shared::msg::RUNS_ROOT)),
+        );
+    }
+    left
+}
+
+/// The start `r<pid>x` of every run id the launcher process `pid` makes (see
+/// `dme::launch::new_run_id`), for leak checks of commands that pick their own run ids.
+pub fn run_ids_of(pid: u32) -> String {
+    format!("r{pid}x")
+}
+
 impl Drop for TestRun {
     fn drop(&mut self) {
-        let left = leftovers(&self.id);
+        let left = left_behind(&self.id);
         let dir_left = std::path::Path::new(&shared::msg::run_dir(&self.id)).exists();
         dme::launch::cleanup_run(&self.id);
         let _ = std::fs::remove_dir_all(&self.out);
