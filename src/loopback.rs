@@ -9,6 +9,25 @@ use shared::metrics::EpisodeResult;
 use shared::msg::WakeView;
 use sim_server::world::{Answer, EpisodeOutputs, Reply, Transport, Wake, World};
 
+/// One peer message as it was sent, with both robots' cells at that tick.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SentMessage {
+    /// The tick of the wake-up during which it was sent.
+    pub tick: u64,
+    /// Sender and receiver.
+    pub from: usize,
+    /// Receiver.
+    pub to: usize,
+    /// A `PeerKind` as `u32`.
+    pub kind: u32,
+    /// Header plus payload bytes: what the bytes counters must add up.
+    pub bytes: u64,
+    /// Sender's cell.
+    pub from_cell: shared::grid::Cell,
+    /// Receiver's cell.
+    pub to_cell: shared::grid::Cell,
+}
+
 /// Every agent of a team, driven directly.
 pub struct Loopback {
     agents: Vec<Agent>,
@@ -16,6 +35,8 @@ pub struct Loopback {
     out: Vec<PeerMsg>,
     /// Trajectory segments the agents produced, by robot (training episodes).
     pub traj: Vec<Vec<TrajStep>>,
+    /// Every peer message sent, in order (for tests of the communication rules).
+    pub sent: Vec<SentMessage>,
 }
 
 impl Loopback {
@@ -33,6 +54,7 @@ impl Loopback {
             inboxes: vec![Vec::new(); n],
             out: Vec::new(),
             traj: vec![Vec::new(); n],
+            sent: Vec::new(),
         })
     }
 
@@ -72,8 +94,22 @@ impl Transport for Loopback {
                 }),
             ));
         }
+        let tick = wakes.first().map_or(0, |w| w.header.tick);
+        let header_bytes = std::mem::size_of::<shared::msg::PeerHeader>() as u64;
         for m in sent {
-            if let Some(inbox) = self.inboxes.get_mut(m.header.to as usize) {
+            let (from, to) = (m.header.from as usize, m.header.to as usize);
+            if let (Some(a), Some(b)) = (self.agents.get(from), self.agents.get(to)) {
+                self.sent.push(SentMessage {
+                    tick,
+                    from,
+                    to,
+                    kind: m.header.kind,
+                    bytes: header_bytes + m.payload.len() as u64,
+                    from_cell: a.pose(),
+                    to_cell: b.pose(),
+                });
+            }
+            if let Some(inbox) = self.inboxes.get_mut(to) {
                 inbox.push(m);
             }
         }
@@ -138,6 +174,148 @@ mod tests {
             v
         };
         assert_eq!(strip(&a.result), strip(&b.result), "{what}: results differ");
+    }
+
+    /// See: issue 13. The layered model's rules, checked per message rather than through a
+    /// total that happens to compare one way on one map: no map message to a peer beyond the
+    /// map radius, no position message beyond the position radius, and the byte counters
+    /// are exactly the header plus payload of the messages sent.
+    #[test]
+    fn every_message_respects_its_radius_and_every_byte_is_counted() {
+        use shared::msg::PeerKind;
+        let cases = [
+            (CommModel::Lc, MapEncoding::Full, 20.0, 60.0),
+            (CommModel::Lc, MapEncoding::Delta, 12.0, 40.0),
+            (CommModel::Cc, MapEncoding::Full, 20.0, 60.0),
+            (CommModel::Cc, MapEncoding::Delta, 20.0, 30.0),
+        ];
+        for (comm, coding, d1, d2) in cases {
+            let cfg = RunConfig {
+                map: MAP.into(),
+                comm,
+                map_encoding: coding,
+                d1,
+                d2,
+                // Every robot is woken every tick, so each one's cell is current when a
+                // message is logged.
+                wake: WakeMode::EveryTick,
+                seed: 4,
+                ..RunConfig::default()
+            };
+            let what = format!("{comm:?}/{coding:?} d1 {d1} d2 {d2}");
+            let (out, lb) = run_in_process(&cfg).expect("runs");
+            let r = &out.result;
+            let map_msgs: Vec<_> = lb
+                .sent
+                .iter()
+                .filter(|m| m.kind == PeerKind::Map as u32)
+                .collect();
+            let pos_msgs: Vec<_> = lb
+                .sent
+                .iter()
+                .filter(|m| m.kind == PeerKind::Position as u32)
+                .collect();
+            assert_eq!(
+                map_msgs.len() + pos_msgs.len(),
+                lb.sent.len(),
+                "{what}: unknown kind"
+            );
+            assert!(
+                !map_msgs.is_empty(),
+                "{what}: no map message, the test sees nothing"
+            );
+            let map_r = cfg.map_radius().expect("a map radius");
+            for m in &map_msgs {
+                let d = m.from_cell.dist(m.to_cell);
+                assert!(
+                    d <= map_r,
+                    "{what}: map message at distance {d} > {map_r}: {m:?}"
+                );
+            }
+            for m in &pos_msgs {
+                let d = m.from_cell.dist(m.to_cell);
+                let r = cfg
+                    .position_radius()
+                    .expect("positions are sent only under LC");
+                assert!(
+                    d <= r,
+                    "{what}: position message at distance {d} > {r}: {m:?}"
+                );
+            }
+            let sum = |msgs: &[&SentMessage]| msgs.iter().map(|m| m.bytes).sum::<u64>();
+            assert_eq!(r.bytes_map, sum(&map_msgs), "{what}: map bytes");
+            assert_eq!(r.bytes_position, sum(&pos_msgs), "{what}: position bytes");
+            assert_eq!(
+                r.bytes_total,
+                r.bytes_map + r.bytes_position,
+                "{what}: total"
+            );
+            assert_eq!(
+                r.messages_map,
+                map_msgs.len() as u64,
+                "{what}: map messages"
+            );
+            assert_eq!(
+                r.messages_position,
+                pos_msgs.len() as u64,
+                "{what}: position messages"
+            );
+            if comm == CommModel::Lc {
+                assert!(
+                    pos_msgs.iter().any(|m| m.from_cell.dist(m.to_cell) > map_r),
+                    "{what}: no position-only message between D1 and D2: the layer is untested"
+                );
+            }
+        }
+    }
+
+    /// Runs in process so that it can read every agent's belief map (the oracle-equivalence
+    /// test shows the in-process run equals the real processes).
+    #[test]
+    fn merged_maps_never_contain_cells_that_no_robot_sensed() {
+        use shared::grid::Belief;
+        for (comm, coding) in [
+            (CommModel::Cc, MapEncoding::Full),
+            (CommModel::Cc, MapEncoding::Delta),
+            (CommModel::Lc, MapEncoding::Delta),
+        ] {
+            let cfg = RunConfig {
+                map: "gen:office:seed=3:size=120x120".into(),
+                comm,
+                map_encoding: coding,
+                seed: 8,
+                ..RunConfig::default()
+            };
+            let (out, team) = run_in_process(&cfg).expect("runs");
+            assert!(out.result.bytes_map > 0);
+            // Generated maps have no unreachable free cell, so a robot's own sensing accounts
+            // for exactly `sensed_free` of its free cells; anything beyond came from a peer.
+            let mut merged_somewhere = false;
+            for (r, agent) in team.agents().iter().enumerate() {
+                for (i, &b) in agent.belief().cells().iter().enumerate() {
+                    if b.is_known() {
+                        // The team map is the union of what the robots sensed themselves.
+                        assert_eq!(
+                            out.team[i], b,
+                            "{comm:?}/{coding:?}: cell {i} unknown to every sensor"
+                        );
+                    }
+                }
+                let known_free = agent
+                    .belief()
+                    .cells()
+                    .iter()
+                    .filter(|b| **b == Belief::Free)
+                    .count();
+                let own = out.result.per_robot[r].sensed_free;
+                assert!(
+                    known_free >= own,
+                    "{comm:?}/{coding:?}: robot {r} lost cells"
+                );
+                merged_somewhere |= known_free > own;
+            }
+            assert!(merged_somewhere);
+        }
     }
 
     #[test]

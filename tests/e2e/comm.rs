@@ -1,10 +1,9 @@
-//! Layered communication through real processes: bytes are counted and compare as the
-//! models say; merged maps never hold cells nobody sensed.
+//! Layered communication through real processes: no communication sends nothing, and the
+//! map encoding changes bytes but not behaviour. (The per-message radius rules, the byte
+//! accounting and the merge rule are checked in process, where every message and belief is
+//! visible: see the tests of `src/loopback.rs`.)
 
 use crate::util::TestRun;
-use dme::loopback::run_in_process;
-use shared::config::{CommModel, MapEncoding, RunConfig};
-use shared::grid::Belief;
 
 const SMALL: &str = "gen:office:seed=3:size=120x120";
 
@@ -15,80 +14,48 @@ fn no_communication_sends_zero_bytes() {
     assert_eq!(r.messages_map + r.messages_position, 0);
 }
 
+/// The map encoding changes how many bytes a map message takes, never what the robots do:
+/// full and delta runs walk the same trajectories, tick for tick.
 #[test]
-fn layered_sends_fewer_bytes_than_complete_and_delta_fewer_than_full() {
-    let base = ["--map", SMALL, "--seed", "4", "--robots", "3"];
-    let cc = TestRun::new("cc").explore_ok(&[&base[..], &["--comm", "cc"]].concat());
-    let lc = TestRun::new("lc").explore_ok(&[&base[..], &["--comm", "lc"]].concat());
-    assert!(cc.bytes_total > 0);
-    assert!(
-        lc.bytes_total < cc.bytes_total,
-        "lc {} vs cc {}",
-        lc.bytes_total,
-        cc.bytes_total
-    );
-    let full = TestRun::new("full")
-        .explore_ok(&[&base[..], &["--comm", "cc", "--map-encoding", "full"]].concat());
-    let delta = TestRun::new("delta")
-        .explore_ok(&[&base[..], &["--comm", "cc", "--map-encoding", "delta"]].concat());
-    assert!(delta.bytes_map > 0);
-    assert!(
-        delta.bytes_map < full.bytes_map,
-        "delta {} vs full {}",
-        delta.bytes_map,
-        full.bytes_map
-    );
-    // Bytes are real message bytes: header plus payload. A full map message on this map is
-    // the header plus one byte per cell.
-    let cells = u64::from(full.map.width) * u64::from(full.map.height);
-    let header = std::mem::size_of::<shared::msg::PeerHeader>() as u64;
-    assert_eq!(full.bytes_map, full.messages_map * (cells + header));
-}
-
-/// Runs in process (the loopback oracle, which the oracle-equivalence test shows gives the
-/// same result as the real processes) so that it can read every agent's belief map.
-#[test]
-fn merged_maps_never_contain_cells_that_no_robot_sensed() {
-    for (comm, coding) in [
-        (CommModel::Cc, MapEncoding::Full),
-        (CommModel::Cc, MapEncoding::Delta),
-        (CommModel::Lc, MapEncoding::Delta),
-    ] {
-        let cfg = RunConfig {
-            map: SMALL.into(),
-            comm,
-            map_encoding: coding,
-            seed: 8,
-            ..RunConfig::default()
+fn full_and_delta_encodings_give_identical_trajectories_and_delta_fewer_bytes() {
+    for comm in ["cc", "lc"] {
+        let base = [
+            "--map", SMALL, "--seed", "4", "--robots", "3", "--comm", comm,
+        ];
+        let full_run = TestRun::new("full");
+        let full = full_run.explore_ok(&[&base[..], &["--map-encoding", "full"]].concat());
+        let delta_run = TestRun::new("delta");
+        let delta = delta_run.explore_ok(&[&base[..], &["--map-encoding", "delta"]].concat());
+        assert_eq!(full.ticks, delta.ticks, "{comm}");
+        assert_eq!(full.distance_cells, delta.distance_cells, "{comm}");
+        assert_eq!(full.per_robot, delta.per_robot, "{comm}");
+        assert_eq!(full.messages_map, delta.messages_map, "{comm}");
+        let trajectory = |run: &TestRun| {
+            std::fs::read_to_string(run.out.join("trajectory.csv")).expect("trajectory.csv")
         };
-        let (out, team) = run_in_process(&cfg).expect("runs");
-        assert!(out.result.bytes_map > 0);
-        // Generated maps have no unreachable free cell, so a robot's own sensing accounts
-        // for exactly `sensed_free` of its free cells; anything beyond came from a peer.
-        let mut merged_somewhere = false;
-        for (r, agent) in team.agents().iter().enumerate() {
-            for (i, &b) in agent.belief().cells().iter().enumerate() {
-                if b.is_known() {
-                    // The team map is the union of what the robots sensed themselves.
-                    assert_eq!(
-                        out.team[i], b,
-                        "{comm:?}/{coding:?}: cell {i} unknown to every sensor"
-                    );
-                }
-            }
-            let known_free = agent
-                .belief()
-                .cells()
-                .iter()
-                .filter(|b| **b == Belief::Free)
-                .count();
-            let own = out.result.per_robot[r].sensed_free;
-            assert!(
-                known_free >= own,
-                "{comm:?}/{coding:?}: robot {r} lost cells"
-            );
-            merged_somewhere |= known_free > own;
+        assert_eq!(
+            trajectory(&full_run),
+            trajectory(&delta_run),
+            "{comm}: trajectories"
+        );
+        assert!(delta.bytes_map > 0, "{comm}");
+        assert!(
+            delta.bytes_map < full.bytes_map,
+            "{comm}: delta {} vs full {}",
+            delta.bytes_map,
+            full.bytes_map
+        );
+        // Bytes are real message bytes: header plus payload. A full map message on this map
+        // is the header plus one byte per cell; totals add up.
+        let cells = u64::from(full.map.width) * u64::from(full.map.height);
+        let header = std::mem::size_of::<shared::msg::PeerHeader>() as u64;
+        assert_eq!(
+            full.bytes_map,
+            full.messages_map * (cells + header),
+            "{comm}"
+        );
+        for r in [&full, &delta] {
+            assert_eq!(r.bytes_total, r.bytes_map + r.bytes_position, "{comm}");
         }
-        assert!(merged_somewhere);
     }
 }
