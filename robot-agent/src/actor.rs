@@ -355,11 +355,21 @@ impl Actor {
         let h = self.h1.forward(&x)?.relu()?;
         let h = self.h2.forward(&h)?.relu()?;
         let mut logits = self.out.forward(&h)?;
-        if self.cfg.nf_prior != 0.0 {
-            logits = (logits
-                + (nearest_sector_indicator(&input.vector)? * f64::from(self.cfg.nf_prior))?)?;
+        if let Some(prior) = self.prior_logits(&input.vector)? {
+            logits = (logits + prior)?;
         }
         mask_logits(&logits, &input.mask)
+    }
+
+    /// The fixed nearest-frontier prior the actor adds to its logits, `(B, 8)` (`None`
+    /// without one): `nf_prior` on the nearest sector of each row, 0 elsewhere.
+    pub fn prior_logits(&self, vector: &Tensor) -> Result<Option<Tensor>> {
+        if self.cfg.nf_prior == 0.0 {
+            return Ok(None);
+        }
+        Ok(Some(
+            (nearest_sector_indicator(vector)? * f64::from(self.cfg.nf_prior))?,
+        ))
     }
 }
 

@@ -14,7 +14,8 @@
 //!   - `gumbel-st`: `a_i` = straight-through Gumbel-softmax of the online actor on `o_i`
 //!     (forward one-hot, gradient of the soft sample), loss `-mean Q(o, a)`;
 //!
-//!   plus `actor_reg * mean(logits^2 over unmasked sectors)`; clip; Adam step of the
+//!   plus `actor_reg * mean(logits^2 over unmasked sectors)` (of the learned part of the
+//!   logits when the actor has a nearest-frontier prior); clip; Adam step of the
 //!   actor's variables only.
 //! - Soft update of both targets with `tau` after every update.
 //!
@@ -478,9 +479,15 @@ impl Maddpg {
         };
         // Logit regulariser over unmasked sectors (openai/maddpg p_reg; masked logits are
         // -1e9 and zeroed here).
+        // With a nearest-frontier prior, only the learned part is regularised (towards the
+        // prior), not the prior itself.
         let mask = &input.mask;
         let unmasked = f64::from(mask.sum_all()?.to_scalar::<f32>()?).max(1.0);
-        let reg = ((&logits * mask)?.sqr()?.sum_all()? / unmasked)?;
+        let learned = match self.actor.prior_logits(&input.vector)? {
+            Some(prior) => (&logits - prior)?,
+            None => logits.clone(),
+        };
+        let reg = ((learned * mask)?.sqr()?.sum_all()? / unmasked)?;
         pg_loss + (reg * self.cfg.actor_reg)?
     }
 
