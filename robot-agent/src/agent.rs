@@ -126,6 +126,8 @@ pub struct Agent {
     stats: AgentStats,
     fault_pending: bool,
     tick: u64,
+    /// Tick of the episode's latest decision (for the duration of an action).
+    last_decision_tick: Option<u64>,
     pid: u32,
     last_decision: Option<DecisionRecord>,
     mode: EpisodeMode,
@@ -152,6 +154,8 @@ pub struct TrajStep {
     pub step: StepOut,
     /// Reward earned by the previous action (w1 * new cells + w2 * cells walked).
     pub reward_prev: f32,
+    /// Ticks the previous action lasted (since the previous decision; 0 at the first).
+    pub ticks_prev: u32,
     /// 0: an ordinary step; 1: final observation, the episode reached its coverage target
     /// (terminal); 2: final observation, the episode was cut short (truncated).
     pub done: u32,
@@ -198,6 +202,7 @@ impl Agent {
             stash: Vec::new(),
             stats: AgentStats::default(),
             tick: 0,
+            last_decision_tick: None,
             pid: std::process::id(),
             last_decision: None,
             mode: EpisodeMode::Explore,
@@ -269,6 +274,7 @@ impl Agent {
         self.new_cells = 0;
         self.walked = 0.0;
         self.round = 0;
+        self.last_decision_tick = None;
         self.traj = None;
         self.policy.start_episode(&EpisodeStart {
             episode,
@@ -479,14 +485,25 @@ impl Agent {
         f(policy.as_mut(), &mut ctx)
     }
 
+    /// Ticks since the previous decision (0 before the first), and restarts the count.
+    fn take_action_ticks(&mut self) -> u32 {
+        let ticks = self.last_decision_tick.map_or(0, |t| {
+            u32::try_from(self.tick.saturating_sub(t)).unwrap_or(u32::MAX)
+        });
+        self.last_decision_tick = Some(self.tick);
+        ticks
+    }
+
     fn record_final(&mut self, done: u32) {
         let reward_prev = self.take_reward();
+        let ticks_prev = self.take_action_ticks();
         if let Some(step) = self.with_policy(|p, ctx| p.final_observation(ctx)) {
             self.traj = Some(TrajStep {
                 episode: self.episode,
                 round: self.round,
                 step,
                 reward_prev,
+                ticks_prev,
                 done,
                 weights_version: self.weights_version,
             });
@@ -503,6 +520,7 @@ impl Agent {
         self.dirty = false;
         self.macro_done = false;
         let reward_prev = self.take_reward();
+        let ticks_prev = self.take_action_ticks();
         let (choice, planned, record) = self.with_policy(|policy, ctx| {
             let choice = policy.choose(ctx);
             let planned = choice.and_then(|c| ctx.path_to(c.target).map(|p| (c, p)));
@@ -514,6 +532,7 @@ impl Agent {
                 round: self.round,
                 step,
                 reward_prev,
+                ticks_prev,
                 done: 0,
                 weights_version: self.weights_version,
             });

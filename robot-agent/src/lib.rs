@@ -189,7 +189,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                     weights_version: step.weights_version,
                     len: traj_buf.len() as u32,
                     frame_len: step.step.frame.len() as u32,
-                    reserved: 0,
+                    ticks_prev: step.ticks_prev,
                 };
                 train.send_traj(&h, &traj_buf)?;
             }

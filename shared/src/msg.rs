@@ -492,7 +492,7 @@ pub struct PeerHeader {
 /// frame (`frame_len` values, possibly 0) followed by the aux or raw vector (see the
 /// robot-agent's observation module for both layouts).
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[type_name("dme::TrajHeader.v2")]
+#[type_name("dme::TrajHeader.v3")]
 #[repr(C)]
 pub struct TrajHeader {
     /// Episode index.
@@ -518,8 +518,8 @@ pub struct TrajHeader {
     pub len: u32,
     /// Number of leading `f32` that are the frame.
     pub frame_len: u32,
-    /// Padding.
-    pub reserved: u32,
+    /// Ticks since the robot's previous decision (the duration of the previous action).
+    pub ticks_prev: u32,
 }
 
 /// Header of a weights broadcast (trainer -> agents); the `[f32]` slice holds `sets`

@@ -144,6 +144,11 @@ pub struct TrainArgs {
     /// Discount factor gamma (paper 0.95).
     #[arg(long, default_value_t = TrainConfig::default().gamma)]
     pub gamma: f64,
+    /// Ticks per discount step: a transition whose joint action lasted T ticks is
+    /// discounted by gamma^(T / this) (semi-MDP discounting of the macro-actions; 0: one
+    /// discount per round, the paper's, under which long trips cost no time).
+    #[arg(long, default_value_t = TrainConfig::default().discount_ticks)]
+    pub discount_ticks: f64,
     /// Soft-update weight tau (paper 0.01).
     #[arg(long, default_value_t = TrainConfig::default().tau)]
     pub tau: f64,
@@ -392,6 +397,7 @@ impl TrainArgs {
             warmup_transitions: self.warmup,
             actor_gradient: self.actor_gradient,
             ema_decay: self.ema,
+            discount_ticks: self.discount_ticks,
             ..TrainConfig::default()
         };
         train.validate()?;

@@ -83,6 +83,7 @@ pub fn synthetic_episode<R: Rng + ?Sized>(
                     } else {
                         rng.random_range(-0.05..0.1)
                     },
+                    ticks_prev: if t == 0 { 0 } else { 20 },
                     done: t == rounds && done,
                 }
             })

@@ -70,6 +70,11 @@ pub struct TrainConfig {
     /// How the actor's loss differentiates the critic (see [`ActorGradient`]; ours:
     /// `expected-q`, the brief and openai/maddpg use a Gumbel-softmax sample).
     pub actor_gradient: ActorGradient,
+    /// Ticks per discount step (ours; 0: one step per round, the paper's). When positive,
+    /// a transition whose joint action lasted `tau` ticks is discounted by
+    /// `gamma^(tau / discount_ticks)` (semi-MDP discounting of macro-actions): a round is
+    /// not a fixed unit of time, and with one discount per round long trips look free.
+    pub discount_ticks: f64,
     /// Decay of an exponential moving average of the actor's weights, updated after every
     /// update (`ema <- decay * ema + (1 - decay) * actor`); when positive, validation
     /// episodes and `best/` use the average instead of the online actor (ours: 0, off).
@@ -113,6 +118,7 @@ impl Default for TrainConfig {
             critic_hidden: 256,
             actor_gradient: ActorGradient::ExpectedQ,
             ema_decay: 0.0,
+            discount_ticks: 0.0,
         }
     }
 }
@@ -190,6 +196,12 @@ impl TrainConfig {
             self.updates_per_round,
             self.updates_per_round >= 0.0,
             ">= 0",
+        )?;
+        check(
+            "discount_ticks",
+            self.discount_ticks,
+            self.discount_ticks >= 0.0,
+            ">= 0 (0: one discount per round)",
         )?;
         check(
             "ema_decay",

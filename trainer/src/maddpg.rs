@@ -95,6 +95,21 @@ pub fn td_target(
     Ok((reward + ((live * q_next)? * gamma)?)?.detach())
 }
 
+/// The semi-MDP target of macro-actions: `y = reward + gamma^(duration / ticks_per_step) *
+/// (1 - terminal) * q_next`, detached; `duration` in ticks, same shape as the others.
+pub fn td_target_smdp(
+    reward: &Tensor,
+    terminal: &Tensor,
+    q_next: &Tensor,
+    duration: &Tensor,
+    gamma: f64,
+    ticks_per_step: f64,
+) -> Result<Tensor> {
+    let discount = ((duration / ticks_per_step)? * gamma.ln())?.exp()?;
+    let live = (terminal.ones_like()? - terminal)?;
+    Ok((reward + ((live * q_next)? * discount)?)?.detach())
+}
+
 /// `target <- tau * online + (1 - tau) * target` for every variable (matched by name);
 /// `tau = 1` copies. Both maps must be built by the same code; passing the same map twice
 /// is refused (it would deadlock on the map's lock).
@@ -427,6 +442,21 @@ impl Maddpg {
             .reshape((b, 1))?
             .broadcast_as((b, n))?
             .reshape((rows, 1))?;
+        if self.cfg.discount_ticks > 0.0 {
+            let duration = batch
+                .duration
+                .reshape((b, 1))?
+                .broadcast_as((b, n))?
+                .reshape((rows, 1))?;
+            return td_target_smdp(
+                &reward,
+                &terminal,
+                &q_next,
+                &duration,
+                self.cfg.gamma,
+                self.cfg.discount_ticks,
+            );
+        }
         td_target(&reward, &terminal, &q_next, self.cfg.gamma)
     }
 

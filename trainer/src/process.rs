@@ -271,6 +271,7 @@ impl Assembly {
                     mask: h.action_mask as u8,
                     action: h.action.min(255) as u8,
                     reward_prev: h.reward,
+                    ticks_prev: h.ticks_prev,
                     done: h.done == 1,
                 });
             }

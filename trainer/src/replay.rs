@@ -50,6 +50,8 @@ pub struct StepRecord {
     pub action: u8,
     /// Reward earned by this robot's previous action `a_{t-1}` (0 in record 0).
     pub reward_prev: f32,
+    /// Ticks the previous action `a_{t-1}` lasted (0 in record 0).
+    pub ticks_prev: u32,
     /// Final record only: true if the episode ended because coverage was reached
     /// (terminal), false if it was truncated by the round limit.
     pub done: bool,
@@ -200,6 +202,8 @@ struct StoredEpisode {
     actions: Vec<u8>,
     /// `reward_prev` of each record.
     rewards: Vec<f32>,
+    /// `ticks_prev` of each record.
+    ticks: Vec<u32>,
 }
 
 impl StoredEpisode {
@@ -220,6 +224,7 @@ impl StoredEpisode {
             + self.masks.capacity()
             + self.actions.capacity()
             + 4 * self.rewards.capacity()
+            + 4 * self.ticks.capacity()
     }
 }
 
@@ -256,6 +261,8 @@ pub struct Batch {
     pub reward: Tensor,
     /// `(B,)` 1 if the next observation is terminal (coverage reached), else 0.
     pub terminal: Tensor,
+    /// `(B,)` ticks the transition's joint action lasted (the longest of the robots').
+    pub duration: Tensor,
 }
 
 impl Batch {
@@ -411,6 +418,7 @@ impl ReplayBuffer {
         let mut masks = Vec::with_capacity(stored * n);
         let mut actions = Vec::with_capacity(stored * n);
         let mut rewards = Vec::with_capacity(stored * n);
+        let mut ticks = Vec::with_capacity(stored * n);
         for records in &ep.rounds[round_offset..] {
             for rec in records {
                 frames.extend(rec.frame.iter().map(|&v| quantise(v)));
@@ -418,6 +426,7 @@ impl ReplayBuffer {
                 masks.push(rec.mask);
                 actions.push(rec.action);
                 rewards.push(rec.reward_prev);
+                ticks.push(rec.ticks_prev);
             }
         }
         let done = ep.rounds[last_round].iter().any(|r| r.done);
@@ -433,6 +442,7 @@ impl ReplayBuffer {
             masks,
             actions,
             rewards,
+            ticks,
         };
         self.len += stored_ep.transitions();
         self.episodes.push_back(stored_ep);
@@ -513,6 +523,7 @@ impl ReplayBuffer {
         let mut action: Vec<f32> = Vec::with_capacity(b * n * N_SECTORS);
         let mut reward: Vec<f32> = Vec::with_capacity(b * n);
         let mut terminal: Vec<f32> = Vec::with_capacity(b);
+        let mut duration: Vec<f32> = Vec::with_capacity(b);
         let bits = |m: u8, out: &mut Vec<f32>| {
             out.extend((0..N_SECTORS).map(|s| if m >> s & 1 == 1 { 1.0 } else { 0.0 }));
         };
@@ -558,6 +569,12 @@ impl ReplayBuffer {
             } else {
                 0.0
             });
+            duration.push(
+                (0..n)
+                    .map(|robot| ep.ticks[row(r.t + 1, robot)])
+                    .max()
+                    .unwrap_or(0) as f32,
+            );
         }
         let dev = Device::Cpu;
         let (c, h, w) = spec.frame_dims;
@@ -580,6 +597,7 @@ impl ReplayBuffer {
             action: Tensor::from_vec(action, (b, n, N_SECTORS), &dev)?,
             reward: Tensor::from_vec(reward, (b, n), &dev)?,
             terminal: Tensor::from_vec(terminal, b, &dev)?,
+            duration: Tensor::from_vec(duration, b, &dev)?,
         })
     }
 
@@ -629,7 +647,8 @@ impl ReplayBuffer {
                 && ep.vectors.len() == rounds * n * spec.vector_len
                 && ep.masks.len() == rounds * n
                 && ep.actions.len() == rounds * n
-                && ep.rewards.len() == rounds * n;
+                && ep.rewards.len() == rounds * n
+                && ep.ticks.len() == rounds * n;
             if !consistent {
                 return Err(ReplayError::Snapshot(format!(
                     "episode {} does not match the snapshot's layout",

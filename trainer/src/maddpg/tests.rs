@@ -59,6 +59,28 @@ fn gradients_reach_every_parameter_of_actor_and_critic() {
 }
 
 #[test]
+fn the_semi_mdp_target_discounts_by_the_action_s_duration() {
+    let t = |v: &[f32]| Tensor::from_slice(v, (v.len(), 1), &Device::Cpu).expect("tensor");
+    // gamma 0.9 per 20 ticks: a 20-tick action is discounted by 0.9, a 40-tick one by
+    // 0.81, a 10-tick one by sqrt(0.9); terminal transitions do not bootstrap.
+    let y = td_target_smdp(
+        &t(&[1.0, 1.0, 1.0, 1.0]),
+        &t(&[0.0, 0.0, 0.0, 1.0]),
+        &t(&[10.0, 10.0, 10.0, 10.0]),
+        &t(&[20.0, 40.0, 10.0, 20.0]),
+        0.9,
+        20.0,
+    )
+    .expect("target");
+    let got = flat(&y);
+    let want = [1.0 + 9.0, 1.0 + 8.1, 1.0 + 10.0 * 0.9f32.sqrt(), 1.0];
+    for (g, w) in got.iter().zip(want) {
+        assert!((g - w).abs() < 1e-4, "{got:?} vs {want:?}");
+    }
+    assert!(!y.track_op(), "targets are constants");
+}
+
+#[test]
 fn td_target_masks_terminal_transitions() {
     // NumPy:
     //   r = np.array([1.0, 0.5, -0.25, 2.0]); term = np.array([0, 1, 0, 1])
@@ -308,6 +330,7 @@ fn bandit_episode(spec: &ReplaySpec, e: u32, rng: &mut ChaCha8Rng, act: bool) ->
             mask: u8::MAX,
             action,
             reward_prev: 0.0,
+            ticks_prev: 20,
             done: false,
         });
         last.push(StepRecord {
@@ -320,6 +343,7 @@ fn bandit_episode(spec: &ReplaySpec, e: u32, rng: &mut ChaCha8Rng, act: bool) ->
             } else {
                 0.0
             },
+            ticks_prev: 20,
             done: true,
         });
     }

@@ -49,6 +49,8 @@ fn labelled_episode(spec: &ReplaySpec, e: u32, t_max: usize, done: bool) -> Epis
                         } else {
                             r as f32 + i as f32 / 4.0
                         },
+                        // Robot i's action of round r - 1 lasted 10 r + i ticks.
+                        ticks_prev: if r == 0 { 0 } else { 10 * r as u32 + i as u32 },
                         done: r == t_max && done,
                     }
                 })
@@ -95,6 +97,7 @@ fn check_batch(replay: &ReplayBuffer, refs: &[TransitionRef], batch: &Batch, don
     let action = values(&batch.action);
     let reward = values(&batch.reward);
     let terminal = values(&batch.terminal);
+    let duration = values(&batch.duration);
     let frames = batch.frames.as_ref().map(values);
     let next_frames = batch.next_frames.as_ref().map(values);
     assert_eq!(frames.is_some(), spec.uses_frames);
@@ -138,6 +141,9 @@ fn check_batch(replay: &ReplayBuffer, refs: &[TransitionRef], batch: &Batch, don
         }
         let want_terminal = t + 1 == ep.last_round as usize && done[e as usize];
         assert_eq!(terminal[b], f32::from(u8::from(want_terminal)));
+        // The joint action of round t lasted as long as its slowest robot's: 10 (t + 1) +
+        // (n - 1) ticks.
+        assert_eq!(duration[b], (10 * (t + 1) + n - 1) as f32, "{r:?}");
     }
 }
 
