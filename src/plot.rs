@@ -553,3 +553,90 @@ pub fn training_figure(c: &TrainingCurve, title: &str, path: &Path) -> Result<()
     )?;
     drawing(root.present()).with_context(|| format!("writing {}", path.display()))
 }
+
+/// One training run's validation curve for [`runs_figure`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunCurve {
+    /// The legend entry.
+    pub label: String,
+    /// (episode, validation score: distance / nf's, geometric mean).
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Colours of the runs of [`runs_figure`], in turn (none is nearest frontier's green).
+const RUN_COLOURS: [RGBColor; 8] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(148, 103, 189),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(120, 120, 120),
+    RGBColor(0, 0, 0),
+];
+
+/// The validation curves of several training runs in one panel (for seeds and
+/// ablations), with nearest frontier at 1.
+pub fn runs_figure(runs: &[RunCurve], title: &str, path: &Path) -> Result<()> {
+    register_font()?;
+    let root = BitMapBackend::new(path, DISTANCE_SIZE).into_drawing_area();
+    drawing(root.fill(&WHITE))?;
+    let body = drawing(
+        root.margin(TOP_MARGIN_PX, 0, 0, 0)
+            .titled(title, (FONT, TITLE_PX)),
+    )?;
+    let x_max = runs
+        .iter()
+        .flat_map(|r| r.points.iter().map(|p| p.0))
+        .fold(1.0, f64::max);
+    let (lo, hi) = runs
+        .iter()
+        .flat_map(|r| r.points.iter().map(|p| p.1))
+        .fold((1.0f64, 1.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    let pad = 0.1 * (hi - lo).max(0.1);
+    let mut chart = curve_panel(
+        &body,
+        x_max,
+        (lo - pad).max(0.0)..hi + pad,
+        "validation distance / nf's (geometric mean)",
+        2,
+    )?;
+    for (k, run) in runs.iter().enumerate() {
+        let colour = RUN_COLOURS[k % RUN_COLOURS.len()];
+        drawing(chart.draw_series(
+            LineSeries::new(run.points.clone(), colour.stroke_width(LINE_WIDTH_PX)).point_size(5),
+        ))?
+        .label(run.label.clone())
+        .legend(move |(x, y)| {
+            PathElement::new(
+                vec![(x, y), (x + LINE_SWATCH_PX, y)],
+                colour.stroke_width(LINE_WIDTH_PX),
+            )
+        });
+    }
+    let nf_colour = policy_colour(PolicyKind::Nf);
+    drawing(chart.draw_series(DashedLineSeries::new(
+        vec![(0.0, 1.0), (x_max, 1.0)],
+        12,
+        8,
+        nf_colour.stroke_width(LINE_WIDTH_PX),
+    )))?
+    .label("nf (same maps and starts)")
+    .legend(move |(x, y)| {
+        PathElement::new(
+            vec![(x, y), (x + LINE_SWATCH_PX, y)],
+            nf_colour.stroke_width(LINE_WIDTH_PX),
+        )
+    });
+    drawing(
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(LEGEND_OPACITY))
+            .border_style(BLACK)
+            .label_font((FONT, LEGEND_PX))
+            .margin(LEGEND_MARGIN_PX)
+            .draw(),
+    )?;
+    drawing(root.present()).with_context(|| format!("writing {}", path.display()))
+}

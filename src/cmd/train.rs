@@ -227,6 +227,14 @@ pub struct TrainArgs {
     /// Only redraw `curve.png` of the finished run in this directory.
     #[arg(long, hide = true)]
     pub replot: Option<PathBuf>,
+    /// Only draw the validation curves of these training output directories into one
+    /// figure (seeds, ablations), written to --png; each is labelled with its directory
+    /// name.
+    #[arg(long, num_args = 1.., value_name = "DIR")]
+    pub compare: Vec<PathBuf>,
+    /// Output of --compare.
+    #[arg(long, default_value = "runs/compare.png")]
+    pub png: PathBuf,
 }
 
 /// The training curve figure written beside the metrics.
@@ -248,13 +256,8 @@ pub fn write_curve(dir: &Path) -> Result<PathBuf> {
             Some((c.first()?.parse().ok()?, c.get(2)?.parse().ok()?))
         })
         .collect();
-    let eval_path = dir.join(EVAL_FILE);
-    let eval = if eval_path.exists() {
-        trainer::process::recorded_rounds(&eval_path)?
-            .iter()
-            .filter(|r| r.episodes == setup.plan.eval_episodes())
-            .map(|r| (f64::from(r.episode), r.score))
-            .collect()
+    let eval = if dir.join(EVAL_FILE).exists() {
+        validation_curve(dir)?
     } else {
         Vec::new()
     };
@@ -509,8 +512,48 @@ pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Re
     }
 }
 
+/// The validation curve of the run in `dir`: its complete evaluation rounds' scores.
+fn validation_curve(dir: &Path) -> Result<Vec<(f64, f64)>> {
+    let setup: TrainSetup = serde_json::from_str(
+        &std::fs::read_to_string(dir.join(RUN_FILE))
+            .with_context(|| format!("reading {}", dir.join(RUN_FILE).display()))?,
+    )
+    .with_context(|| format!("parsing {}", dir.join(RUN_FILE).display()))?;
+    Ok(trainer::process::recorded_rounds(&dir.join(EVAL_FILE))?
+        .iter()
+        .filter(|r| r.episodes == setup.plan.eval_episodes())
+        .map(|r| (f64::from(r.episode), r.score))
+        .collect())
+}
+
+/// `dme train --compare DIR...`: the runs' validation curves in one figure.
+fn compare(dirs: &[PathBuf], png: &Path) -> Result<()> {
+    let runs = dirs
+        .iter()
+        .map(|d| {
+            Ok(crate::plot::RunCurve {
+                label: d.file_name().map_or_else(
+                    || d.display().to_string(),
+                    |n| n.to_string_lossy().into_owned(),
+                ),
+                points: validation_curve(d)?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if let Some(parent) = png.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    crate::plot::runs_figure(&runs, "Validation during training", png)?;
+    println!("wrote {}", png.display());
+    Ok(())
+}
+
 /// `dme train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
+    if !args.compare.is_empty() {
+        return compare(&args.compare, &args.png);
+    }
     if let Some(dir) = &args.replot {
         let path = write_curve(dir)?;
         println!("wrote {}", path.display());
