@@ -62,13 +62,23 @@ fn same_command_twice_gives_identical_results() {
     let args = [
         "--map", SMALL, "--policy", "rf", "--seed", "11", "--comm", "lc",
     ];
-    let a = TestRun::new("detA").explore_ok(&args);
-    let b = TestRun::new("detB").explore_ok(&args);
+    let (run_a, run_b) = (TestRun::new("detA"), TestRun::new("detB"));
+    let a = run_a.explore_ok(&args);
+    let b = run_b.explore_ok(&args);
     assert_eq!(
         comparable(&a).expect("serialises"),
         comparable(&b).expect("serialises")
     );
     assert_ne!(a.pids.server, b.pids.server);
+    // Not only the summary: every robot's cell at every tick, and the final picture of the
+    // explored map.
+    for file in ["trajectory.csv", "final.png"] {
+        let read = |run: &TestRun| std::fs::read(run.out.join(file)).expect(file);
+        assert!(
+            read(&run_a) == read(&run_b),
+            "{file} differs between identical runs"
+        );
+    }
 }
 
 #[test]

@@ -129,6 +129,58 @@ fn ctrl_c_stops_every_child_and_removes_shared_memory() {
     // TestRun's drop asserts that no shared memory and no run directory is left.
 }
 
+/// See: issue 13. A SIGKILLed launcher cannot clean up: its role processes must exit on
+/// their own (parent-death signal), and the next start removes the dead run's shared
+/// memory and run directory.
+#[test]
+fn a_sigkilled_launcher_takes_its_processes_along_and_the_next_start_cleans_up() {
+    let run = TestRun::new("kill9");
+    let mut child = dme()
+        .args(["explore", "--json", "--run-id", &run.id, "--out"])
+        .arg(&run.out)
+        .args([
+            "--map",
+            "gen:office:seed=2:size=600x600",
+            "--wake",
+            "every-tick",
+            "--robots",
+            "3",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("starts");
+    wait_running(&run.id);
+    let kids = children_of(child.id());
+    assert!(kids.len() >= 4, "children {kids:?}");
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(child.id() as i32),
+        nix::sys::signal::SIGKILL,
+    )
+    .expect("signal");
+    child.wait().expect("reaped");
+    // A watchdog against a hung test, not a timing assertion.
+    let watchdog = Instant::now() + Duration::from_secs(120);
+    for pid in &kids {
+        while std::path::Path::new(&format!("/proc/{pid}")).exists() && !is_zombie(*pid) {
+            assert!(
+                Instant::now() < watchdog,
+                "role process {pid} outlived its launcher"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    // The dead run left its segments (the launcher could not remove them) unless another
+    // test's launcher, starting meanwhile, already removed them as stale; either way the
+    // next start must leave none.
+    let other = TestRun::new("kill9b");
+    let r = other.explore_ok(&["--map", "gen:office:seed=3:size=120x120"]);
+    assert!(r.reached_95);
+    let left = crate::util::left_behind(&run.id);
+    assert!(left.is_empty(), "the dead run is still there: {left:?}");
+    // TestRun's drop checks both runs once more.
+}
+
 /// Waits until every robot of the run said hello (the server writes `running.json`).
 fn wait_running(run_id: &str) {
     let path = format!(
