@@ -634,12 +634,12 @@ fn print_summary(setup: &TrainSetup, wall: Duration) -> Result<()> {
     let best = out.join(BEST_DIR);
     match trainer::checkpoint::read_meta(&best) {
         Ok(meta) => println!(
-            "  best         {} (the actor after episode {}: the shortest validation distance)",
+            "  best         {} (the actor after episode {}: the lowest validation distance relative to nf)",
             best.display(),
             meta.episode
         ),
         Err(_) => println!(
-            "  best         none (no evaluation explored every validation map to the target)"
+            "  best         none (no evaluation round explored every validation episode to the target)"
         ),
     }
     Ok(())

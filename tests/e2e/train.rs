@@ -215,3 +215,101 @@ fn resuming_continues_bit_for_bit() {
         std::fs::read_to_string(split.join("eval.csv")).expect("eval")
     );
 }
+
+/// See: issue 13. A training run SIGKILLed in the middle of an episode (not at a
+/// checkpoint boundary) resumes from its latest checkpoint to the same weights, metrics and
+/// evaluations as an uninterrupted run, with the actor's moving average on.
+#[test]
+fn resuming_after_a_kill_mid_episode_continues_bit_for_bit() {
+    let extra = ["--episodes", "8", "--ema", "0.9"];
+    let run = TestRun::new("killA");
+    let straight = run.out.join("straight");
+    train(&run, &straight, &extra);
+
+    let run2 = TestRun::new("killB");
+    let killed = run2.out.join("killed");
+    let mut child = dme()
+        .args(["train", "--quiet", "--run-id", &run2.id, "--out"])
+        .arg(&killed)
+        .args(["--maps", TINY, "--max-rounds", "8", "--eval-every", "2"])
+        .args(["--eval-maps", "1", "--warmup", "4", "--batch", "4"])
+        .args(["--updates-per-round", "1", "--checkpoint-every", "2"])
+        .args([
+            "--obs-size",
+            "16",
+            "--frames",
+            "2",
+            "--hidden",
+            "32",
+            "--replay",
+            "200",
+        ])
+        .args(extra)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("dme train starts");
+    // Kill as soon as episode 3 is under way: the latest checkpoint is episode 2's.
+    let progress = killed.join("progress.json");
+    let watchdog = std::time::Instant::now() + std::time::Duration::from_secs(300);
+    loop {
+        let done = std::fs::read_to_string(&progress)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["episodes_done"].as_u64());
+        if done.is_some_and(|d| d >= 3) {
+            break;
+        }
+        assert!(
+            child.try_wait().expect("status").is_none(),
+            "the run ended by itself"
+        );
+        assert!(
+            std::time::Instant::now() < watchdog,
+            "the run never got to episode 3"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(child.id() as i32),
+        nix::sys::signal::SIGKILL,
+    )
+    .expect("kill");
+    child.wait().expect("reaped");
+    let status = dme()
+        .args(["train", "--quiet", "--run-id", &run2.id, "--resume"])
+        .arg(&killed)
+        .status()
+        .expect("resume runs");
+    assert!(status.success(), "resume after the kill failed");
+    let a = tensors(&straight.join("checkpoint/trainer.safetensors"));
+    let b = tensors(&killed.join("checkpoint/trainer.safetensors"));
+    assert!(
+        a.keys().any(|k| k.starts_with("ema.")),
+        "no moving average saved"
+    );
+    assert_eq!(a.len(), b.len());
+    for (name, va) in &a {
+        assert_eq!(
+            Some(va),
+            b.get(name),
+            "tensor {name} differs after the kill and resume"
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(straight.join("eval.csv")).expect("eval"),
+        std::fs::read_to_string(killed.join("eval.csv")).expect("eval")
+    );
+    let rows = |p: &Path| {
+        std::fs::read_to_string(p.join("metrics.csv"))
+            .expect("metrics")
+            .lines()
+            .map(|l| l.split(',').take(11).collect::<Vec<_>>().join(","))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        rows(&straight),
+        rows(&killed),
+        "metrics differ (first 11 columns)"
+    );
+}
