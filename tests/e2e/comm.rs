@@ -28,7 +28,18 @@ fn full_and_delta_encodings_give_identical_trajectories_and_delta_fewer_bytes() 
         let delta = delta_run.explore_ok(&[&base[..], &["--map-encoding", "delta"]].concat());
         assert_eq!(full.ticks, delta.ticks, "{comm}");
         assert_eq!(full.distance_cells, delta.distance_cells, "{comm}");
-        assert_eq!(full.per_robot, delta.per_robot, "{comm}");
+        // Per robot everything but the map bytes agrees.
+        let behaviour = |r: &shared::metrics::EpisodeResult| {
+            r.per_robot
+                .iter()
+                .map(|p| {
+                    let mut p = p.clone();
+                    p.bytes_map = 0;
+                    p
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(behaviour(&full), behaviour(&delta), "{comm}");
         assert_eq!(full.messages_map, delta.messages_map, "{comm}");
         let trajectory = |run: &TestRun| {
             std::fs::read_to_string(run.out.join("trajectory.csv")).expect("trajectory.csv")
