@@ -144,6 +144,11 @@ pub struct TrainArgs {
     /// Discount factor gamma (paper 0.95).
     #[arg(long, default_value_t = TrainConfig::default().gamma)]
     pub gamma: f64,
+    /// Ticks per discount step: a transition whose joint action lasted T ticks is
+    /// discounted by gamma^(T / this) (semi-MDP discounting of the macro-actions; 0: one
+    /// discount per round, the paper's, under which long trips cost no time).
+    #[arg(long, default_value_t = TrainConfig::default().discount_ticks)]
+    pub discount_ticks: f64,
     /// Soft-update weight tau (paper 0.01).
     #[arg(long, default_value_t = TrainConfig::default().tau)]
     pub tau: f64,
@@ -203,6 +208,11 @@ pub struct TrainArgs {
     /// view only, as in the paper).
     #[arg(long, default_value_t = NetConfig::new(LearnedKind::DmeDrl).obs.local_window)]
     pub local_window: usize,
+    /// Weight of a fixed nearest-frontier prior added to the actor's logits (on the sector
+    /// of the nearest reachable frontier), so that an untrained actor acts like nearest
+    /// frontier and training learns a residual (0: off, the paper's actor).
+    #[arg(long, default_value_t = 0.0)]
+    pub nf_prior: f32,
     /// Train an ablation of DME-DRL: no-cnn (no map input: the actor is an MLP over the
     /// aux vector), no-gru (one frame, K = 1), no-mates (frames without the teammate
     /// channel).
@@ -217,6 +227,14 @@ pub struct TrainArgs {
     /// Only redraw `curve.png` of the finished run in this directory.
     #[arg(long, hide = true)]
     pub replot: Option<PathBuf>,
+    /// Only draw the validation curves of these training output directories into one
+    /// figure (seeds, ablations), written to --png; each is labelled with its directory
+    /// name.
+    #[arg(long, num_args = 1.., value_name = "DIR")]
+    pub compare: Vec<PathBuf>,
+    /// Output of --compare.
+    #[arg(long, default_value = "runs/compare.png")]
+    pub png: PathBuf,
 }
 
 /// The training curve figure written beside the metrics.
@@ -238,13 +256,8 @@ pub fn write_curve(dir: &Path) -> Result<PathBuf> {
             Some((c.first()?.parse().ok()?, c.get(2)?.parse().ok()?))
         })
         .collect();
-    let eval_path = dir.join(EVAL_FILE);
-    let eval = if eval_path.exists() {
-        trainer::process::recorded_rounds(&eval_path)?
-            .iter()
-            .filter(|r| r.episodes == setup.plan.eval_episodes())
-            .map(|r| (f64::from(r.episode), r.score))
-            .collect()
+    let eval = if dir.join(EVAL_FILE).exists() {
+        validation_curve(dir)?
     } else {
         Vec::new()
     };
@@ -359,6 +372,13 @@ impl TrainArgs {
         net.obs.frames = self.frames;
         net.obs.local_window = self.local_window;
         net.hidden = self.hidden;
+        if !(self.nf_prior.is_finite() && self.nf_prior >= 0.0) {
+            bail!(
+                "--nf-prior must be a finite number >= 0, not {}",
+                self.nf_prior
+            );
+        }
+        net.nf_prior = self.nf_prior;
         if self.ablation != Ablation::None {
             if kind != LearnedKind::DmeDrl {
                 bail!("--ablation applies to --policy dme-drl only");
@@ -380,6 +400,7 @@ impl TrainArgs {
             warmup_transitions: self.warmup,
             actor_gradient: self.actor_gradient,
             ema_decay: self.ema,
+            discount_ticks: self.discount_ticks,
             ..TrainConfig::default()
         };
         train.validate()?;
@@ -491,8 +512,48 @@ pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Re
     }
 }
 
+/// The validation curve of the run in `dir`: its complete evaluation rounds' scores.
+fn validation_curve(dir: &Path) -> Result<Vec<(f64, f64)>> {
+    let setup: TrainSetup = serde_json::from_str(
+        &std::fs::read_to_string(dir.join(RUN_FILE))
+            .with_context(|| format!("reading {}", dir.join(RUN_FILE).display()))?,
+    )
+    .with_context(|| format!("parsing {}", dir.join(RUN_FILE).display()))?;
+    Ok(trainer::process::recorded_rounds(&dir.join(EVAL_FILE))?
+        .iter()
+        .filter(|r| r.episodes == setup.plan.eval_episodes())
+        .map(|r| (f64::from(r.episode), r.score))
+        .collect())
+}
+
+/// `dme train --compare DIR...`: the runs' validation curves in one figure.
+fn compare(dirs: &[PathBuf], png: &Path) -> Result<()> {
+    let runs = dirs
+        .iter()
+        .map(|d| {
+            Ok(crate::plot::RunCurve {
+                label: d.file_name().map_or_else(
+                    || d.display().to_string(),
+                    |n| n.to_string_lossy().into_owned(),
+                ),
+                points: validation_curve(d)?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if let Some(parent) = png.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    crate::plot::runs_figure(&runs, "Validation during training", png)?;
+    println!("wrote {}", png.display());
+    Ok(())
+}
+
 /// `dme train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
+    if !args.compare.is_empty() {
+        return compare(&args.compare, &args.png);
+    }
     if let Some(dir) = &args.replot {
         let path = write_curve(dir)?;
         println!("wrote {}", path.display());
@@ -573,12 +634,12 @@ fn print_summary(setup: &TrainSetup, wall: Duration) -> Result<()> {
     let best = out.join(BEST_DIR);
     match trainer::checkpoint::read_meta(&best) {
         Ok(meta) => println!(
-            "  best         {} (the actor after episode {}: the shortest validation distance)",
+            "  best         {} (the actor after episode {}: the lowest validation distance relative to nf)",
             best.display(),
             meta.episode
         ),
         Err(_) => println!(
-            "  best         none (no evaluation explored every validation map to the target)"
+            "  best         none (no evaluation round explored every validation episode to the target)"
         ),
     }
     Ok(())

@@ -14,7 +14,8 @@
 //!   - `gumbel-st`: `a_i` = straight-through Gumbel-softmax of the online actor on `o_i`
 //!     (forward one-hot, gradient of the soft sample), loss `-mean Q(o, a)`;
 //!
-//!   plus `actor_reg * mean(logits^2 over unmasked sectors)`; clip; Adam step of the
+//!   plus `actor_reg * mean(logits^2 over unmasked sectors)` (of the learned part of the
+//!   logits when the actor has a nearest-frontier prior); clip; Adam step of the
 //!   actor's variables only.
 //! - Soft update of both targets with `tau` after every update.
 //!
@@ -92,6 +93,21 @@ pub fn td_target(
 ) -> Result<Tensor> {
     let live = (terminal.ones_like()? - terminal)?;
     Ok((reward + ((live * q_next)? * gamma)?)?.detach())
+}
+
+/// The semi-MDP target of macro-actions: `y = reward + gamma^(duration / ticks_per_step) *
+/// (1 - terminal) * q_next`, detached; `duration` in ticks, same shape as the others.
+pub fn td_target_smdp(
+    reward: &Tensor,
+    terminal: &Tensor,
+    q_next: &Tensor,
+    duration: &Tensor,
+    gamma: f64,
+    ticks_per_step: f64,
+) -> Result<Tensor> {
+    let discount = ((duration / ticks_per_step)? * gamma.ln())?.exp()?;
+    let live = (terminal.ones_like()? - terminal)?;
+    Ok((reward + ((live * q_next)? * discount)?)?.detach())
 }
 
 /// `target <- tau * online + (1 - tau) * target` for every variable (matched by name);
@@ -426,6 +442,21 @@ impl Maddpg {
             .reshape((b, 1))?
             .broadcast_as((b, n))?
             .reshape((rows, 1))?;
+        if self.cfg.discount_ticks > 0.0 {
+            let duration = batch
+                .duration
+                .reshape((b, 1))?
+                .broadcast_as((b, n))?
+                .reshape((rows, 1))?;
+            return td_target_smdp(
+                &reward,
+                &terminal,
+                &q_next,
+                &duration,
+                self.cfg.gamma,
+                self.cfg.discount_ticks,
+            );
+        }
         td_target(&reward, &terminal, &q_next, self.cfg.gamma)
     }
 
@@ -478,9 +509,15 @@ impl Maddpg {
         };
         // Logit regulariser over unmasked sectors (openai/maddpg p_reg; masked logits are
         // -1e9 and zeroed here).
+        // With a nearest-frontier prior, only the learned part is regularised (towards the
+        // prior), not the prior itself.
         let mask = &input.mask;
         let unmasked = f64::from(mask.sum_all()?.to_scalar::<f32>()?).max(1.0);
-        let reg = ((&logits * mask)?.sqr()?.sum_all()? / unmasked)?;
+        let learned = match self.actor.prior_logits(&input.vector)? {
+            Some(prior) => (&logits - prior)?,
+            None => logits.clone(),
+        };
+        let reg = ((learned * mask)?.sqr()?.sum_all()? / unmasked)?;
         pg_loss + (reg * self.cfg.actor_reg)?
     }
 
