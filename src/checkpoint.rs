@@ -2,29 +2,18 @@
 //! what identifies it: the one place `dme explore`, `dme eval` and the tests look them up.
 
 use anyhow::{Context, Result, bail};
-use robot_agent::actor::LearnedKind;
 use shared::config::PolicyKind;
 use std::path::{Path, PathBuf};
 
 /// Where the shipped checkpoints live, under a checkout.
 const SHIPPED_DIR: &str = "assets/checkpoints";
 
-/// The directory name of a learned policy's shipped checkpoint; `None` for a policy that
-/// needs none.
-fn shipped_name(policy: PolicyKind) -> Option<&'static str> {
-    match policy {
-        PolicyKind::DmeDrl => Some("dme-drl"),
-        PolicyKind::Maddpg => Some("maddpg"),
-        PolicyKind::Rf | PolicyKind::Nf | PolicyKind::Utility | PolicyKind::NfSector => None,
-    }
-}
-
 /// Where the shipped checkpoint of a learned policy lives: `assets/checkpoints/POLICY`
 /// under the current directory if it is there (a binary copied out of the build tree and
 /// run from a checkout), else in the source tree the binary was built from. The path is
 /// absolute, so that every process of a run finds it whatever its working directory.
 pub fn shipped(policy: PolicyKind) -> Option<String> {
-    let dir = shipped_name(policy)?;
+    let dir = policy.learned()?.name();
     let local = format!("{SHIPPED_DIR}/{dir}");
     if Path::new(&local).join("meta.json").is_file()
         && let Ok(abs) = std::fs::canonicalize(&local)
@@ -37,14 +26,6 @@ pub fn shipped(policy: PolicyKind) -> Option<String> {
     ))
 }
 
-/// The actor kind a learned policy's checkpoint must hold.
-fn learned_kind(policy: PolicyKind) -> LearnedKind {
-    match policy {
-        PolicyKind::DmeDrl => LearnedKind::DmeDrl,
-        _ => LearnedKind::Maddpg,
-    }
-}
-
 /// Checks that the checkpoint at `dir` holds actor weights of `policy` that this build
 /// can load (a checkpoint of an older observation layout fails here, before any robot
 /// process starts, not in every one of them).
@@ -53,11 +34,17 @@ pub fn check(policy: PolicyKind, dir: &Path) -> Result<()> {
     if !weights.exists() {
         bail!("no actor weights at {}", weights.display());
     }
-    let net = robot_agent::checkpoint::read_net(&meta)?;
-    if net.kind != learned_kind(policy) {
+    let Some(kind) = policy.learned() else {
         bail!(
-            "it holds a {:?} actor, not a {} one",
-            net.kind,
+            "{} is not a learned policy: it takes no checkpoint",
+            policy.name()
+        );
+    };
+    let net = robot_agent::checkpoint::read_net(&meta)?;
+    if net.kind != kind {
+        bail!(
+            "it holds a {} actor, not a {} one",
+            net.kind.name(),
             policy.name()
         );
     }

@@ -33,15 +33,8 @@ use shared::frontier::N_SECTORS;
 /// Logit given to masked (empty) sectors.
 pub const MASKED_LOGIT: f64 = -1e9;
 
-/// Which learned policy a network belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum LearnedKind {
-    /// Map frames + history (CNN + GRU).
-    DmeDrl,
-    /// Raw distances only (MLP).
-    Maddpg,
-}
+/// Which learned policy a network belongs to (defined with the other policy names).
+pub use shared::config::LearnedKind;
 
 /// Network sizes and inputs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

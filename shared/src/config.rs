@@ -46,7 +46,44 @@ impl PolicyKind {
 
     /// True for the policies that need a trained checkpoint.
     pub fn is_learned(self) -> bool {
-        matches!(self, PolicyKind::Maddpg | PolicyKind::DmeDrl)
+        self.learned().is_some()
+    }
+
+    /// The learned policy this is, if it is one.
+    pub fn learned(self) -> Option<LearnedKind> {
+        match self {
+            PolicyKind::Maddpg => Some(LearnedKind::Maddpg),
+            PolicyKind::DmeDrl => Some(LearnedKind::DmeDrl),
+            PolicyKind::Rf | PolicyKind::Nf | PolicyKind::NfSector | PolicyKind::Utility => None,
+        }
+    }
+}
+
+/// A learned policy: the subset of [`PolicyKind`] that has a network, a checkpoint and a
+/// trainer. One type for the command line (`dme train --policy`), the network
+/// configuration and the checkpoints, so the two can never disagree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum LearnedKind {
+    /// DME-DRL: CNN per frame, GRU over the last K frames, MLP head over 8 sectors.
+    DmeDrl,
+    /// Raw MADDPG: an MLP over per-sector frontier distances and laser ranges.
+    Maddpg,
+}
+
+impl LearnedKind {
+    /// The policy the robots run.
+    pub fn policy(self) -> PolicyKind {
+        match self {
+            LearnedKind::DmeDrl => PolicyKind::DmeDrl,
+            LearnedKind::Maddpg => PolicyKind::Maddpg,
+        }
+    }
+
+    /// The name used on the command line, in results and as the shipped checkpoint's
+    /// directory.
+    pub fn name(self) -> &'static str {
+        self.policy().name()
     }
 }
 
@@ -637,6 +674,32 @@ impl RunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::ValueEnum;
+
+    /// The learned policies are exactly the policies with a `LearnedKind`, under the same
+    /// names on the command line and in JSON.
+    #[test]
+    fn learned_kinds_are_the_learned_policies_under_the_same_names() {
+        let mut learned = Vec::new();
+        for &p in PolicyKind::value_variants() {
+            if let Some(k) = p.learned() {
+                assert_eq!(k.policy(), p);
+                assert_eq!(k.name(), p.name());
+                assert_eq!(
+                    serde_json::to_string(&k).expect("json"),
+                    serde_json::to_string(&p).expect("json")
+                );
+                let cli = k.to_possible_value().expect("listed");
+                assert_eq!(cli.get_name(), p.name());
+                learned.push(k);
+            }
+        }
+        let mut all = LearnedKind::value_variants().to_vec();
+        all.sort_by_key(|k| k.name());
+        learned.sort_by_key(|k| k.name());
+        assert_eq!(learned, all);
+        assert!(!PolicyKind::Nf.is_learned() && PolicyKind::DmeDrl.is_learned());
+    }
 
     #[test]
     fn default_config_is_valid_and_round_trips_through_json() {

@@ -17,25 +17,6 @@ use trainer::config::TrainConfig;
 /// Training episodes when `--episodes` is not given.
 pub const DEFAULT_EPISODES: u32 = 2000;
 
-/// The policies `dme train` can train.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum TrainPolicy {
-    /// DME-DRL: CNN per frame, GRU over the last K frames, MLP head over 8 sectors.
-    DmeDrl,
-    /// Raw MADDPG: an MLP over per-sector frontier distances and laser ranges.
-    Maddpg,
-}
-
-impl TrainPolicy {
-    /// The policy the robots run.
-    pub fn kind(self) -> PolicyKind {
-        match self {
-            Self::DmeDrl => PolicyKind::DmeDrl,
-            Self::Maddpg => PolicyKind::Maddpg,
-        }
-    }
-}
-
 /// DME-DRL ablations: one part of the network or observation removed.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
@@ -75,8 +56,8 @@ pub enum TrainSchedule {
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrainArgs {
     /// Learned policy to train.
-    #[arg(long, value_enum, default_value_t = TrainPolicy::DmeDrl)]
-    pub policy: TrainPolicy,
+    #[arg(long, value_enum, default_value_t = LearnedKind::DmeDrl)]
+    pub policy: LearnedKind,
     /// Robots in the team (one process each).
     #[arg(long, default_value_t = 3)]
     pub robots: u32,
@@ -350,7 +331,7 @@ impl TrainArgs {
         let run = RunConfig {
             map: dist.spec_for(self.seed, 0).0,
             robots: self.robots,
-            policy: self.policy.kind(),
+            policy: self.policy.policy(),
             comm: self.comm,
             d1: self.d1,
             d2: self.d2,
@@ -363,10 +344,7 @@ impl TrainArgs {
             ..RunConfig::default()
         };
         run.validate()?;
-        let kind = match self.policy {
-            TrainPolicy::DmeDrl => LearnedKind::DmeDrl,
-            TrainPolicy::Maddpg => LearnedKind::Maddpg,
-        };
+        let kind = self.policy;
         let mut net = NetConfig::new(kind);
         net.obs.size = self.obs_size;
         net.obs.frames = self.frames;
@@ -569,7 +547,7 @@ pub fn run(args: &TrainArgs) -> Result<()> {
             Some(out) => out.clone(),
             None => crate::launch::fresh_dir(&format!(
                 "runs/train__{}__{}__{unix}",
-                args.policy.kind().name(),
+                args.policy.policy().name(),
                 args.seed
             ))?,
         };

@@ -21,8 +21,13 @@ const REPLICA: &str = "scripts/torch_replica.py";
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchTrainArgs {
     /// Policies whose networks are measured.
-    #[arg(long, value_delimiter = ',', default_value = "dme-drl,maddpg")]
-    pub policies: Vec<String>,
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "dme-drl,maddpg"
+    )]
+    pub policies: Vec<LearnedKind>,
     /// Minibatch sizes (joint transitions).
     #[arg(long, value_delimiter = ',', default_value = "32,64")]
     pub batches: Vec<usize>,
@@ -106,12 +111,7 @@ pub struct TrainDoc {
     pub rows: Vec<TrainRow>,
 }
 
-fn net_of(name: &str, local_window: Option<usize>) -> Result<NetConfig> {
-    let kind = match name {
-        "dme-drl" => LearnedKind::DmeDrl,
-        "maddpg" => LearnedKind::Maddpg,
-        other => bail!("unknown policy {other:?} (dme-drl or maddpg)"),
-    };
+fn net_of(kind: LearnedKind, local_window: Option<usize>) -> Result<NetConfig> {
     let mut net = NetConfig::new(kind);
     if let Some(w) = local_window {
         net.obs.local_window = w;
@@ -220,8 +220,9 @@ pub fn run(args: &BenchTrainArgs) -> Result<()> {
     let exe = crate::launch::role_executable()?;
     let mut rows: Vec<TrainRow> = Vec::new();
     let mut nets = Vec::new();
-    for policy in &args.policies {
-        let net = net_of(policy, args.local_window)?;
+    for &kind in &args.policies {
+        let policy = kind.name();
+        let net = net_of(kind, args.local_window)?;
         nets.push(net);
         let net_json = serde_json::to_string(&net)?;
         let actor_critic = |r: &serde_json::Value| {
@@ -286,7 +287,7 @@ pub fn run(args: &BenchTrainArgs) -> Result<()> {
                     candle_last = c;
                 }
                 rows.push(TrainRow {
-                    policy: policy.clone(),
+                    policy: policy.to_string(),
                     batch,
                     threads: t,
                     candle: Side {

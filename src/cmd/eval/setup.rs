@@ -12,8 +12,8 @@ use crate::episode::preflight;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use shared::config::{
-    CommModel, DEFAULT_COMM_PERIOD, DEFAULT_D1, DEFAULT_D2, EVAL_SEED_BASE, PolicyKind, RunConfig,
-    RunMode, Schedule,
+    CommModel, DEFAULT_COMM_PERIOD, DEFAULT_D1, DEFAULT_D2, EVAL_SEED_BASE, LearnedKind,
+    PolicyKind, RunConfig, RunMode, Schedule,
 };
 use shared::sensor::SensorConfig;
 use std::collections::BTreeMap;
@@ -112,18 +112,18 @@ enum Availability {
     Skipped(String),
 }
 
-fn checkpoint_flag(policy: PolicyKind) -> &'static str {
-    match policy {
-        PolicyKind::DmeDrl => "--checkpoint-dme-drl",
-        _ => "--checkpoint-maddpg",
+fn checkpoint_flag(kind: LearnedKind) -> &'static str {
+    match kind {
+        LearnedKind::DmeDrl => "--checkpoint-dme-drl",
+        LearnedKind::Maddpg => "--checkpoint-maddpg",
     }
 }
 
 fn availability(policy: PolicyKind, explicit: Option<&Path>) -> Result<Availability> {
-    if !policy.is_learned() {
+    let Some(kind) = policy.learned() else {
         return Ok(Availability::Ready(None));
-    }
-    let flag = checkpoint_flag(policy);
+    };
+    let flag = checkpoint_flag(kind);
     if let Some(dir) = explicit {
         checkpoint::check(policy, dir).with_context(|| format!("{flag} {}", dir.display()))?;
         return Ok(Availability::Ready(Some(
@@ -214,10 +214,10 @@ impl Setup {
         let mut skipped = Vec::new();
         let mut ready = Vec::new();
         for policy in dedup(&[policies.clone(), comm_policies.clone()].concat()) {
-            let explicit = match policy {
-                PolicyKind::DmeDrl => args.checkpoint_dme_drl.as_deref(),
-                PolicyKind::Maddpg => args.checkpoint_maddpg.as_deref(),
-                _ => None,
+            let explicit = match policy.learned() {
+                Some(LearnedKind::DmeDrl) => args.checkpoint_dme_drl.as_deref(),
+                Some(LearnedKind::Maddpg) => args.checkpoint_maddpg.as_deref(),
+                None => None,
             };
             match availability(policy, explicit)? {
                 Availability::Ready(ckpt) => {
