@@ -332,6 +332,20 @@ pub enum MapError {
     },
 }
 
+impl MapSpec {
+    /// Loads the map this spec describes (the loaders sit beside the spec syntax, not
+    /// under it: `spec` knows no file format's reader).
+    pub fn load(&self) -> Result<WorldMap, MapError> {
+        match self {
+            MapSpec::Generated(g) => generator::generate(g),
+            MapSpec::File(f) => match f.format {
+                FileFormat::RosYaml => ros::load(f),
+                FileFormat::HouseExpoJson => houseexpo::load(f),
+            },
+        }
+    }
+}
+
 /// Loads the map described by `spec` (see the module docs for the syntax).
 pub fn load(spec: &str) -> Result<WorldMap, MapError> {
     MapSpec::parse(spec)?.load()

@@ -9,20 +9,16 @@
 //!   `:key=value` pieces whose key is a lowercase word and whose value holds no path
 //!   separator, so a path that itself contains `:` still parses.
 
-use super::generator::{self, Family, Knob, Realism};
-use super::{MapError, WorldMap};
+pub use super::generator::{DEFAULT_RESOLUTION_M, DEFAULT_SEED, GenSpec};
+
+use super::MapError;
+use super::generator::{self, Family, Knob};
 use std::fmt;
 use std::path::PathBuf;
 use std::str::FromStr;
 
 /// The prefix of generator specs.
 const GEN_PREFIX: &str = "gen:";
-
-/// Default generator seed.
-pub const DEFAULT_SEED: u64 = 1;
-
-/// Default resolution of generated and HouseExpo maps, metres per cell.
-pub const DEFAULT_RESOLUTION_M: f64 = 0.05;
 
 /// Default crop margin of file maps, in cells of wall around the free space.
 pub const DEFAULT_MARGIN_CELLS: u32 = 2;
@@ -52,38 +48,6 @@ pub enum MapSpec {
     Generated(GenSpec),
     /// A map file.
     File(FileSpec),
-}
-
-/// A generator spec with every option resolved to its value.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GenSpec {
-    /// The floor-plan family.
-    pub family: Family,
-    /// RNG seed; the same spec always gives the same grid.
-    pub seed: u64,
-    /// Width in cells (100..=1000).
-    pub width: u32,
-    /// Height in cells (100..=1000).
-    pub height: u32,
-    /// Metres per cell (see [`generator`] for how it shapes the layout).
-    pub resolution: f64,
-    /// Realism knobs, all 0 unless the spec sets them.
-    pub realism: Realism,
-}
-
-impl GenSpec {
-    /// The spec of `family` with every option at its default.
-    pub fn new(family: Family) -> GenSpec {
-        let info = family.info();
-        GenSpec {
-            family,
-            seed: DEFAULT_SEED,
-            width: info.default_width,
-            height: info.default_height,
-            resolution: DEFAULT_RESOLUTION_M,
-            realism: Realism::default(),
-        }
-    }
 }
 
 /// The format of a map file, from its extension.
@@ -120,17 +84,6 @@ impl MapSpec {
         match trimmed.strip_prefix(GEN_PREFIX) {
             Some(rest) => parse_gen(spec, rest).map(MapSpec::Generated),
             None => parse_file(spec, trimmed).map(MapSpec::File),
-        }
-    }
-
-    /// Loads the map this spec describes.
-    pub fn load(&self) -> Result<WorldMap, MapError> {
-        match self {
-            MapSpec::Generated(g) => generator::generate(g),
-            MapSpec::File(f) => match f.format {
-                FileFormat::RosYaml => super::ros::load(f),
-                FileFormat::HouseExpoJson => super::houseexpo::load(f),
-            },
         }
     }
 }

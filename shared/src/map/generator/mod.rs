@@ -40,7 +40,7 @@ mod tests;
 
 pub use knobs::{Knob, Realism};
 
-use super::{GenSpec, MapError, WorldMap, largest_free_component};
+use super::{MapError, WorldMap, largest_free_component};
 use crate::grid::{Truth, TruthGrid};
 use plan::{Plan, Space};
 
@@ -52,6 +52,44 @@ pub const MAX_SIZE_CELLS: u32 = 1000;
 pub const MIN_RESOLUTION_M: f64 = 0.02;
 /// Coarsest supported generator resolution, metres per cell.
 pub const MAX_RESOLUTION_M: f64 = 0.2;
+
+/// Default generator seed.
+pub const DEFAULT_SEED: u64 = 1;
+
+/// Default resolution of generated and HouseExpo maps, metres per cell.
+pub const DEFAULT_RESOLUTION_M: f64 = 0.05;
+
+/// A generator spec with every option resolved to its value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GenSpec {
+    /// The floor-plan family.
+    pub family: Family,
+    /// RNG seed; the same spec always gives the same grid.
+    pub seed: u64,
+    /// Width in cells (100..=1000).
+    pub width: u32,
+    /// Height in cells (100..=1000).
+    pub height: u32,
+    /// Metres per cell (see the module docs for how it shapes the layout).
+    pub resolution: f64,
+    /// Realism knobs, all 0 unless the spec sets them.
+    pub realism: Realism,
+}
+
+impl GenSpec {
+    /// The spec of `family` with every option at its default.
+    pub fn new(family: Family) -> GenSpec {
+        let info = family.info();
+        GenSpec {
+            family,
+            seed: DEFAULT_SEED,
+            width: info.default_width,
+            height: info.default_height,
+            resolution: DEFAULT_RESOLUTION_M,
+            realism: Realism::default(),
+        }
+    }
+}
 
 /// A floor-plan family.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
