@@ -357,6 +357,7 @@ fn unknown_option(spec: &str, key: &str, valid: &[&str]) -> MapError {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::map::Realism;
 
     #[track_caller]
     fn check_canonical(input: &str, expect: &str) {
