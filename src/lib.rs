@@ -8,6 +8,7 @@ pub mod episode;
 pub mod launch;
 pub mod loopback;
 pub mod plot;
+pub mod stats;
 
 use clap::{Parser, Subcommand};
 

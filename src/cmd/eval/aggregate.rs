@@ -6,7 +6,7 @@
 
 use super::plan::{COMM_SETTINGS, Experiment, MapEntry, Plan, RowKey, RunKey};
 use super::rows::{Metrics, Row};
-use super::stats::{Summary, mean, reduction, smallest};
+use crate::stats::{Summary, mean, reduction, smallest};
 use serde::Serialize;
 use shared::config::{CommModel, MapEncoding, PolicyKind};
 use std::collections::HashMap;

@@ -16,7 +16,6 @@ mod resume;
 mod rows;
 mod runner;
 mod setup;
-mod stats;
 mod suite;
 #[cfg(test)]
 mod tests;

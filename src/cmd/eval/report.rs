@@ -5,8 +5,8 @@ use super::aggregate::{
     CommTable, DistanceResults, Paired, Ranking, Reached, Results, ScalingResults, TimeResults,
 };
 use super::plan::{Experiment, FIG_DISTANCE, FIG_SCALING, encoding_name};
-use super::stats::{Summary, smallest};
 use super::suite::{Limits, NO_ROUND_LIMIT};
+use crate::stats::{Summary, smallest};
 use serde::Serialize;
 use shared::config::PolicyKind;
 use std::fmt::Write;

@@ -7,8 +7,8 @@ use super::plan::{Experiment, Plan, PlanInput, PlanSizes, RowKey, RunKey};
 use super::report::{TableCell, bold_smallest, markdown_table, short_name};
 use super::rows::{self, Metrics, Outcome, Row, format_record, parse_record};
 use super::setup::{Setup, check_maps};
-use super::stats::{Summary, reduction, t_975};
 use super::suite::{NO_ROUND_LIMIT, REAL_MAPS, REAL_TICKS_PER_CELL, Suite, SuiteMaps};
+use crate::stats::{Summary, reduction, t_975};
 use shared::config::{CommModel, MapEncoding, PolicyKind, held_out_spec};
 
 const BASELINES: [PolicyKind; 4] = [

@@ -1,6 +1,8 @@
 //! `dme train`: train DME-DRL (or the raw-MADDPG baseline) with the world server, one robot
 //! process per robot and the trainer process, all over iceoryx2.
 
+mod compare;
+
 use crate::launch::{self, Run, RunEnd};
 use crate::loopback::run_in_process;
 use anyhow::{Context, Result, bail};
@@ -238,7 +240,7 @@ pub fn write_curve(dir: &Path) -> Result<PathBuf> {
         })
         .collect();
     let eval = if dir.join(EVAL_FILE).exists() {
-        validation_curve(dir)?
+        compare::validation_curve(dir)?
     } else {
         Vec::new()
     };
@@ -490,47 +492,10 @@ pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Re
     }
 }
 
-/// The validation curve of the run in `dir`: its complete evaluation rounds' scores.
-fn validation_curve(dir: &Path) -> Result<Vec<(f64, f64)>> {
-    let setup: TrainSetup = serde_json::from_str(
-        &std::fs::read_to_string(dir.join(RUN_FILE))
-            .with_context(|| format!("reading {}", dir.join(RUN_FILE).display()))?,
-    )
-    .with_context(|| format!("parsing {}", dir.join(RUN_FILE).display()))?;
-    Ok(trainer::process::recorded_rounds(&dir.join(EVAL_FILE))?
-        .iter()
-        .filter(|r| r.episodes == setup.plan.eval_episodes())
-        .map(|r| (f64::from(r.episode), r.score))
-        .collect())
-}
-
-/// `dme train --compare DIR...`: the runs' validation curves in one figure.
-fn compare(dirs: &[PathBuf], png: &Path) -> Result<()> {
-    let runs = dirs
-        .iter()
-        .map(|d| {
-            Ok(crate::plot::RunCurve {
-                label: d.file_name().map_or_else(
-                    || d.display().to_string(),
-                    |n| n.to_string_lossy().into_owned(),
-                ),
-                points: validation_curve(d)?,
-            })
-        })
-        .collect::<Result<Vec<_>>>()?;
-    if let Some(parent) = png.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("creating {}", parent.display()))?;
-    }
-    crate::plot::runs_figure(&runs, "Validation during training", png)?;
-    println!("wrote {}", png.display());
-    Ok(())
-}
-
 /// `dme train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
     if !args.compare.is_empty() {
-        return compare(&args.compare, &args.png);
+        return compare::compare(&args.compare, &args.png);
     }
     if let Some(dir) = &args.replot {
         let path = write_curve(dir)?;

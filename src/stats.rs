@@ -1,4 +1,4 @@
-//! Summary statistics of the evaluation: mean, sample standard deviation and the 95 %
+//! Summary statistics of evaluations and training runs: mean, sample standard deviation and the 95 %
 //! confidence interval of the mean from Student's t distribution.
 
 use serde::Serialize;
