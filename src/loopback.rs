@@ -146,6 +146,7 @@ pub fn comparable(r: &EpisodeResult) -> serde_json::Result<serde_json::Value> {
 mod tests {
     use super::*;
     use shared::config::{CommModel, MapEncoding, PolicyKind, RunMode, Schedule, WakeMode};
+    use shared::msg::StepEnd;
 
     const MAP: &str = "gen:house:seed=5:size=120x120";
 
@@ -438,9 +439,17 @@ mod tests {
         assert!(out.result.reached_95);
         for steps in &lb.traj {
             let last = steps.last().expect("segments");
-            assert_eq!(last.done, 1, "the final segment is terminal");
+            assert_eq!(
+                last.done,
+                StepEnd::Terminal,
+                "the final segment is terminal"
+            );
             assert_eq!(last.step.action, u8::MAX);
-            assert!(steps[..steps.len() - 1].iter().all(|s| s.done == 0));
+            assert!(
+                steps[..steps.len() - 1]
+                    .iter()
+                    .all(|s| s.done == StepEnd::Ongoing)
+            );
             // One decision per round played, plus the final observation.
             assert_eq!(steps.len() as u32, last.round + 1);
             assert_eq!(last.round, out.result.decisions as u32 / cfg.robots);

@@ -37,7 +37,7 @@ use shared::grid::{Belief, BeliefGrid, Cell, Grid};
 use shared::mapcodec::{MapDecodeError, decode_delta, decode_full, encode_delta, encode_full};
 use shared::msg::{
     EpisodeMode, INTENT_FLAG_DECIDED, INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader,
-    IntentKind, LINK_MAP, LINK_POSITION, MapCoding, PeerHeader, PeerKind, StartInfo,
+    IntentKind, LINK_MAP, LINK_POSITION, MapCoding, PeerHeader, PeerKind, StartInfo, StepEnd,
     WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED, WAKE_FLAG_TERMINAL, WakeHeader, WakeKind, WakeView,
     pack_cell,
 };
@@ -170,9 +170,8 @@ pub struct TrajStep {
     pub reward_prev: f32,
     /// Ticks the previous action lasted (since the previous decision; 0 at the first).
     pub ticks_prev: u32,
-    /// 0: an ordinary step; 1: final observation, the episode reached its coverage target
-    /// (terminal); 2: final observation, the episode was cut short (truncated).
-    pub done: u32,
+    /// Whether this is the episode's final observation, and how it ended.
+    pub done: StepEnd,
     /// Weights version that acted.
     pub weights_version: u32,
 }
@@ -376,9 +375,9 @@ impl Agent {
             self.stash.clear();
             if kind == WakeKind::End && self.mode == EpisodeMode::Train {
                 let done = if header.flags & WAKE_FLAG_TERMINAL != 0 {
-                    1
+                    StepEnd::Terminal
                 } else {
-                    2
+                    StepEnd::Truncated
                 };
                 self.record_final(done);
             }
@@ -581,7 +580,7 @@ impl Agent {
         ticks
     }
 
-    fn record_final(&mut self, done: u32) {
+    fn record_final(&mut self, done: StepEnd) {
         let reward_prev = self.take_reward();
         let ticks_prev = self.take_action_ticks();
         if let Some(step) = self.with_policy(|p, ctx| p.final_observation(ctx)) {
@@ -620,7 +619,7 @@ impl Agent {
                 step,
                 reward_prev,
                 ticks_prev,
-                done: 0,
+                done: StepEnd::Ongoing,
                 weights_version: self.weights_version,
             });
         }

@@ -185,7 +185,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                     action: u32::from(step.step.action),
                     action_mask: u32::from(step.step.mask),
                     reward: step.reward_prev,
-                    done: step.done,
+                    done: step.done as u32,
                     weights_version: step.weights_version,
                     len: traj_buf.len() as u32,
                     frame_len: step.step.frame.len() as u32,

@@ -488,6 +488,37 @@ pub struct PeerHeader {
     pub episode: u32,
 }
 
+/// How a trajectory segment ends its episode (the `done` field of [`TrajHeader`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum StepEnd {
+    /// An ordinary step: the episode goes on.
+    Ongoing = 0,
+    /// The final observation of an episode that reached its coverage target: terminal,
+    /// no bootstrap after it.
+    Terminal = 1,
+    /// The final observation of an episode cut short by its round or tick limit:
+    /// truncated, the value after it is bootstrapped.
+    Truncated = 2,
+}
+
+impl StepEnd {
+    /// Decodes the `done` field; `None` for a value no sender writes.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(StepEnd::Ongoing),
+            1 => Some(StepEnd::Terminal),
+            2 => Some(StepEnd::Truncated),
+            _ => None,
+        }
+    }
+
+    /// True for the final segment of an episode (terminal or truncated).
+    pub fn is_final(self) -> bool {
+        self != StepEnd::Ongoing
+    }
+}
+
 /// Header of a trajectory segment (agent -> trainer); the `[f32]` slice holds the newest
 /// frame (`frame_len` values, possibly 0) followed by the aux or raw vector (see the
 /// robot-agent's observation module for both layouts).
@@ -509,8 +540,7 @@ pub struct TrajHeader {
     pub action_mask: u32,
     /// Reward earned by the previous action (reported with this observation).
     pub reward: f32,
-    /// 0: an ordinary step; 1: final observation of an episode that reached its coverage
-    /// target (terminal); 2: final observation of an episode cut short (truncated).
+    /// A [`StepEnd`] as `u32`: ongoing, terminal or truncated.
     pub done: u32,
     /// Version of the actor weights that chose the action.
     pub weights_version: u32,
@@ -598,6 +628,16 @@ const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 24);
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn step_ends_decode_what_they_encode_and_nothing_else() {
+        for e in [StepEnd::Ongoing, StepEnd::Terminal, StepEnd::Truncated] {
+            assert_eq!(StepEnd::from_u32(e as u32), Some(e));
+            assert_eq!(e.is_final(), e != StepEnd::Ongoing);
+        }
+        assert_eq!(StepEnd::from_u32(3), None);
+        assert_eq!(StepEnd::from_u32(u32::MAX), None);
+    }
 
     #[test]
     fn wake_slice_round_trips() {

@@ -15,7 +15,7 @@ use crate::replay::{EpisodeRecord, ReplayBuffer, ReplaySpec, StepRecord};
 use anyhow::{Context, Result, bail};
 use robot_agent::actor::{NetConfig, layout_hash};
 use shared::config::{RunConfig, TrainPlan, config_path};
-use shared::msg::{EpisodeMode, EpisodeSummary, WeightsHeader};
+use shared::msg::{EpisodeMode, EpisodeSummary, StepEnd, WeightsHeader};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -272,7 +272,7 @@ impl Assembly {
                     action: h.action.min(255) as u8,
                     reward_prev: h.reward,
                     ticks_prev: h.ticks_prev,
-                    done: h.done == 1,
+                    done: StepEnd::from_u32(h.done) == Some(StepEnd::Terminal),
                 });
             }
             rounds.push(row);
@@ -338,7 +338,7 @@ impl Loop {
         let h = seg.header;
 
         let a = self.assemblies.entry(h.episode).or_default();
-        if h.done != 0 {
+        if StepEnd::from_u32(h.done).is_some_and(StepEnd::is_final) {
             a.finals.insert(h.robot, h.round);
         }
         a.steps.insert((h.round, h.robot), seg);
