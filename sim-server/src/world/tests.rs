@@ -156,6 +156,15 @@ fn a_step_into_a_wall_is_rejected_and_counted() {
     assert!(out.trails[0].iter().all(|&c| c == start));
 }
 
+/// Whether robots `d` apart have any link (map or position) under `comm`.
+fn want_listed(comm: CommModel, d: f64, d1: f64, d2: f64) -> bool {
+    match comm {
+        CommModel::Nc => false,
+        CommModel::Cc => d <= d2,
+        CommModel::Lc => d <= d1 || d <= d2,
+    }
+}
+
 #[test]
 fn links_follow_the_layered_model() {
     // Two robots placed by seed; compute the distance and check the flags.
@@ -175,11 +184,13 @@ fn links_follow_the_layered_model() {
             let d = s[0].dist(s[1]);
             let mut t = idle_everywhere();
             world.run(&mut t).expect("runs");
-            let flags = t
-                .seen_links
-                .first()
-                .and_then(|l| l.first())
-                .map_or(0, |l| l.flags);
+            // Robot 0 must have been woken (else the check below would pass on nothing);
+            // a link that carries nothing is not listed.
+            let links = t.seen_links.first().expect("robot 0 got a wake-up");
+            let flags = links.first().map_or(0, |l| l.flags);
+            if want_listed(comm, d, d1, d2) {
+                assert_eq!(links.len(), 1, "{comm:?} d1 {d1} d2 {d2} dist {d}");
+            }
             let want = match comm {
                 CommModel::Nc => 0,
                 CommModel::Cc if d <= d2 => LINK_MAP | LINK_POSITION,
@@ -205,6 +216,8 @@ fn full_dropout_cuts_every_link() {
     let world = World::new(two_rooms(), cfg).expect("world");
     let mut t = idle_everywhere();
     world.run(&mut t).expect("runs");
+    // Every robot was woken and none saw a link.
+    assert_eq!(t.seen_links.len(), 3);
     assert!(t.seen_links.iter().all(Vec::is_empty));
 }
 
@@ -215,12 +228,33 @@ fn a_failed_robot_is_reported_and_the_episode_goes_on() {
         max_ticks: 500,
         ..RunConfig::default()
     };
-    let world = World::new(two_rooms(), cfg).expect("world");
-    let mut t = idle_everywhere();
-    t.fail = vec![1];
+    let map = two_rooms();
+    let width = map.truth.width();
+    let world = World::new(map, cfg).expect("world");
+    let start = world.starts()[0];
+    // Robot 0 keeps walking one cell left and right of its start; robot 1 fails at once.
+    let side = if start.x > 1 && start.x != 16 { -1 } else { 1 };
+    let there = Cell::new(start.x + side, start.y);
+    let index = |c: Cell| (c.y as usize * width as usize + c.x as usize) as u32;
+    let mut t = Scripted {
+        script: move |_, _, view: &WakeView<'_>| {
+            let pose = view.records.last().map_or(start, |r| r.pose);
+            let next = if pose == start { there } else { start };
+            (vec![index(next)], false)
+        },
+        fail: vec![1],
+        seen_links: Vec::new(),
+    };
     let out = world.run(&mut t).expect("runs");
     assert_eq!(out.result.failed_robots, vec![1]);
     assert_eq!(out.result.per_robot[1].failed_at_tick, Some(0));
-    // Robot 0 idles: the episode stalls rather than crashing.
-    assert_eq!(out.result.end_reason, EndReason::Stalled);
+    // The episode went on without robot 1: robot 0 walked until the tick limit.
+    assert_eq!(out.result.end_reason, EndReason::TickLimit);
+    assert_eq!(out.result.ticks, 500);
+    assert!(
+        out.result.per_robot[0].distance_cells > 400.0,
+        "robot 0 walked {}",
+        out.result.per_robot[0].distance_cells
+    );
+    assert_eq!(out.result.per_robot[1].distance_cells, 0.0);
 }
