@@ -10,14 +10,7 @@ const SMALL: &str = "gen:office:seed=3:size=120x120";
 #[test]
 fn a_robot_killed_mid_episode_is_reported_and_the_others_finish() {
     let run = TestRun::new("kill");
-    let r = run.explore_ok(&[
-        "--map",
-        SMALL,
-        "--fault",
-        "1:crash@30",
-        "--agent-timeout-ms",
-        "5000",
-    ]);
+    let r = run.explore_ok(&["--map", SMALL, "--fault", "1:crash@30"]);
     assert_eq!(r.failed_robots, vec![1]);
     assert!(r.per_robot[1].failed);
     assert!(r.per_robot[1].failed_at_tick.is_some_and(|t| t >= 30));
@@ -284,7 +277,6 @@ fn an_external_sigkill_of_a_robot_is_detected_and_reported() {
             "--wake",
             "every-tick",
         ])
-        .args(["--agent-timeout-ms", "5000"])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::null())
         .spawn()

@@ -321,12 +321,16 @@ fn t_quantiles_match_the_table_and_the_expansion_beyond_it() {
     assert!(t_975(0).is_infinite());
 }
 
+/// The paper's figures the reports quote next to ours are what the report's own formulas
+/// give on the paper's Table III averages (CC 0.211 MB, LC 0.047 MB; distance CC 1124.5,
+/// LC 1245.7): the constants and the formulas agree.
 #[test]
-fn lc_saving_of_the_paper_table_iii_averages_is_77_73_percent() {
-    // Table III averages: CC 0.211 MB, LC 0.047 MB; distance CC 1124.5, LC 1245.7.
+fn the_quoted_paper_comm_figures_follow_from_its_table_iii_by_our_formulas() {
+    use super::report::{PAPER_LC_EXTRA_DISTANCE, PAPER_LC_SAVED};
     let saved = reduction(0.047, 0.211).expect("cc > 0");
-    check_close((saved * 1e4).round() / 1e4, 0.7773);
-    check_close(((1245.7f64 / 1124.5 - 1.0) * 1e4).round() / 1e4, 0.1078);
+    check_close((saved * 1e4).round() / 1e4, PAPER_LC_SAVED);
+    let extra = -reduction(1245.7, 1124.5).expect("cc > 0");
+    check_close((extra * 1e4).round() / 1e4, PAPER_LC_EXTRA_DISTANCE);
 }
 
 #[test]
