@@ -291,3 +291,6 @@ pub enum WeightsError {
     #[error("loading the weights: {0}")]
     Load(String),
 }
+
+#[cfg(test)]
+mod tests;
