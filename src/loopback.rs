@@ -7,7 +7,7 @@ use robot_agent::agent::{Agent, PeerMsg, TrajStep};
 use shared::config::RunConfig;
 use shared::metrics::EpisodeResult;
 use shared::msg::WakeView;
-use sim_server::world::{Answer, EpisodeOutputs, Reply, Transport, Wake, World};
+use sim_server::world::{Answer, EpisodeOutputs, Reply, Transport, TransportError, Wake, World};
 
 /// One peer message as it was sent, with both robots' cells at that tick.
 #[derive(Debug, Clone, PartialEq)]
@@ -69,7 +69,7 @@ impl Transport for Loopback {
         &mut self,
         wakes: &[Wake<'_>],
         answers: &mut Vec<(usize, Answer)>,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), TransportError> {
         let mut sent = Vec::new();
         for w in wakes {
             let agent = &mut self.agents[w.robot];

@@ -10,7 +10,7 @@
 //!   inbox can never block a live sender, and receivers count sequence gaps;
 //! - events: one notifier per agent on the shared reply event.
 
-use crate::world::{Answer, Reply, Transport, Wake};
+use crate::world::{Answer, Reply, Transport, TransportError, Wake};
 use anyhow::{Context, Result, bail};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -211,7 +211,7 @@ impl ServerPorts {
         let mut answers = Vec::new();
         let r = self.exchange(&wakes, &mut answers);
         self.timeout = timeout;
-        r
+        Ok(r?)
     }
 }
 
@@ -243,21 +243,38 @@ impl Transport for ServerPorts {
         self.dead_robots()
     }
 
-    fn exchange(&mut self, wakes: &[Wake<'_>], answers: &mut Vec<(usize, Answer)>) -> Result<()> {
+    fn exchange(
+        &mut self,
+        wakes: &[Wake<'_>],
+        answers: &mut Vec<(usize, Answer)>,
+    ) -> Result<(), TransportError> {
+        let deliver = |step: &'static str, robot: usize| {
+            move |e: &dyn std::fmt::Debug| TransportError::Deliver {
+                step,
+                robot,
+                reason: format!("{e:?}"),
+            }
+        };
+        let receive = |step: &'static str| {
+            move |e: &dyn std::fmt::Debug| TransportError::Receive {
+                step,
+                reason: format!("{e:?}"),
+            }
+        };
         let n = self.intent.len();
         let mut expected: Vec<Option<u64>> = vec![None; n];
         for w in wakes {
             let p = &self.wake[w.robot];
             let mut s = p
                 .loan_slice_uninit(w.words.len())
-                .with_context(|| format!("loaning a wake-up for robot {}", w.robot))?;
+                .map_err(|e| deliver("loaning a wake-up for", w.robot)(&e))?;
             *s.user_header_mut() = w.header;
             s.write_from_slice(w.words)
                 .send()
-                .with_context(|| format!("sending a wake-up to robot {}", w.robot))?;
+                .map_err(|e| deliver("sending a wake-up to", w.robot)(&e))?;
             self.wake_evt[w.robot]
                 .notify()
-                .with_context(|| format!("notifying robot {}", w.robot))?;
+                .map_err(|e| deliver("notifying", w.robot)(&e))?;
             expected[w.robot] = Some(w.header.seq);
         }
         let mut pending = wakes.len();
@@ -266,10 +283,13 @@ impl Transport for ServerPorts {
         while pending > 0 {
             self.reply
                 .timed_wait(|_| {}, REPLY_POLL)
-                .context("waiting for intents")?;
+                .map_err(|e| receive("waiting for intents")(&e))?;
             for (i, sub) in self.intent.iter().enumerate() {
                 let Some(seq) = expected[i] else { continue };
-                while let Some(s) = sub.receive().context("receiving an intent")? {
+                while let Some(s) = sub
+                    .receive()
+                    .map_err(|e| receive("receiving an intent")(&e))?
+                {
                     let h = *s.user_header();
                     if h.seq == seq && IntentKind::from_u32(h.kind) != IntentKind::Hello {
                         answers.push((

@@ -24,7 +24,7 @@ use shared::metrics::{EndReason, EpisodeResult, MapInfo, Percentiles, RobotResul
 use shared::msg::{
     INTENT_FLAG_DECIDED, INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader, IntentKind,
     LINK_MAP, LINK_POSITION, Link, StartInfo, WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED,
-    WAKE_FLAG_TERMINAL, WakeHeader, WakeKind, WakeWriter, pack_cell, unpack_cell,
+    WAKE_FLAG_TERMINAL, WakeDecodeError, WakeHeader, WakeKind, WakeWriter, pack_cell, unpack_cell,
 };
 use shared::rng::{Stream, hash_unit, rng_for};
 use shared::sensor::Sensor;
@@ -62,18 +62,45 @@ pub enum Answer {
 
 /// How the world reaches its agents.
 pub trait Transport {
-    /// Delivers `wakes` and returns one answer per woken robot, in any order.
+    /// Delivers `wakes` and returns one answer per woken robot, in any order. A robot that
+    /// does not answer is an [`Answer::Failed`]; an error means the transport itself broke.
     fn exchange(
         &mut self,
         wakes: &[Wake<'_>],
         answers: &mut Vec<(usize, Answer)>,
-    ) -> anyhow::Result<()>;
+    ) -> Result<(), TransportError>;
 
     /// Robots whose process is known to have died since the last call (checked every
     /// tick, so a robot that dies while walking is not moved on after its death).
     fn failed(&mut self) -> Vec<usize> {
         Vec::new()
     }
+}
+
+/// Why an exchange with the robots failed (the transport broke; the run cannot go on).
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// A wake-up could not be handed to a robot (`step` says which step of the hand-over).
+    #[error("{step} robot {robot}: {reason}")]
+    Deliver {
+        /// What failed: loaning, sending or notifying.
+        step: &'static str,
+        /// The robot.
+        robot: usize,
+        /// The transport's own error, as text.
+        reason: String,
+    },
+    /// The robots' answers could not be awaited or received.
+    #[error("{step}: {reason}")]
+    Receive {
+        /// What failed: waiting or receiving.
+        step: &'static str,
+        /// The transport's own error, as text.
+        reason: String,
+    },
+    /// A wake-up did not decode (transports that decode in process).
+    #[error("decoding a wake-up: {0}")]
+    Decode(#[from] WakeDecodeError),
 }
 
 /// Why the world could not be set up.

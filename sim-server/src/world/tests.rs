@@ -32,7 +32,7 @@ impl<F: FnMut(usize, &WakeHeader, &WakeView<'_>) -> (Vec<u32>, bool)> Transport 
         &mut self,
         wakes: &[Wake<'_>],
         answers: &mut Vec<(usize, Answer)>,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), TransportError> {
         for w in wakes {
             if self.fail.contains(&w.robot) {
                 answers.push((w.robot, Answer::Failed));
