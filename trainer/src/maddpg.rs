@@ -27,8 +27,7 @@
 use crate::adam::{Adam, AdamParams, clip_grad_norm};
 use crate::config::{ActorGradient, TrainConfig};
 use crate::critic::{Critic, latest_frames, self_first};
-use crate::replay::{Batch, ReplayBuffer};
-use anyhow::Context;
+use crate::replay::{Batch, ReplayBuffer, ReplayError};
 use candle_core::{D, DType, Device, Result, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use rand::Rng;
@@ -237,6 +236,28 @@ fn actor_rows(
     })
 }
 
+/// Why a MADDPG update (or the minibatch it needs) failed.
+#[derive(Debug, thiserror::Error)]
+pub enum UpdateError {
+    /// The replay buffer could not give a minibatch.
+    #[error("sampling a minibatch: {0}")]
+    Sample(#[from] ReplayError),
+    /// A tensor operation failed (shapes, allocation).
+    #[error("tensor operation: {0}")]
+    Tensor(#[from] candle_core::Error),
+    /// A gradient norm was not finite: the update is refused before it corrupts the weights.
+    #[error("non-finite {network} gradient norm at update {update}")]
+    NonFinite {
+        /// `critic` or `actor`.
+        network: &'static str,
+        /// The update's index.
+        update: u64,
+    },
+    /// The thread that builds the next minibatch panicked.
+    #[error("the minibatch thread panicked")]
+    MinibatchThread,
+}
+
 fn ms_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
@@ -370,10 +391,11 @@ impl Maddpg {
 
     /// Draws a minibatch of `batch_size` from `replay` with the trainer's sampling RNG
     /// (part of the checkpointed state).
-    pub fn sample_batch(&mut self, replay: &ReplayBuffer) -> anyhow::Result<Batch> {
-        replay
-            .sample(self.cfg.batch_size, &mut self.sample_rng)
-            .context("sampling a minibatch")
+    pub fn sample_batch(
+        &mut self,
+        replay: &ReplayBuffer,
+    ) -> std::result::Result<Batch, UpdateError> {
+        Ok(replay.sample(self.cfg.batch_size, &mut self.sample_rng)?)
     }
 
     /// Runs `count` updates with minibatches drawn from `replay`, building each next
@@ -385,28 +407,21 @@ impl Maddpg {
         &mut self,
         replay: &ReplayBuffer,
         count: u64,
-    ) -> anyhow::Result<Vec<UpdateStats>> {
+    ) -> std::result::Result<Vec<UpdateStats>, UpdateError> {
         let mut out = Vec::with_capacity(count as usize);
         if count == 0 {
             return Ok(out);
         }
         let batch_size = self.cfg.batch_size;
-        std::thread::scope(|scope| -> anyhow::Result<()> {
-            let refs = replay
-                .sample_refs(batch_size, &mut self.sample_rng)
-                .context("sampling a minibatch")?;
+        std::thread::scope(|scope| -> std::result::Result<(), UpdateError> {
+            let refs = replay.sample_refs(batch_size, &mut self.sample_rng)?;
             let mut pending = Some(scope.spawn(move || replay.batch(&refs)));
             for u in 0..count {
-                let batch = pending
-                    .take()
-                    .context("no minibatch under way")?
-                    .join()
-                    .map_err(|_| anyhow::anyhow!("the minibatch thread panicked"))?
-                    .context("building a minibatch")?;
+                // A minibatch is under way for every update (the last one spawns none).
+                let Some(handle) = pending.take() else { break };
+                let batch = handle.join().map_err(|_| UpdateError::MinibatchThread)??;
                 if u + 1 < count {
-                    let refs = replay
-                        .sample_refs(batch_size, &mut self.sample_rng)
-                        .context("sampling a minibatch")?;
+                    let refs = replay.sample_refs(batch_size, &mut self.sample_rng)?;
                     pending = Some(scope.spawn(move || replay.batch(&refs)));
                 }
                 out.push(self.update(&batch)?);
@@ -523,7 +538,7 @@ impl Maddpg {
 
     /// One MADDPG update of every robot with `batch` (see the module docs), then the soft
     /// update of both targets.
-    pub fn update(&mut self, batch: &Batch) -> anyhow::Result<UpdateStats> {
+    pub fn update(&mut self, batch: &Batch) -> std::result::Result<UpdateStats, UpdateError> {
         let mut stats = UpdateStats::default();
         let t0 = Instant::now();
         let y = self.targets(batch)?;
@@ -535,7 +550,10 @@ impl Maddpg {
         let critic_vars = self.critic_opt.var_list();
         stats.critic_grad_norm = clip_grad_norm(&critic_vars, &mut grads, self.cfg.grad_clip)?;
         if !stats.critic_grad_norm.is_finite() {
-            anyhow::bail!("non-finite critic gradient norm at update {}", self.updates);
+            return Err(UpdateError::NonFinite {
+                network: "critic",
+                update: self.updates,
+            });
         }
         self.critic_opt.step(&grads)?;
         stats.critic_loss = f64::from(critic_loss.to_scalar::<f32>()?);
@@ -548,7 +566,10 @@ impl Maddpg {
         let actor_vars = self.actor_opt.var_list();
         stats.actor_grad_norm = clip_grad_norm(&actor_vars, &mut grads, self.cfg.grad_clip)?;
         if !stats.actor_grad_norm.is_finite() {
-            anyhow::bail!("non-finite actor gradient norm at update {}", self.updates);
+            return Err(UpdateError::NonFinite {
+                network: "actor",
+                update: self.updates,
+            });
         }
         self.actor_opt.step(&grads)?;
         stats.actor_loss = f64::from(actor_loss.to_scalar::<f32>()?);

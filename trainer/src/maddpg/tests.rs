@@ -411,3 +411,24 @@ fn a_small_maddpg_learns_a_one_step_task_well_above_chance() {
     // docs/maddpg.md.)
     assert!(after > 0.6, "greedy accuracy {before} -> {after}");
 }
+
+/// A minibatch whose rewards are not finite makes the critic's gradient non-finite: the
+/// update is refused with an error that names the network, and no weight moves.
+#[test]
+fn a_non_finite_gradient_is_refused_before_it_reaches_the_weights() {
+    let net = tiny_net(LearnedKind::Maddpg);
+    let replay = filled_replay(&net, 3, 6, 1);
+    let mut m = Maddpg::new(net, 3, tiny_cfg(1)).expect("maddpg");
+    let mut batch = m.sample_batch(&replay).expect("batch");
+    let rows = batch.reward.dims().to_vec();
+    batch.reward = Tensor::full(f32::NAN, rows, &Device::Cpu).expect("nan rewards");
+    let before = all_params(&m);
+    match m.update(&batch) {
+        Err(UpdateError::NonFinite { network, update }) => {
+            assert_eq!((network, update), ("critic", 0));
+        }
+        other => panic!("expected a refused critic update, got {other:?}"),
+    }
+    assert_eq!(before, all_params(&m));
+    assert_eq!(m.updates(), 0);
+}
