@@ -217,6 +217,49 @@ mod tests {
         assert_eq!(decode_delta(&[1, 0, 1, 0b10], 10, |_, _| {}), Ok(()));
     }
 
+    /// Gaps and runs at and across the varint byte boundaries (127/128, 16383/16384 cells)
+    /// round-trip: the random masks of the property test only make short ones.
+    #[test]
+    fn long_gaps_and_runs_round_trip_through_multi_byte_varints() {
+        let (w, h) = (400u32, 100u32);
+        let n = (w * h) as usize;
+        let codes: Vec<u8> = (0..n).map(|i| (i % 3) as u8).collect();
+        let g = grid_from(&codes, w);
+        let mut selected = vec![false; n];
+        let mut at = 0usize;
+        for (gap, run) in [(127, 128), (128, 127), (16_383, 1), (1, 16_384), (2, 300)] {
+            at += gap;
+            for s in selected.iter_mut().skip(at).take(run) {
+                *s = true;
+            }
+            at += run;
+        }
+        assert!(at < n);
+        let mut out = Vec::new();
+        let encoded = encode_delta(&g, |i| selected[i], &mut out);
+        let mut got = Vec::new();
+        decode_delta(&out, n, |i, b| got.push((i, b))).expect("decodes");
+        let want: Vec<_> = (0..n).filter(|&i| selected[i]).map(|i| (i, g[i])).collect();
+        assert_eq!(encoded, want.len());
+        assert_eq!(got, want);
+        let mut v = Vec::new();
+        for x in [
+            0u64,
+            127,
+            128,
+            16_383,
+            16_384,
+            u64::from(u32::MAX),
+            u64::MAX,
+        ] {
+            v.clear();
+            push_varint(&mut v, x);
+            let mut pos = 0;
+            assert_eq!(read_varint(&v, &mut pos), Ok(x));
+            assert_eq!(pos, v.len());
+        }
+    }
+
     #[test]
     fn delta_out_of_range_is_rejected() {
         let g = Grid::new(10, 10, Belief::Free);
