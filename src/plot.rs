@@ -247,16 +247,47 @@ struct Axes<'a> {
 
 /// The legend box in the upper right corner.
 fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>) -> Result<()> {
+    legend_at(chart, SeriesLabelPosition::UpperRight)
+}
+
+/// The legend box of any chart, at `position`.
+fn legend_at<'a, 'b: 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>,
+    position: SeriesLabelPosition,
+) -> Result<()> {
     drawing(
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(position)
             .background_style(WHITE.mix(LEGEND_OPACITY))
             .border_style(BLACK)
             .label_font((FONT, LEGEND_PX))
             .margin(LEGEND_MARGIN_PX)
             .draw(),
     )
+}
+
+/// The dashed horizontal line of nearest frontier's level `y` across a curve panel.
+fn nf_line<'a, 'b: 'a>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    y: f64,
+    x_max: f64,
+) -> Result<()> {
+    let nf_colour = policy_colour(PolicyKind::Nf);
+    drawing(chart.draw_series(DashedLineSeries::new(
+        vec![(0.0, y), (x_max, y)],
+        12,
+        8,
+        nf_colour.stroke_width(LINE_WIDTH_PX),
+    )))?
+    .label("nf (same maps and starts)")
+    .legend(move |(x, y)| {
+        PathElement::new(
+            vec![(x, y), (x + LINE_SWATCH_PX, y)],
+            nf_colour.stroke_width(LINE_WIDTH_PX),
+        )
+    });
+    Ok(())
 }
 
 /// The top of the y axis: the highest interval end plus headroom for the legend.
@@ -491,15 +522,7 @@ pub fn training_figure(c: &TrainingCurve, title: &str, path: &Path) -> Result<()
             colour.stroke_width(LINE_WIDTH_PX),
         )
     });
-    drawing(
-        top.configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(LEGEND_OPACITY))
-            .border_style(BLACK)
-            .label_font((FONT, LEGEND_PX))
-            .margin(LEGEND_MARGIN_PX)
-            .draw(),
-    )?;
+    legend_at(&mut top, SeriesLabelPosition::LowerRight)?;
     // Bottom: validation distance relative to nearest frontier.
     let d_hi = c
         .eval
@@ -526,31 +549,9 @@ pub fn training_figure(c: &TrainingCurve, title: &str, path: &Path) -> Result<()
         )
     });
     if let Some(nf) = c.nf_reference {
-        let nf_colour = policy_colour(PolicyKind::Nf);
-        drawing(bottom.draw_series(DashedLineSeries::new(
-            vec![(0.0, nf), (x_max, nf)],
-            12,
-            8,
-            nf_colour.stroke_width(LINE_WIDTH_PX),
-        )))?
-        .label("nf (same maps and starts)")
-        .legend(move |(x, y)| {
-            PathElement::new(
-                vec![(x, y), (x + LINE_SWATCH_PX, y)],
-                nf_colour.stroke_width(LINE_WIDTH_PX),
-            )
-        });
+        nf_line(&mut bottom, nf, x_max)?;
     }
-    drawing(
-        bottom
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(LEGEND_OPACITY))
-            .border_style(BLACK)
-            .label_font((FONT, LEGEND_PX))
-            .margin(LEGEND_MARGIN_PX)
-            .draw(),
-    )?;
+    legend_at(&mut bottom, SeriesLabelPosition::LowerRight)?;
     drawing(root.present()).with_context(|| format!("writing {}", path.display()))
 }
 
@@ -614,29 +615,7 @@ pub fn runs_figure(runs: &[RunCurve], title: &str, path: &Path) -> Result<()> {
             )
         });
     }
-    let nf_colour = policy_colour(PolicyKind::Nf);
-    drawing(chart.draw_series(DashedLineSeries::new(
-        vec![(0.0, 1.0), (x_max, 1.0)],
-        12,
-        8,
-        nf_colour.stroke_width(LINE_WIDTH_PX),
-    )))?
-    .label("nf (same maps and starts)")
-    .legend(move |(x, y)| {
-        PathElement::new(
-            vec![(x, y), (x + LINE_SWATCH_PX, y)],
-            nf_colour.stroke_width(LINE_WIDTH_PX),
-        )
-    });
-    drawing(
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(LEGEND_OPACITY))
-            .border_style(BLACK)
-            .label_font((FONT, LEGEND_PX))
-            .margin(LEGEND_MARGIN_PX)
-            .draw(),
-    )?;
+    nf_line(&mut chart, 1.0, x_max)?;
+    legend_at(&mut chart, SeriesLabelPosition::UpperRight)?;
     drawing(root.present()).with_context(|| format!("writing {}", path.display()))
 }
