@@ -84,10 +84,11 @@ fn more_robots_than_the_map_can_place_is_a_clear_error() {
     assert!(!std::path::Path::new(&shared::msg::run_dir(&run.id)).exists());
 }
 
-#[test]
-fn ctrl_c_stops_every_child_and_removes_shared_memory() {
-    let run = TestRun::new("int");
-    let mut child = dme()
+/// Starts a long `dme explore` (a 600 x 600 map, 3 robots, woken every tick) and waits
+/// until its robots are up (their iceoryx2 node files exist); returns the launcher and its
+/// children (the server and the robots).
+fn start_long_explore(run: &TestRun) -> (std::process::Child, Vec<u32>) {
+    let child = dme()
         .args(["explore", "--json", "--run-id", &run.id, "--out"])
         .arg(&run.out)
         .args([
@@ -102,15 +103,21 @@ fn ctrl_c_stops_every_child_and_removes_shared_memory() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .expect("starts");
-    // Wait until the robots are up: their iceoryx2 node files exist.
     wait_running(&run.id);
     let kids = children_of(child.id());
     assert!(kids.len() >= 4, "children {kids:?}");
-    nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(child.id() as i32),
-        nix::sys::signal::SIGINT,
-    )
-    .expect("signal");
+    (child, kids)
+}
+
+fn signal(child: &std::process::Child, sig: nix::sys::signal::Signal) {
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), sig).expect("signal");
+}
+
+#[test]
+fn ctrl_c_stops_every_child_and_removes_shared_memory() {
+    let run = TestRun::new("int");
+    let (mut child, kids) = start_long_explore(&run);
+    signal(&child, nix::sys::signal::SIGINT);
     let status = child.wait().expect("exits");
     assert!(!status.success());
     for pid in kids {
@@ -128,29 +135,8 @@ fn ctrl_c_stops_every_child_and_removes_shared_memory() {
 #[test]
 fn a_sigkilled_launcher_takes_its_processes_along_and_the_next_start_cleans_up() {
     let run = TestRun::new("kill9");
-    let mut child = dme()
-        .args(["explore", "--json", "--run-id", &run.id, "--out"])
-        .arg(&run.out)
-        .args([
-            "--map",
-            "gen:office:seed=2:size=600x600",
-            "--wake",
-            "every-tick",
-            "--robots",
-            "3",
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .expect("starts");
-    wait_running(&run.id);
-    let kids = children_of(child.id());
-    assert!(kids.len() >= 4, "children {kids:?}");
-    nix::sys::signal::kill(
-        nix::unistd::Pid::from_raw(child.id() as i32),
-        nix::sys::signal::SIGKILL,
-    )
-    .expect("signal");
+    let (mut child, kids) = start_long_explore(&run);
+    signal(&child, nix::sys::signal::SIGKILL);
     child.wait().expect("reaped");
     // A watchdog against a hung test, not a timing assertion.
     let watchdog = Instant::now() + Duration::from_secs(120);
