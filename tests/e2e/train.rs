@@ -4,6 +4,18 @@
 use crate::util::{TestRun, dme};
 use std::path::Path;
 
+/// A network small enough for a training run in a test.
+const SMALL_NET: &[&str] = &[
+    "--obs-size",
+    "16",
+    "--frames",
+    "2",
+    "--hidden",
+    "32",
+    "--replay",
+    "200",
+];
+
 const TINY: &str = "office:1-50:size=100x100";
 
 fn train(run: &TestRun, out: &Path, extra: &[&str]) {
@@ -27,16 +39,7 @@ fn train_on(run: &TestRun, out: &Path, maps: &str, eval_maps: u32, extra: &[&str
             "--checkpoint-every",
             "2",
         ])
-        .args([
-            "--obs-size",
-            "16",
-            "--frames",
-            "2",
-            "--hidden",
-            "32",
-            "--replay",
-            "200",
-        ])
+        .args(SMALL_NET)
         .args(extra)
         .status()
         .expect("dme train runs");
@@ -234,16 +237,7 @@ fn resuming_after_a_kill_mid_episode_continues_bit_for_bit() {
         .args(["--maps", TINY, "--max-rounds", "8", "--eval-every", "2"])
         .args(["--eval-maps", "1", "--warmup", "4", "--batch", "4"])
         .args(["--updates-per-round", "1", "--checkpoint-every", "2"])
-        .args([
-            "--obs-size",
-            "16",
-            "--frames",
-            "2",
-            "--hidden",
-            "32",
-            "--replay",
-            "200",
-        ])
+        .args(SMALL_NET)
         .args(extra)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
