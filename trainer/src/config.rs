@@ -79,6 +79,17 @@ pub struct TrainConfig {
     /// update (`ema <- decay * ema + (1 - decay) * actor`); when positive, validation
     /// episodes and `best/` use the average instead of the online actor (ours: 0, off).
     pub ema_decay: f64,
+    /// Start the weights that read the map branch at zero: the actor head's columns for the
+    /// GRU output and the critic's first-layer columns for each robot's frame embedding
+    /// (ours: off). DME-DRL then starts as the `no-cnn` network (the map branch contributes
+    /// nothing) and the map's contribution grows from the gradient, so the map input can
+    /// only be used where it helps; without it the randomly initialised map features are
+    /// noise on top of the aux vector from the first update on.
+    pub zero_map_init: bool,
+    /// Whether the critic reads each robot's latest frame through its own encoder
+    /// (DME-DRL; ours: on). Off: the critic reads the vectors and actions only, as in
+    /// `no-cnn` and raw MADDPG, while the actor still reads the frames.
+    pub critic_reads_map: bool,
 }
 
 /// The actor's gradient estimator.
@@ -119,6 +130,8 @@ impl Default for TrainConfig {
             actor_gradient: ActorGradient::ExpectedQ,
             ema_decay: 0.0,
             discount_ticks: 0.0,
+            zero_map_init: false,
+            critic_reads_map: true,
         }
     }
 }

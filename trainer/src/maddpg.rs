@@ -32,7 +32,7 @@ use candle_core::{D, DType, Device, Result, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use robot_agent::actor::{Actor, ActorInput, NetConfig, flat_params, reseed};
+use robot_agent::actor::{Actor, ActorInput, NetConfig, flat_params, reseed, sorted_vars};
 use shared::frontier::N_SECTORS;
 use shared::rng::{Stream, derive_seed, rng_for};
 use std::time::Instant;
@@ -207,6 +207,46 @@ fn build_critic(net: &NetConfig, n_robots: usize, hidden: usize) -> Result<(VarM
     Ok((vm, critic))
 }
 
+/// Sets to zero the weights that read the map branch (see
+/// [`TrainConfig::zero_map_init`]): the columns of `actor.h1.weight` that read the GRU
+/// output (the first `hidden` inputs) and, if the critic reads frames, the columns of
+/// `critic.fc1.weight` that read each robot's frame embedding (the first `embed` inputs of
+/// every robot's block of `F + 8`). A no-op for networks without a map branch.
+pub fn zero_map_inputs(
+    actor_vm: &VarMap,
+    critic_vm: &VarMap,
+    net: &NetConfig,
+    critic_net: &NetConfig,
+    n_robots: usize,
+) -> Result<()> {
+    let zero_columns = |vm: &VarMap, name: &str, blocks: &[(usize, usize)]| -> Result<()> {
+        let vars = sorted_vars(vm)?;
+        let Some((_, var)) = vars.iter().find(|(n, _)| n == name) else {
+            candle_core::bail!("no variable {name} to zero");
+        };
+        let (rows, cols) = var.as_tensor().dims2()?;
+        let mut keep = vec![1f32; cols];
+        for &(start, len) in blocks {
+            for k in keep.iter_mut().skip(start).take(len) {
+                *k = 0.0;
+            }
+        }
+        let keep = Tensor::from_vec(keep, (1, cols), &Device::Cpu)?.broadcast_as((rows, cols))?;
+        var.set(&(var.as_tensor() * keep)?)
+    };
+    if net.uses_frames() {
+        zero_columns(actor_vm, "actor.h1.weight", &[(0, net.hidden)])?;
+    }
+    if critic_net.uses_frames() {
+        let block = critic_net.embed + critic_net.vector_len() + N_SECTORS;
+        let blocks: Vec<(usize, usize)> = (0..n_robots)
+            .map(|j| (j * block, critic_net.embed))
+            .collect();
+        zero_columns(critic_vm, "critic.fc1.weight", &blocks)?;
+    }
+    Ok(())
+}
+
 /// Number of scalar parameters in `vm`.
 pub fn param_count(vm: &VarMap) -> usize {
     vm.all_vars().iter().map(|v| v.elem_count()).sum()
@@ -272,8 +312,13 @@ impl Maddpg {
         }
         let (actor_vm, actor) = build_actor(&net)?;
         let (target_actor_vm, target_actor) = build_actor(&net)?;
-        let (critic_vm, critic) = build_critic(&net, n_robots, cfg.critic_hidden)?;
-        let (target_critic_vm, target_critic) = build_critic(&net, n_robots, cfg.critic_hidden)?;
+        let critic_net = NetConfig {
+            map: net.map && cfg.critic_reads_map,
+            ..net
+        };
+        let (critic_vm, critic) = build_critic(&critic_net, n_robots, cfg.critic_hidden)?;
+        let (target_critic_vm, target_critic) =
+            build_critic(&critic_net, n_robots, cfg.critic_hidden)?;
         reseed(
             &actor_vm,
             derive_seed(cfg.seed, Stream::NetInit, ACTOR_INIT_INDEX),
@@ -282,6 +327,9 @@ impl Maddpg {
             &critic_vm,
             derive_seed(cfg.seed, Stream::NetInit, CRITIC_INIT_INDEX),
         )?;
+        if cfg.zero_map_init {
+            zero_map_inputs(&actor_vm, &critic_vm, &net, &critic_net, n_robots)?;
+        }
         soft_update(&target_actor_vm, &actor_vm, 1.0)?;
         soft_update(&target_critic_vm, &critic_vm, 1.0)?;
         let ema_actor_vm = if cfg.ema_decay > 0.0 {

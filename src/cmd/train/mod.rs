@@ -157,6 +157,15 @@ pub struct TrainArgs {
     /// average instead of the online actor (0: off; 0.995 averages over ~200 updates).
     #[arg(long, default_value_t = TrainConfig::default().ema_decay)]
     pub ema: f64,
+    /// Start the weights that read the map branch (the actor head's GRU columns, the
+    /// critic's frame-embedding columns) at zero, so that DME-DRL starts as the no-cnn
+    /// network and the map's contribution grows only where the gradient asks for it.
+    #[arg(long)]
+    pub zero_map_init: bool,
+    /// The critic reads the aux vectors and actions only, not the frames (the actor still
+    /// reads them; DME-DRL only).
+    #[arg(long)]
+    pub critic_without_map: bool,
     /// Replay capacity in transitions.
     #[arg(long, default_value_t = TrainConfig::default().replay_capacity)]
     pub replay: usize,
@@ -381,6 +390,8 @@ impl TrainArgs {
             actor_gradient: self.actor_gradient,
             ema_decay: self.ema,
             discount_ticks: self.discount_ticks,
+            zero_map_init: self.zero_map_init,
+            critic_reads_map: !self.critic_without_map,
             ..TrainConfig::default()
         };
         train.validate()?;

@@ -432,3 +432,93 @@ fn a_non_finite_gradient_is_refused_before_it_reaches_the_weights() {
     assert_eq!(before, all_params(&m));
     assert_eq!(m.updates(), 0);
 }
+
+/// Logits of every row of `batch` (with `frames` in place of the batch's) and the critic's
+/// `Q_i` of the buffer actions.
+fn actor_and_critic_outputs(m: &Maddpg, batch: &Batch, frames: &Tensor) -> (Vec<f32>, Vec<f32>) {
+    let (b, n, v) = batch.vector.dims3().expect("dims");
+    let f_dims = frames.dims().to_vec();
+    let rows = Tensor::reshape(frames, [&[b * n][..], &f_dims[2..]].concat()).expect("rows");
+    let input = ActorInput {
+        frames: Some(rows),
+        vector: batch.vector.reshape((b * n, v)).expect("vector"),
+        mask: batch.mask.reshape((b * n, N_SECTORS)).expect("mask"),
+    };
+    let logits = m.actor.forward(&input).expect("logits");
+    let q = m
+        .critic
+        .q_all(
+            Some(&latest_frames(frames).expect("latest")),
+            &batch.vector,
+            &batch.action,
+        )
+        .expect("q");
+    (flat(&logits), flat(&q))
+}
+
+#[test]
+fn zero_map_init_starts_dme_drl_blind_to_the_frames_and_the_first_update_opens_the_map() {
+    let net = tiny_net(LearnedKind::DmeDrl);
+    let replay = filled_replay(&net, 3, 6, 1);
+    for zero in [false, true] {
+        let cfg = TrainConfig {
+            zero_map_init: zero,
+            ..tiny_cfg(1)
+        };
+        let mut m = Maddpg::new(net, 3, cfg).expect("maddpg");
+        let batch = m.sample_batch(&replay).expect("batch");
+        let frames = batch.frames.clone().expect("frames");
+        let other = ((&frames * -1.0).expect("neg") + 1.0).expect("flip");
+        let (la, qa) = actor_and_critic_outputs(&m, &batch, &frames);
+        let (lb, qb) = actor_and_critic_outputs(&m, &batch, &other);
+        assert_eq!(
+            la == lb,
+            zero,
+            "actor logits blind to the frames iff zero_map_init"
+        );
+        assert_eq!(
+            qa == qb,
+            zero,
+            "critic Q blind to the frames iff zero_map_init"
+        );
+        if zero {
+            m.update(&batch).expect("update");
+            let (la, qa) = actor_and_critic_outputs(&m, &batch, &frames);
+            let (lb, qb) = actor_and_critic_outputs(&m, &batch, &other);
+            assert_ne!(la, lb, "after an update the actor reads the frames");
+            assert_ne!(qa, qb, "after an update the critic reads the frames");
+        }
+    }
+}
+
+#[test]
+fn a_critic_without_the_map_has_no_encoder_and_ignores_the_frames() {
+    let net = tiny_net(LearnedKind::DmeDrl);
+    let replay = filled_replay(&net, 3, 6, 1);
+    let cfg = TrainConfig {
+        critic_reads_map: false,
+        ..tiny_cfg(1)
+    };
+    let mut m = Maddpg::new(net, 3, cfg).expect("maddpg");
+    assert!(
+        crate::testutil::names(&m.critic_vm)
+            .iter()
+            .all(|n| !n.starts_with("critic.enc")),
+        "no critic encoder"
+    );
+    assert!(
+        crate::testutil::names(&m.actor_vm)
+            .iter()
+            .any(|n| n.starts_with("actor.enc")),
+        "the actor keeps its encoder"
+    );
+    let batch = m.sample_batch(&replay).expect("batch");
+    let frames = batch.frames.clone().expect("frames");
+    let other = ((&frames * -1.0).expect("neg") + 1.0).expect("flip");
+    let (la, qa) = actor_and_critic_outputs(&m, &batch, &frames);
+    let (lb, qb) = actor_and_critic_outputs(&m, &batch, &other);
+    assert_ne!(la, lb, "the actor reads the frames");
+    assert_eq!(qa, qb, "the critic does not");
+    m.update(&batch)
+        .expect("the update runs without critic frames");
+}
