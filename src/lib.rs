@@ -3,6 +3,7 @@
 //! argument), collects their result, and cleans up their shared memory.
 
 pub mod checkpoint;
+pub mod choice_arg;
 pub mod cmd;
 pub mod episode;
 pub mod launch;

@@ -11,39 +11,27 @@ mod maps;
 
 pub use maps::{EVAL_SEED_BASE, MapDistribution, MapDistributionParseError};
 
-/// An exploration policy, selectable by name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum PolicyKind {
-    /// Random frontier: a uniformly random reachable frontier cell.
-    Rf,
-    /// Nearest frontier: the reachable frontier cell with the smallest path cost.
-    Nf,
-    /// The reference code's sector greedy: the sector whose frontier centroid is nearest,
-    /// then the nearest frontier cell in it.
-    NfSector,
-    /// Coordinated cost-utility (Burgard-style): information gain around a target,
-    /// discounted near teammates' announced targets, minus path cost.
-    Utility,
-    /// Raw MADDPG baseline: an MLP over per-sector frontier distances and laser ranges.
-    Maddpg,
-    /// DME-DRL: CNN over the belief map, recurrent layer over the last frames, 8 sectors.
-    DmeDrl,
+crate::choice_enum! {
+    /// An exploration policy, selectable by name.
+    pub enum PolicyKind {
+        /// Random frontier: a uniformly random reachable frontier cell.
+        Rf => "rf",
+        /// Nearest frontier: the reachable frontier cell with the smallest path cost.
+        Nf => "nf",
+        /// The reference code's sector greedy: the sector whose frontier centroid is nearest,
+        /// then the nearest frontier cell in it.
+        NfSector => "nf-sector",
+        /// Coordinated cost-utility (Burgard-style): information gain around a target,
+        /// discounted near teammates' announced targets, minus path cost.
+        Utility => "utility",
+        /// Raw MADDPG baseline: an MLP over per-sector frontier distances and laser ranges.
+        Maddpg => "maddpg",
+        /// DME-DRL: CNN over the belief map, recurrent layer over the last frames, 8 sectors.
+        DmeDrl => "dme-drl",
+    }
 }
 
 impl PolicyKind {
-    /// The name used on the command line and in results.
-    pub fn name(self) -> &'static str {
-        match self {
-            PolicyKind::Rf => "rf",
-            PolicyKind::Nf => "nf",
-            PolicyKind::NfSector => "nf-sector",
-            PolicyKind::Utility => "utility",
-            PolicyKind::Maddpg => "maddpg",
-            PolicyKind::DmeDrl => "dme-drl",
-        }
-    }
-
     /// True for the policies that need a trained checkpoint.
     pub fn is_learned(self) -> bool {
         self.learned().is_some()
@@ -59,16 +47,16 @@ impl PolicyKind {
     }
 }
 
-/// A learned policy: the subset of [`PolicyKind`] that has a network, a checkpoint and a
-/// trainer. One type for the command line (`dme train --policy`), the network
-/// configuration and the checkpoints, so the two can never disagree.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum LearnedKind {
-    /// DME-DRL: CNN per frame, GRU over the last K frames, MLP head over 8 sectors.
-    DmeDrl,
-    /// Raw MADDPG: an MLP over per-sector frontier distances and laser ranges.
-    Maddpg,
+crate::choice_enum! {
+    /// A learned policy: the subset of [`PolicyKind`] that has a network, a checkpoint and a
+    /// trainer. One type for the command line (`dme train --policy`), the network
+    /// configuration and the checkpoints, so the two can never disagree.
+    pub enum LearnedKind {
+        /// DME-DRL: CNN per frame, GRU over the last K frames, MLP head over 8 sectors.
+        DmeDrl => "dme-drl",
+        /// Raw MADDPG: an MLP over per-sector frontier distances and laser ranges.
+        Maddpg => "maddpg",
+    }
 }
 
 impl LearnedKind {
@@ -79,78 +67,61 @@ impl LearnedKind {
             LearnedKind::Maddpg => PolicyKind::Maddpg,
         }
     }
+}
 
-    /// The name used on the command line, in results and as the shipped checkpoint's
-    /// directory.
-    pub fn name(self) -> &'static str {
-        self.policy().name()
+crate::choice_enum! {
+    /// Communication model (design section 5).
+    pub enum CommModel {
+        /// No communication at all.
+        Nc => "nc",
+        /// Complete communication: maps within D2.
+        Cc => "cc",
+        /// Layered communication: maps within D1, positions within D2.
+        Lc => "lc",
     }
 }
 
-/// Communication model (design section 5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum CommModel {
-    /// No communication at all.
-    Nc,
-    /// Complete communication: maps within D2.
-    Cc,
-    /// Layered communication: maps within D1, positions within D2.
-    Lc,
-}
-
-impl CommModel {
-    /// The name used on the command line and in results.
-    pub fn name(self) -> &'static str {
-        match self {
-            CommModel::Nc => "nc",
-            CommModel::Cc => "cc",
-            CommModel::Lc => "lc",
-        }
+crate::choice_enum! {
+    /// How map messages are encoded.
+    pub enum MapEncoding {
+        /// The whole map, one byte per cell, every time (the paper's accounting).
+        Full => "full",
+        /// Only the cells changed since the last exchange with that peer, 2 bits per cell.
+        Delta => "delta",
     }
 }
 
-/// How map messages are encoded.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum MapEncoding {
-    /// The whole map, one byte per cell, every time (the paper's accounting).
-    Full,
-    /// Only the cells changed since the last exchange with that peer, 2 bits per cell.
-    Delta,
+crate::choice_enum! {
+    /// When robots decide (design section 3).
+    pub enum Schedule {
+        /// Each robot decides whenever its own macro-action ends; the others keep moving.
+        Async => "async",
+        /// The paper's Algorithm 1: all robots decide together, then move until every robot's
+        /// macro-action has ended; one round is one RL timestep.
+        Rounds => "rounds",
+    }
 }
 
-/// When robots decide (design section 3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum Schedule {
-    /// Each robot decides whenever its own macro-action ends; the others keep moving.
-    Async,
-    /// The paper's Algorithm 1: all robots decide together, then move until every robot's
-    /// macro-action has ended; one round is one RL timestep.
-    Rounds,
+crate::choice_enum! {
+    /// When the server calls on an agent.
+    pub enum WakeMode {
+        /// Only when something the agent committed to watch happens (its path ends, a watched
+        /// cell changes, a peer message or a communication tick arrives). Results are
+        /// identical to `every-tick`, only faster.
+        Event => "event",
+        /// Every tick, the plain lockstep protocol (for checking and benchmarking).
+        EveryTick => "every-tick",
+    }
 }
 
-/// When the server calls on an agent.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum WakeMode {
-    /// Only when something the agent committed to watch happens (its path ends, a watched
-    /// cell changes, a peer message or a communication tick arrives). Results are
-    /// identical to `every-tick`, only faster.
-    Event,
-    /// Every tick, the plain lockstep protocol (for checking and benchmarking).
-    EveryTick,
-}
-
-/// Which cells a robot's planner may cross.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum PlanMode {
-    /// Only cells known to be free.
-    Known,
-    /// Unknown cells too (optimistic).
-    Optimistic,
+crate::choice_enum! {
+    /// Which cells a robot's planner may cross.
+    pub enum PlanMode {
+        /// Only cells known to be free.
+        Known => "known",
+        /// Unknown cells too (optimistic).
+        Optimistic => "optimistic",
+    }
 }
 
 /// What an episode is for (mirrors `msg::EpisodeMode` on the wire).
@@ -674,14 +645,14 @@ impl RunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::ValueEnum;
+    use crate::choice::Choice;
 
     /// The learned policies are exactly the policies with a `LearnedKind`, under the same
     /// names on the command line and in JSON.
     #[test]
     fn learned_kinds_are_the_learned_policies_under_the_same_names() {
         let mut learned = Vec::new();
-        for &p in PolicyKind::value_variants() {
+        for &p in PolicyKind::ALL {
             if let Some(k) = p.learned() {
                 assert_eq!(k.policy(), p);
                 assert_eq!(k.name(), p.name());
@@ -689,16 +660,41 @@ mod tests {
                     serde_json::to_string(&k).expect("json"),
                     serde_json::to_string(&p).expect("json")
                 );
-                let cli = k.to_possible_value().expect("listed");
-                assert_eq!(cli.get_name(), p.name());
                 learned.push(k);
             }
         }
-        let mut all = LearnedKind::value_variants().to_vec();
+        let mut all = LearnedKind::ALL.to_vec();
         all.sort_by_key(|k| k.name());
         learned.sort_by_key(|k| k.name());
         assert_eq!(learned, all);
         assert!(!PolicyKind::Nf.is_learned() && PolicyKind::DmeDrl.is_learned());
+    }
+
+    /// Every choice's JSON name is its command-line name, and each has a description.
+    fn check_choice<
+        T: Choice + serde::Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug,
+    >() {
+        for &c in T::ALL {
+            let json = serde_json::to_string(&c).expect("json");
+            assert_eq!(json, format!("\"{}\"", c.name()));
+            let back: T = serde_json::from_str(&json).expect("parse");
+            assert_eq!(back, c);
+            assert_eq!(T::from_name(c.name()), Some(c));
+            assert!(!c.about().is_empty(), "{} has no description", c.name());
+        }
+    }
+
+    #[test]
+    fn every_choice_has_one_name_in_json_and_on_the_command_line() {
+        check_choice::<PolicyKind>();
+        check_choice::<LearnedKind>();
+        check_choice::<CommModel>();
+        check_choice::<MapEncoding>();
+        check_choice::<Schedule>();
+        check_choice::<WakeMode>();
+        check_choice::<PlanMode>();
+        assert_eq!(PolicyKind::NfSector.name(), "nf-sector");
+        assert_eq!(WakeMode::EveryTick.name(), "every-tick");
     }
 
     #[test]

@@ -4,6 +4,7 @@
 //! Everything here is pure: no process I/O except reading map files and writing images.
 
 pub mod belief;
+pub mod choice;
 pub mod config;
 pub mod coverage;
 pub mod frontier;

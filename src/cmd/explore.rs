@@ -23,11 +23,11 @@ pub struct EpisodeArgs {
     #[arg(long, default_value_t = 3)]
     pub robots: u32,
     /// Exploration policy.
-    #[arg(long, value_enum, default_value_t = PolicyKind::Nf)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<PolicyKind>(), default_value_t = PolicyKind::Nf)]
     pub policy: PolicyKind,
     /// Communication model: nc none, cc maps within D2, lc maps within D1 and positions
     /// within D2.
-    #[arg(long, value_enum, default_value_t = CommModel::Lc)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<CommModel>(), default_value_t = CommModel::Lc)]
     pub comm: CommModel,
     /// D1, the map-exchange radius, in cells.
     #[arg(long, default_value_t = DEFAULT_D1)]
@@ -37,11 +37,11 @@ pub struct EpisodeArgs {
     pub d2: f64,
     /// Map message encoding: full (whole map, 1 byte per cell) or delta (changed cells only,
     /// 2 bits per cell).
-    #[arg(long, value_enum, default_value_t = MapEncoding::Full)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<MapEncoding>(), default_value_t = MapEncoding::Full)]
     pub map_encoding: MapEncoding,
     /// Decision schedule: async (each robot decides when its own macro-action ends) or
     /// rounds (all robots decide together, the paper's Algorithm 1).
-    #[arg(long, value_enum, default_value_t = Schedule::Async)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<Schedule>(), default_value_t = Schedule::Async)]
     pub schedule: Schedule,
     /// The run's seed; every random choice (start poses, noise, policies) derives from it.
     #[arg(long, default_value_t = 1)]
@@ -76,10 +76,10 @@ pub struct EpisodeArgs {
     pub comm_period: u32,
     /// When the server calls on agents: event (only when something they watch happens) or
     /// every-tick (plain lockstep; same results, slower).
-    #[arg(long, value_enum, default_value_t = WakeMode::Event)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<WakeMode>(), default_value_t = WakeMode::Event)]
     pub wake: WakeMode,
     /// Planner traversal: known (only known-free cells) or optimistic (unknown too).
-    #[arg(long, value_enum, default_value_t = PlanMode::Known)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<PlanMode>(), default_value_t = PlanMode::Known)]
     pub plan: PlanMode,
     /// Milliseconds the server waits for a robot before declaring it failed.
     #[arg(long, default_value_t = 10_000)]

@@ -36,7 +36,7 @@ pub struct BenchSimArgs {
     /// Policies of the reference rows.
     #[arg(
         long,
-        value_enum,
+        value_parser = crate::choice_arg::choice::<PolicyKind>(),
         value_delimiter = ',',
         default_value = "nf,nf-sector,rf"
     )]

@@ -23,7 +23,7 @@ pub struct BenchTrainArgs {
     /// Policies whose networks are measured.
     #[arg(
         long,
-        value_enum,
+        value_parser = crate::choice_arg::choice::<LearnedKind>(),
         value_delimiter = ',',
         default_value = "dme-drl,maddpg"
     )]

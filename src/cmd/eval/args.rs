@@ -55,11 +55,11 @@ pub struct EvalArgs {
     pub maps: Vec<String>,
     /// Methods of experiments 1, 2 and 4 (distance, time, scaling), comma-separated.
     /// Learned ones without a checkpoint are skipped.
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = DEFAULT_POLICIES)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<PolicyKind>(), value_delimiter = ',', default_values_t = DEFAULT_POLICIES)]
     pub policies: Vec<PolicyKind>,
     /// Methods of experiment 3 (NC / CC / LC, paper suite only), comma-separated; the paper
     /// evaluates DME-DRL, and nf gives a reference that needs no checkpoint.
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = DEFAULT_COMM_POLICIES)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<PolicyKind>(), value_delimiter = ',', default_values_t = DEFAULT_COMM_POLICIES)]
     pub comm_policies: Vec<PolicyKind>,
     /// DME-DRL checkpoint directory (default: the shipped one in assets/checkpoints/dme-drl,
     /// skipped if absent; a directory given here must hold actor weights).
@@ -71,7 +71,7 @@ pub struct EvalArgs {
     #[arg(long, value_name = "DIR")]
     pub checkpoint_maddpg: Option<PathBuf>,
     /// Decision schedule: rounds (the paper's Algorithm 1) or async.
-    #[arg(long, value_enum, default_value_t = Schedule::Rounds)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<Schedule>(), default_value_t = Schedule::Rounds)]
     pub schedule: Schedule,
     /// Robots in experiments 1 to 3 (experiment 4 varies it).
     #[arg(long, default_value_t = DEFAULT_ROBOTS)]

@@ -253,17 +253,20 @@ fn parse_num<T: std::str::FromStr>(text: &str, name: &str) -> Result<T> {
 }
 
 fn parse_policy(name: &str) -> Result<PolicyKind> {
-    <PolicyKind as clap::ValueEnum>::from_str(name, false)
+    <PolicyKind as shared::choice::Choice>::from_name(name)
+        .ok_or(())
         .map_err(|_| anyhow::anyhow!("unknown policy {name:?}"))
 }
 
 fn parse_comm(name: &str) -> Result<CommModel> {
-    <CommModel as clap::ValueEnum>::from_str(name, false)
+    <CommModel as shared::choice::Choice>::from_name(name)
+        .ok_or(())
         .map_err(|_| anyhow::anyhow!("unknown communication model {name:?}"))
 }
 
 fn parse_encoding(name: &str) -> Result<MapEncoding> {
-    <MapEncoding as clap::ValueEnum>::from_str(name, false)
+    <MapEncoding as shared::choice::Choice>::from_name(name)
+        .ok_or(())
         .map_err(|_| anyhow::anyhow!("unknown map encoding {name:?}"))
 }
 

@@ -58,7 +58,7 @@ pub enum TrainSchedule {
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrainArgs {
     /// Learned policy to train.
-    #[arg(long, value_enum, default_value_t = LearnedKind::DmeDrl)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<LearnedKind>(), default_value_t = LearnedKind::DmeDrl)]
     pub policy: LearnedKind,
     /// Robots in the team (one process each).
     #[arg(long, default_value_t = 3)]
@@ -78,7 +78,7 @@ pub struct TrainArgs {
     #[arg(long, default_value = "office,house:1-100000")]
     pub maps: String,
     /// Communication model during training.
-    #[arg(long, value_enum, default_value_t = CommModel::Lc)]
+    #[arg(long, value_parser = crate::choice_arg::choice::<CommModel>(), default_value_t = CommModel::Lc)]
     pub comm: CommModel,
     /// D1, the map-exchange radius, in cells.
     #[arg(long, default_value_t = DEFAULT_D1)]
