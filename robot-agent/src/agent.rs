@@ -36,10 +36,8 @@ use shared::frontier::FrontierSet;
 use shared::grid::{Belief, BeliefGrid, Cell, Grid};
 use shared::mapcodec::{MapDecodeError, decode_delta, decode_full, encode_delta, encode_full};
 use shared::msg::{
-    EpisodeMode, INTENT_FLAG_DECIDED, INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader,
-    IntentKind, LINK_MAP, LINK_POSITION, MapCoding, PeerHeader, PeerKind, StartInfo, StepEnd,
-    WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED, WAKE_FLAG_TERMINAL, WakeHeader, WakeKind, WakeView,
-    pack_cell,
+    EpisodeMode, IntentFlags, IntentHeader, IntentKind, LinkFlags, MapCoding, PeerHeader, PeerKind,
+    StartInfo, StepEnd, WakeFlags, WakeHeader, WakeKind, WakeView, pack_cell,
 };
 use shared::plan::{DistanceField, Planner, Reachable, Traversal};
 use shared::rng::{Stream, rng_for};
@@ -284,7 +282,7 @@ impl Agent {
 
     fn reset(&mut self, start: &StartInfo) {
         let (width, height, episode) = (start.width, start.height, start.episode);
-        self.mode = EpisodeMode::from_u32(start.mode);
+        self.mode = start.mode;
         self.episode = episode;
         self.weights_version = start.weights_version;
         self.new_cells = 0;
@@ -337,7 +335,7 @@ impl Agent {
         inbox: &mut Vec<PeerMsg>,
         out: &mut Vec<PeerMsg>,
     ) -> Commit {
-        let kind = WakeKind::from_u32(header.kind);
+        let kind = view.kind;
         self.tick = header.tick;
         self.last_decision = None;
         if let Some(start) = view.start {
@@ -374,16 +372,16 @@ impl Agent {
             inbox.clear();
             self.stash.clear();
             if kind == WakeKind::End && self.mode == EpisodeMode::Train {
-                let done = if header.flags & WAKE_FLAG_TERMINAL != 0 {
+                let done = if header.flags.contains(WakeFlags::TERMINAL) {
                     StepEnd::Terminal
                 } else {
                     StepEnd::Truncated
                 };
                 self.record_final(done);
             }
-            return self.commit(header.seq, IntentKind::Bye, 0, 0);
+            return self.commit(header.seq, IntentKind::Bye, IntentFlags::NONE, 0);
         }
-        let rejected = header.flags & WAKE_FLAG_REJECTED != 0;
+        let rejected = header.flags.contains(WakeFlags::REJECTED);
         if rejected {
             self.path.clear();
             self.fault_pending = false;
@@ -413,13 +411,13 @@ impl Agent {
                 }
             }
         }
-        let mut flags = 0;
+        let mut flags = IntentFlags::NONE;
         if decide {
             self.decide();
-            flags |= INTENT_FLAG_DECIDED;
+            flags |= IntentFlags::DECIDED;
         }
         let mut sent_mask = 0u64;
-        if decide || header.flags & WAKE_FLAG_COMM_DUE != 0 {
+        if decide || header.flags.contains(WakeFlags::COMM_DUE) {
             for link in &view.links {
                 if let Some(bit) = self.send(seq, link.peer as usize, link.flags, decide, out) {
                     sent_mask |= bit;
@@ -427,10 +425,10 @@ impl Agent {
             }
         }
         if self.idle {
-            flags |= INTENT_FLAG_IDLE;
+            flags |= IntentFlags::IDLE;
         }
         if self.macro_done {
-            flags |= INTENT_FLAG_MACRO_DONE;
+            flags |= IntentFlags::MACRO_DONE;
         }
         let mut c = self.commit(seq, IntentKind::Commit, flags, sent_mask);
         self.inject_fault(&mut c);
@@ -729,16 +727,16 @@ impl Agent {
         &mut self,
         seq: u64,
         peer: usize,
-        link: u32,
+        link: LinkFlags,
         decided: bool,
         out: &mut Vec<PeerMsg>,
     ) -> Option<u64> {
         if peer >= self.n_robots || peer == self.robot {
             return None;
         }
-        let kind = if link & LINK_MAP != 0 {
+        let kind = if link.contains(LinkFlags::MAP) {
             PeerKind::Map
-        } else if link & LINK_POSITION != 0 {
+        } else if link.contains(LinkFlags::POSITION) {
             PeerKind::Position
         } else {
             return None;
@@ -799,7 +797,7 @@ impl Agent {
         Some(1u64 << peer)
     }
 
-    fn commit(&self, seq: u64, kind: IntentKind, flags: u32, sent_mask: u64) -> Commit {
+    fn commit(&self, seq: u64, kind: IntentKind, flags: IntentFlags, sent_mask: u64) -> Commit {
         let mut words = Vec::new();
         let mut n_watch = 0;
         if kind == IntentKind::Commit {

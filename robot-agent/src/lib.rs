@@ -166,7 +166,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                     train,
                     &mut latest_weights,
                     start.weights_version,
-                    EpisodeMode::from_u32(start.mode),
+                    start.mode,
                 )?;
             }
             ports.drain_inbox(&mut inbox)?;
@@ -194,7 +194,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                 train.send_traj(&h, &traj_buf)?;
             }
             ports.send_commit(&commit)?;
-            if WakeKind::from_u32(header.kind) == WakeKind::Shutdown {
+            if view.kind == WakeKind::Shutdown {
                 shutdown = true;
             }
             Ok(())

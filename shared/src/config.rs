@@ -137,12 +137,12 @@ pub enum RunMode {
 }
 
 impl RunMode {
-    /// The wire code (`msg::EpisodeMode`).
-    pub fn code(self) -> u32 {
+    /// The episode mode on the wire.
+    pub fn episode_mode(self) -> crate::msg::EpisodeMode {
         match self {
-            RunMode::Explore => crate::msg::EpisodeMode::Explore as u32,
-            RunMode::Train => crate::msg::EpisodeMode::Train as u32,
-            RunMode::Eval => crate::msg::EpisodeMode::Eval as u32,
+            RunMode::Explore => crate::msg::EpisodeMode::Explore,
+            RunMode::Train => crate::msg::EpisodeMode::Train,
+            RunMode::Eval => crate::msg::EpisodeMode::Eval,
         }
     }
 }

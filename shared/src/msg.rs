@@ -22,6 +22,85 @@
 use crate::grid::{Belief, Cell};
 use iceoryx2::prelude::ZeroCopySend;
 
+/// Declares a set of flag bits carried in one `u32` message field: a distinct type per
+/// field, so that a flag of one field cannot be tested on or written into another, and
+/// `#[repr(C)]` over the `u32` so that it sits in a zero-copy header unchanged.
+macro_rules! flag_set {
+    (
+        $(#[$meta:meta])*
+        pub struct $ty:ident {
+            $(
+                $(#[doc = $doc:literal])*
+                const $flag:ident = $bit:expr;
+            )+
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, ZeroCopySend)]
+        #[repr(C)]
+        pub struct $ty {
+            bits: u32,
+        }
+
+        impl $ty {
+            $(
+                $(#[doc = $doc])*
+                pub const $flag: Self = Self { bits: $bit };
+            )+
+            /// No flag set.
+            pub const NONE: Self = Self { bits: 0 };
+            /// Every flag this type defines.
+            pub const ALL: Self = Self { bits: 0 $(| $bit)+ };
+
+            /// The set with the bits of `bits` this type defines (others are dropped).
+            pub const fn from_bits_truncate(bits: u32) -> Self {
+                Self { bits: bits & Self::ALL.bits }
+            }
+
+            /// The bits, as on the wire.
+            pub const fn bits(self) -> u32 {
+                self.bits
+            }
+
+            /// True if every flag of `other` is set.
+            pub const fn contains(self, other: Self) -> bool {
+                self.bits & other.bits == other.bits
+            }
+
+            /// True if no flag is set.
+            pub const fn is_empty(self) -> bool {
+                self.bits == 0
+            }
+
+            /// Sets the flags of `other`.
+            pub fn insert(&mut self, other: Self) {
+                self.bits |= other.bits;
+            }
+
+            /// Sets the flags of `other` if `on`.
+            pub fn set(&mut self, other: Self, on: bool) {
+                if on {
+                    self.insert(other);
+                }
+            }
+        }
+
+        impl std::ops::BitOr for $ty {
+            type Output = Self;
+
+            fn bitor(self, other: Self) -> Self {
+                Self { bits: self.bits | other.bits }
+            }
+        }
+
+        impl std::ops::BitOrAssign for $ty {
+            fn bitor_assign(&mut self, other: Self) {
+                self.insert(other);
+            }
+        }
+    };
+}
+
 /// Version of the wire layout; bumped whenever a header or slice layout changes. It is part
 /// of every `type_name`, so processes of different builds refuse to talk to each other.
 pub const WIRE_VERSION: u32 = 1;
@@ -95,26 +174,51 @@ pub enum WakeKind {
 }
 
 impl WakeKind {
-    /// Decodes the `kind` field; unknown values are read as `Step`.
-    pub fn from_u32(v: u32) -> Self {
+    /// Decodes the `kind` field; `None` for a value no server writes.
+    pub fn from_u32(v: u32) -> Option<Self> {
         match v {
-            0 => WakeKind::Start,
-            2 => WakeKind::RoundStart,
-            3 => WakeKind::End,
-            4 => WakeKind::Shutdown,
-            _ => WakeKind::Step,
+            0 => Some(WakeKind::Start),
+            1 => Some(WakeKind::Step),
+            2 => Some(WakeKind::RoundStart),
+            3 => Some(WakeKind::End),
+            4 => Some(WakeKind::Shutdown),
+            _ => None,
         }
     }
 }
 
-/// Wake flag: the server rejected the last step of the committed path (through a wall or a
-/// jump of more than one cell); the robot stopped and its path was dropped.
-pub const WAKE_FLAG_REJECTED: u32 = 1;
-/// Wake flag: this tick is a communication tick (`tick % comm_period == 0`).
-pub const WAKE_FLAG_COMM_DUE: u32 = 2;
-/// Wake flag (on `End`): the episode ended in a terminal state (coverage target reached, or
-/// no robot has anything left to explore).
-pub const WAKE_FLAG_TERMINAL: u32 = 4;
+flag_set! {
+    /// What a wake-up tells the agent besides its kind ([`WakeHeader::flags`]).
+    pub struct WakeFlags {
+        /// The server rejected the last step of the committed path (through a wall or a
+        /// jump of more than one cell); the robot stopped and its path was dropped.
+        const REJECTED = 1;
+        /// This tick is a communication tick (`tick % comm_period == 0`).
+        const COMM_DUE = 2;
+        /// (On `End`) the episode ended in a terminal state (coverage target reached, or
+        /// no robot has anything left to explore).
+        const TERMINAL = 4;
+    }
+}
+
+flag_set! {
+    /// Why the server calls on an agent in the event wake mode (kept by the server for
+    /// each robot between wake-ups; an agent is woken when any is set).
+    pub struct WakeReasons {
+        /// The robot reached the end of its committed path (or committed none).
+        const ARRIVED = 1;
+        /// The robot's own observation changed a cell it watches.
+        const WATCH = 2;
+        /// A peer sent it a message.
+        const MESSAGE = 4;
+        /// A communication tick with a link to a peer.
+        const COMM = 8;
+        /// The server rejected its step.
+        const REJECTED = 16;
+        /// Idle robot: its own observation changed its map.
+        const CHANGED = 32;
+    }
+}
 
 /// Header of a server -> agent wake-up.
 ///
@@ -122,7 +226,7 @@ pub const WAKE_FLAG_TERMINAL: u32 = 4;
 /// records, each `[tick, x, y, n_cells, cells...]` where a cell word is
 /// `index << 2 | belief code` (the cells of the robot's own scan at that tick that differ from
 /// what its own earlier scans reported); then `n_links` link records `[peer, dist_bits,
-/// link_flags]` for the links at `tick` (see [`LINK_MAP`], [`LINK_POSITION`]).
+/// link_flags]` for the links at `tick` (see [`LinkFlags`]).
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
 #[type_name("dme::WakeHeader.v3")]
 #[repr(C)]
@@ -133,18 +237,23 @@ pub struct WakeHeader {
     pub tick: u64,
     /// A [`WakeKind`] as `u32`.
     pub kind: u32,
-    /// `WAKE_FLAG_*` bits.
-    pub flags: u32,
+    /// What else the wake-up says.
+    pub flags: WakeFlags,
     /// Number of tick records in the slice.
     pub n_records: u32,
     /// Number of link records in the slice.
     pub n_links: u32,
 }
 
-/// Link flag: maps may be exchanged over this link.
-pub const LINK_MAP: u32 = 1;
-/// Link flag: positions may be exchanged over this link.
-pub const LINK_POSITION: u32 = 2;
+flag_set! {
+    /// What a link between two robots carries at a tick ([`Link::flags`]).
+    pub struct LinkFlags {
+        /// Maps may be exchanged over this link.
+        const MAP = 1;
+        /// Positions may be exchanged over this link.
+        const POSITION = 2;
+    }
+}
 
 /// Episode facts an agent may know: sent once, at the start of the slice of a `Start` wake.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -159,8 +268,8 @@ pub struct StartInfo {
     pub n_robots: u32,
     /// Episode index (training runs many).
     pub episode: u32,
-    /// What the episode is for (see [`EpisodeMode`]).
-    pub mode: u32,
+    /// What the episode is for.
+    pub mode: EpisodeMode,
     /// Learned policies: the actor weights version to act with (0: the checkpoint).
     pub weights_version: u32,
     /// Training episodes: probability of a uniformly random valid action.
@@ -180,12 +289,13 @@ pub enum EpisodeMode {
 }
 
 impl EpisodeMode {
-    /// Decodes the `mode` word; unknown values are read as `Explore`.
-    pub fn from_u32(v: u32) -> Self {
+    /// Decodes the `mode` word; `None` for a value no server writes.
+    pub fn from_u32(v: u32) -> Option<Self> {
         match v {
-            1 => EpisodeMode::Train,
-            2 => EpisodeMode::Eval,
-            _ => EpisodeMode::Explore,
+            0 => Some(EpisodeMode::Explore),
+            1 => Some(EpisodeMode::Train),
+            2 => Some(EpisodeMode::Eval),
+            _ => None,
         }
     }
 }
@@ -202,22 +312,22 @@ impl StartInfo {
             self.resolution.to_bits(),
             self.n_robots,
             self.episode,
-            self.mode,
+            self.mode as u32,
             self.weights_version,
             self.epsilon.to_bits(),
         ]);
     }
 
     /// Reads the words written by [`StartInfo::write`].
-    pub fn read(words: &[u32]) -> Option<Self> {
-        let w = words.get(..Self::WORDS)?;
-        Some(Self {
+    pub fn read(words: &[u32]) -> Result<Self, WakeDecodeError> {
+        let w = words.get(..Self::WORDS).ok_or(WakeDecodeError::Truncated)?;
+        Ok(Self {
             width: w[0],
             height: w[1],
             resolution: f32::from_bits(w[2]),
             n_robots: w[3],
             episode: w[4],
-            mode: w[5],
+            mode: EpisodeMode::from_u32(w[5]).ok_or(WakeDecodeError::UnknownMode(w[5]))?,
             weights_version: w[6],
             epsilon: f32::from_bits(w[7]),
         })
@@ -255,8 +365,8 @@ pub struct Link {
     pub peer: u32,
     /// Euclidean distance in cells.
     pub dist: f32,
-    /// `LINK_*` bits.
-    pub flags: u32,
+    /// What the link carries.
+    pub flags: LinkFlags,
 }
 
 /// Builds the slice of a wake-up; reused between wake-ups to avoid allocations.
@@ -290,7 +400,7 @@ impl WakeWriter {
     /// Appends one link.
     pub fn push_link(&mut self, link: Link) {
         self.words
-            .extend_from_slice(&[link.peer, link.dist.to_bits(), link.flags]);
+            .extend_from_slice(&[link.peer, link.dist.to_bits(), link.flags.bits()]);
         self.n_links += 1;
     }
 }
@@ -302,11 +412,19 @@ pub enum WakeDecodeError {
     /// The slice ended before the header's counts were satisfied.
     #[error("wake-up slice truncated")]
     Truncated,
+    /// The header's `kind` is no [`WakeKind`].
+    #[error("unknown wake-up kind {0}")]
+    UnknownKind(u32),
+    /// The start information's episode mode is no [`EpisodeMode`].
+    #[error("unknown episode mode {0}")]
+    UnknownMode(u32),
 }
 
 /// A decoded wake-up slice, borrowing the words.
 #[derive(Debug, Clone)]
 pub struct WakeView<'a> {
+    /// The wake-up's kind.
+    pub kind: WakeKind,
     /// Episode facts (only in `Start` wake-ups).
     pub start: Option<StartInfo>,
     /// The tick records, in tick order.
@@ -319,8 +437,10 @@ impl<'a> WakeView<'a> {
     /// Decodes `words` according to `header`.
     pub fn decode(header: &WakeHeader, words: &'a [u32]) -> Result<Self, WakeDecodeError> {
         let mut pos = 0usize;
-        let start = if WakeKind::from_u32(header.kind) == WakeKind::Start {
-            let info = StartInfo::read(words).ok_or(WakeDecodeError::Truncated)?;
+        let kind =
+            WakeKind::from_u32(header.kind).ok_or(WakeDecodeError::UnknownKind(header.kind))?;
+        let start = if kind == WakeKind::Start {
+            let info = StartInfo::read(words)?;
             pos += StartInfo::WORDS;
             Some(info)
         } else {
@@ -346,11 +466,12 @@ impl<'a> WakeView<'a> {
             links.push(Link {
                 peer: l[0],
                 dist: f32::from_bits(l[1]),
-                flags: l[2],
+                flags: LinkFlags::from_bits_truncate(l[2]),
             });
             pos += 3;
         }
         Ok(Self {
+            kind,
             start,
             records,
             links,
@@ -371,23 +492,29 @@ pub enum IntentKind {
 }
 
 impl IntentKind {
-    /// Decodes the `kind` field; unknown values are read as `Commit`.
-    pub fn from_u32(v: u32) -> Self {
+    /// Decodes the `kind` field; `None` for a value no agent writes.
+    pub fn from_u32(v: u32) -> Option<Self> {
         match v {
-            0 => IntentKind::Hello,
-            2 => IntentKind::Bye,
-            _ => IntentKind::Commit,
+            0 => Some(IntentKind::Hello),
+            1 => Some(IntentKind::Commit),
+            2 => Some(IntentKind::Bye),
+            _ => None,
         }
     }
 }
 
-/// Intent flag: the robot has nothing to do (no reachable frontier); wake it when any of
-/// its own observations changes its map.
-pub const INTENT_FLAG_IDLE: u32 = 1;
-/// Intent flag (rounds schedule): this robot's macro-action has ended.
-pub const INTENT_FLAG_MACRO_DONE: u32 = 2;
-/// Intent flag: the robot took a new decision in this phase.
-pub const INTENT_FLAG_DECIDED: u32 = 4;
+flag_set! {
+    /// The state an intent reports ([`IntentHeader::flags`]).
+    pub struct IntentFlags {
+        /// The robot has nothing to do (no reachable frontier); wake it when any of its
+        /// own observations changes its map.
+        const IDLE = 1;
+        /// (Rounds schedule) this robot's macro-action has ended.
+        const MACRO_DONE = 2;
+        /// The robot took a new decision in this phase.
+        const DECIDED = 4;
+    }
+}
 
 /// Header of an agent -> server intent.
 ///
@@ -405,8 +532,8 @@ pub struct IntentHeader {
     pub robot: u32,
     /// An [`IntentKind`] as `u32`.
     pub kind: u32,
-    /// `INTENT_FLAG_*` bits.
-    pub flags: u32,
+    /// The state the intent reports.
+    pub flags: IntentFlags,
     /// Number of path cells in the slice.
     pub n_path: u32,
     /// Number of watch words in the slice.
@@ -640,6 +767,58 @@ mod tests {
     }
 
     #[test]
+    fn unknown_kinds_and_modes_are_refused_not_read_as_a_default() {
+        let mut words = Vec::new();
+        StartInfo {
+            width: 4,
+            height: 4,
+            resolution: 0.1,
+            n_robots: 1,
+            episode: 0,
+            mode: EpisodeMode::Eval,
+            weights_version: 0,
+            epsilon: 0.0,
+        }
+        .write(&mut words);
+        let header = |kind| WakeHeader {
+            kind,
+            ..WakeHeader::default()
+        };
+        let view = WakeView::decode(&header(WakeKind::Start as u32), &words).expect("valid");
+        assert_eq!(view.kind, WakeKind::Start);
+        assert_eq!(view.start.map(|s| s.mode), Some(EpisodeMode::Eval));
+        assert_eq!(
+            WakeView::decode(&header(5), &words).map(|v| v.kind),
+            Err(WakeDecodeError::UnknownKind(5))
+        );
+        words[5] = 3;
+        assert_eq!(
+            WakeView::decode(&header(WakeKind::Start as u32), &words).map(|v| v.kind),
+            Err(WakeDecodeError::UnknownMode(3))
+        );
+        assert_eq!(IntentKind::from_u32(3), None);
+        assert_eq!(
+            IntentKind::from_u32(IntentKind::Bye as u32),
+            Some(IntentKind::Bye)
+        );
+    }
+
+    #[test]
+    fn flag_sets_keep_their_own_bits() {
+        let mut f = WakeFlags::NONE;
+        assert!(f.is_empty());
+        f |= WakeFlags::COMM_DUE;
+        f.set(WakeFlags::TERMINAL, false);
+        assert!(f.contains(WakeFlags::COMM_DUE) && !f.contains(WakeFlags::REJECTED));
+        assert!(!f.contains(WakeFlags::COMM_DUE | WakeFlags::TERMINAL));
+        assert_eq!(f.bits(), 2);
+        assert_eq!(LinkFlags::from_bits_truncate(0xff), LinkFlags::ALL);
+        assert_eq!(LinkFlags::ALL, LinkFlags::MAP | LinkFlags::POSITION);
+        assert_eq!(WakeReasons::ALL.bits(), 63);
+        assert_eq!(IntentFlags::ALL.bits(), 7);
+    }
+
+    #[test]
     fn wake_slice_round_trips() {
         let mut w = WakeWriter::default();
         let start = StartInfo {
@@ -648,7 +827,7 @@ mod tests {
             resolution: 0.05,
             n_robots: 3,
             episode: 7,
-            mode: EpisodeMode::Train as u32,
+            mode: EpisodeMode::Train,
             weights_version: 2,
             epsilon: 0.25,
         };
@@ -658,13 +837,13 @@ mod tests {
         w.push_link(Link {
             peer: 2,
             dist: 12.5,
-            flags: LINK_MAP | LINK_POSITION,
+            flags: LinkFlags::MAP | LinkFlags::POSITION,
         });
         let header = WakeHeader {
             seq: 4,
             tick: 2,
             kind: WakeKind::Start as u32,
-            flags: 0,
+            flags: WakeFlags::COMM_DUE,
             n_records: w.n_records,
             n_links: w.n_links,
         };

@@ -174,7 +174,7 @@ impl ServerPorts {
             for (i, sub) in self.intent.iter().enumerate() {
                 while let Some(s) = sub.receive().context("receiving hello")? {
                     let h = s.user_header();
-                    if IntentKind::from_u32(h.kind) == IntentKind::Hello {
+                    if IntentKind::from_u32(h.kind) == Some(IntentKind::Hello) {
                         seen[i] = true;
                         self.pids[i] = h.pid;
                     }
@@ -291,7 +291,7 @@ impl Transport for ServerPorts {
                     .map_err(|e| receive("receiving an intent")(&e))?
                 {
                     let h = *s.user_header();
-                    if h.seq == seq && IntentKind::from_u32(h.kind) != IntentKind::Hello {
+                    if h.seq == seq && IntentKind::from_u32(h.kind) != Some(IntentKind::Hello) {
                         answers.push((
                             i,
                             Answer::Reply(Reply {

@@ -22,9 +22,8 @@ use shared::grid::{Belief, BeliefGrid, Cell, Grid, Truth, step_allowed};
 use shared::map::WorldMap;
 use shared::metrics::{EndReason, EpisodeResult, MapInfo, Percentiles, RobotResult, Timing};
 use shared::msg::{
-    INTENT_FLAG_DECIDED, INTENT_FLAG_IDLE, INTENT_FLAG_MACRO_DONE, IntentHeader, IntentKind,
-    LINK_MAP, LINK_POSITION, Link, StartInfo, WAKE_FLAG_COMM_DUE, WAKE_FLAG_REJECTED,
-    WAKE_FLAG_TERMINAL, WakeDecodeError, WakeHeader, WakeKind, WakeWriter, pack_cell, unpack_cell,
+    IntentFlags, IntentHeader, IntentKind, Link, LinkFlags, StartInfo, WakeDecodeError, WakeFlags,
+    WakeHeader, WakeKind, WakeReasons, WakeWriter, pack_cell, unpack_cell,
 };
 use shared::rng::{Stream, hash_unit, rng_for};
 use shared::sensor::Sensor;
@@ -120,12 +119,6 @@ pub enum WorldSetupError {
 }
 
 // Reasons to wake an agent (bit set).
-const REASON_ARRIVED: u32 = 1;
-const REASON_WATCH: u32 = 2;
-const REASON_MESSAGE: u32 = 4;
-const REASON_COMM: u32 = 8;
-const REASON_REJECTED: u32 = 16;
-const REASON_CHANGED: u32 = 32;
 
 /// Capture a GIF frame every this many ticks (doubled when there are too many frames).
 const GIF_FIRST_INTERVAL: u64 = 4;
@@ -194,7 +187,7 @@ struct Robot {
     /// What this robot's own scans have reported, cell by cell.
     own: BeliefGrid,
     batch: WakeWriter,
-    reasons: u32,
+    reasons: WakeReasons,
     distance: f64,
     alive: bool,
     failed_at: Option<u64>,
@@ -283,7 +276,7 @@ impl World {
                 macro_done: false,
                 own: Grid::new(w, h, Belief::Unknown),
                 batch: WakeWriter::default(),
-                reasons: 0,
+                reasons: WakeReasons::NONE,
                 distance: 0.0,
                 alive: true,
                 failed_at: None,
@@ -436,12 +429,12 @@ impl World {
                     moved = true;
                 }
                 if r.path.is_empty() && !r.idle {
-                    r.reasons |= REASON_ARRIVED;
+                    r.reasons |= WakeReasons::ARRIVED;
                 }
             } else {
                 r.rejected += 1;
                 r.path.clear();
-                r.reasons |= REASON_REJECTED;
+                r.reasons |= WakeReasons::REJECTED;
             }
         }
         r.trail.push(r.pose);
@@ -470,12 +463,12 @@ impl World {
                 self.changed_buf.push(pack_cell(idx, b));
                 self.team[idx as usize] = b;
                 if r.watch.observe(idx, b) {
-                    r.reasons |= REASON_WATCH;
+                    r.reasons |= WakeReasons::WATCH;
                 }
             }
             self.coverage.observe(i, &self.scan_buf);
             if r.idle && !self.changed_buf.is_empty() {
-                r.reasons |= REASON_CHANGED;
+                r.reasons |= WakeReasons::CHANGED;
             }
         }
         let r = &mut self.robots[i];
@@ -503,13 +496,13 @@ impl World {
                     continue;
                 }
                 let d = a.pose.dist(b.pose);
-                let mut flags = 0;
+                let mut flags = LinkFlags::NONE;
                 if map_r.is_some_and(|r| d <= r) {
-                    flags |= LINK_MAP | LINK_POSITION;
+                    flags |= LinkFlags::MAP | LinkFlags::POSITION;
                 } else if pos_r.is_some_and(|r| d <= r) {
-                    flags |= LINK_POSITION;
+                    flags |= LinkFlags::POSITION;
                 }
-                if flags == 0 {
+                if flags.is_empty() {
                     continue;
                 }
                 if self.cfg.los && !line_of_sight(&self.map.truth, a.pose, b.pose) {
@@ -555,9 +548,9 @@ impl World {
             return false;
         }
         if comm {
-            r.reasons |= REASON_COMM;
+            r.reasons |= WakeReasons::COMM;
         }
-        r.reasons != 0 || self.cfg.wake == WakeMode::EveryTick
+        !r.reasons.is_empty() || self.cfg.wake == WakeMode::EveryTick
     }
 
     /// One phase: wake `robots`, collect their answers, apply them.
@@ -581,7 +574,7 @@ impl World {
                     resolution: self.map.resolution as f32,
                     n_robots: self.cfg.robots,
                     episode: self.cfg.episode,
-                    mode: self.cfg.mode.code(),
+                    mode: self.cfg.mode.episode_mode(),
                     weights_version: self.cfg.weights_version,
                     epsilon: self.cfg.epsilon as f32,
                 }
@@ -594,17 +587,17 @@ impl World {
             for &l in &self.links[i] {
                 w.push_link(l);
             }
-            let mut flags = 0;
-            if r.reasons & REASON_REJECTED != 0 {
-                flags |= WAKE_FLAG_REJECTED;
+            let mut flags = WakeFlags::NONE;
+            if r.reasons.contains(WakeReasons::REJECTED) {
+                flags |= WakeFlags::REJECTED;
             }
             if comm_due {
-                flags |= WAKE_FLAG_COMM_DUE;
+                flags |= WakeFlags::COMM_DUE;
             }
             if kind == WakeKind::End && self.terminal {
-                flags |= WAKE_FLAG_TERMINAL;
+                flags |= WakeFlags::TERMINAL;
             }
-            r.reasons = 0;
+            r.reasons = WakeReasons::NONE;
             headers.push(WakeHeader {
                 seq,
                 tick: self.tick,
@@ -656,7 +649,7 @@ impl World {
         {
             let r = &mut self.robots[i];
             r.last = h;
-            if IntentKind::from_u32(h.kind) != IntentKind::Commit {
+            if IntentKind::from_u32(h.kind) != Some(IntentKind::Commit) {
                 return;
             }
             let n_path = h.n_path as usize;
@@ -679,15 +672,15 @@ impl World {
                 let (idx, b) = unpack_cell(word);
                 r.watch.insert(idx, b);
             }
-            r.idle = h.flags & INTENT_FLAG_IDLE != 0;
-            r.macro_done = h.flags & INTENT_FLAG_MACRO_DONE != 0;
+            r.idle = h.flags.contains(IntentFlags::IDLE);
+            r.macro_done = h.flags.contains(IntentFlags::MACRO_DONE);
             if r.path.is_empty() && !r.idle && !r.macro_done {
                 // A commitment without a path that is neither idle nor done would never be
                 // woken again; call on the agent next tick.
-                r.reasons |= REASON_ARRIVED;
+                r.reasons |= WakeReasons::ARRIVED;
             }
         }
-        if h.sent_mask != 0 || h.flags & INTENT_FLAG_DECIDED != 0 {
+        if h.sent_mask != 0 || h.flags.contains(IntentFlags::DECIDED) {
             self.activity = true;
         }
         let mut mask = h.sent_mask;
@@ -695,7 +688,7 @@ impl World {
             let j = mask.trailing_zeros() as usize;
             mask &= mask - 1;
             if let Some(peer) = self.robots.get_mut(j) {
-                peer.reasons |= REASON_MESSAGE;
+                peer.reasons |= WakeReasons::MESSAGE;
             }
         }
     }

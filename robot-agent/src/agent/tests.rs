@@ -25,7 +25,7 @@ fn start_wake(pose: Cell, known: &[Cell], episode: u32) -> (WakeHeader, Vec<u32>
         resolution: 0.05,
         n_robots: 2,
         episode,
-        mode: EpisodeMode::Explore as u32,
+        mode: EpisodeMode::Explore,
         weights_version: 0,
         epsilon: 0.0,
     }
@@ -39,7 +39,7 @@ fn start_wake(pose: Cell, known: &[Cell], episode: u32) -> (WakeHeader, Vec<u32>
         seq: 0,
         tick: 0,
         kind: WakeKind::Start as u32,
-        flags: 0,
+        flags: WakeFlags::NONE,
         n_records: w.n_records,
         n_links: w.n_links,
     };
@@ -159,7 +159,7 @@ fn a_robot_with_no_reachable_frontier_idles() {
         &start_wake(Cell::new(2, 2), &all, 0),
         &mut Vec::new(),
     );
-    assert_ne!(c.header.flags & INTENT_FLAG_IDLE, 0);
+    assert!(c.header.flags.contains(IntentFlags::IDLE));
     assert_eq!(c.header.n_path, 0);
 }
 
@@ -170,7 +170,7 @@ fn the_commitment_leads_to_the_nearest_frontier_and_watches_it() {
     // A known free corridor along row 2 from x = 1 to x = 6; everything else unknown.
     let known: Vec<Cell> = (1..=6).map(|x| Cell::new(x, 2)).collect();
     let c = handle(&mut a, &start_wake(pose, &known, 0), &mut Vec::new());
-    assert_ne!(c.header.flags & INTENT_FLAG_DECIDED, 0);
+    assert!(c.header.flags.contains(IntentFlags::DECIDED));
     assert!(c.header.n_path >= 1);
     // The nearest frontier cells are the corridor cells next to the robot.
     let first = c.words[0] as i32;

@@ -48,7 +48,11 @@ impl<F: FnMut(usize, &WakeHeader, &WakeView<'_>) -> (Vec<u32>, bool)> Transport 
                 seq: w.header.seq,
                 robot: w.robot as u32,
                 kind: IntentKind::Commit as u32,
-                flags: if idle { INTENT_FLAG_IDLE } else { 0 },
+                flags: if idle {
+                    IntentFlags::IDLE
+                } else {
+                    IntentFlags::NONE
+                },
                 n_path: path.len() as u32,
                 ..IntentHeader::default()
             };
@@ -187,16 +191,16 @@ fn links_follow_the_layered_model() {
             // Robot 0 must have been woken (else the check below would pass on nothing);
             // a link that carries nothing is not listed.
             let links = t.seen_links.first().expect("robot 0 got a wake-up");
-            let flags = links.first().map_or(0, |l| l.flags);
+            let flags = links.first().map_or(LinkFlags::NONE, |l| l.flags);
             if want_listed(comm, d, d1, d2) {
                 assert_eq!(links.len(), 1, "{comm:?} d1 {d1} d2 {d2} dist {d}");
             }
             let want = match comm {
-                CommModel::Nc => 0,
-                CommModel::Cc if d <= d2 => LINK_MAP | LINK_POSITION,
-                CommModel::Lc if d <= d1 => LINK_MAP | LINK_POSITION,
-                CommModel::Lc if d <= d2 => LINK_POSITION,
-                _ => 0,
+                CommModel::Nc => LinkFlags::NONE,
+                CommModel::Cc if d <= d2 => LinkFlags::MAP | LinkFlags::POSITION,
+                CommModel::Lc if d <= d1 => LinkFlags::MAP | LinkFlags::POSITION,
+                CommModel::Lc if d <= d2 => LinkFlags::POSITION,
+                _ => LinkFlags::NONE,
             };
             assert_eq!(flags, want, "{comm:?} d1 {d1} d2 {d2} dist {d}");
         }

@@ -8,8 +8,8 @@
 
 use shared::grid::{Belief, Cell};
 use shared::msg::{
-    IntentHeader, IntentKind, MapCoding, PeerHeader, PeerKind, WakeHeader, WakeKind, WakeWriter,
-    pack_cell,
+    IntentHeader, IntentKind, MapCoding, PeerHeader, PeerKind, WakeFlags, WakeHeader, WakeKind,
+    WakeWriter, pack_cell,
 };
 use std::time::{SystemTime, UNIX_EPOCH};
 
@@ -91,7 +91,7 @@ pub fn wake_header(seq: u64, kind: WakeKind) -> WakeHeader {
         seq,
         tick: seq,
         kind: kind as u32,
-        flags: 0,
+        flags: WakeFlags::NONE,
         n_records: 1,
         n_links: 0,
     }

@@ -246,7 +246,7 @@ impl TickServer {
         while missing > 0 {
             for (i, sub) in self.intent.iter().enumerate() {
                 while let Some(s) = sub.receive().context("receiving a hello")? {
-                    if IntentKind::from_u32(s.user_header().kind) == IntentKind::Hello
+                    if IntentKind::from_u32(s.user_header().kind) == Some(IntentKind::Hello)
                         && !self.answered[i]
                     {
                         self.answered[i] = true;
@@ -409,7 +409,7 @@ pub fn tick_agent(args: &BenchPeerArgs) -> Result<()> {
         while let Some(s) = wake.receive().context("receiving a wake-up")? {
             dog.activity();
             let header = *s.user_header();
-            if WakeKind::from_u32(header.kind) == WakeKind::End {
+            if WakeKind::from_u32(header.kind) == Some(WakeKind::End) {
                 return Ok(());
             }
             path[0] = checksum_words(s.payload());

@@ -64,7 +64,7 @@ impl WakeMsg {
             seq: h.seq,
             tick: h.tick,
             kind: h.kind,
-            flags: h.flags,
+            flags: h.flags.bits(),
             n_records: h.n_records,
             n_links: h.n_links,
             words,
@@ -118,7 +118,7 @@ impl IntentMsg {
             seq: h.seq,
             robot: h.robot,
             kind: h.kind,
-            flags: h.flags,
+            flags: h.flags.bits(),
             n_path: h.n_path,
             n_watch: h.n_watch,
             pid: h.pid,
@@ -388,7 +388,7 @@ impl TickServer {
     /// Starts `spec.n_peers` agents and waits until each has connected and said hello.
     pub fn start(spec: &RowSpec<'_>) -> Result<Self> {
         let (streams, peers) = accept_peers(spec, PeerRole::TickAgent, |h: &IntentMsg| {
-            (IntentKind::from_u32(h.kind) == IntentKind::Hello).then_some(h.robot as usize)
+            (IntentKind::from_u32(h.kind) == Some(IntentKind::Hello)).then_some(h.robot as usize)
         })?;
         Ok(Self {
             streams,
@@ -472,7 +472,7 @@ pub fn tick_agent(args: &BenchPeerArgs) -> Result<()> {
         }
         dog.activity();
         let wake: WakeMsg = decode_body(&body)?;
-        if WakeKind::from_u32(wake.kind) == WakeKind::End {
+        if WakeKind::from_u32(wake.kind) == Some(WakeKind::End) {
             return Ok(());
         }
         intent.seq = wake.seq;
