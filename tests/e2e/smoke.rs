@@ -147,6 +147,28 @@ fn eval_real_quick_plays_the_smallest_real_maps_within_their_tick_budgets() {
     eval_ok(&args, &out);
     let again = std::fs::read_to_string(out.join("episodes.csv")).expect("csv");
     assert_eq!(again, rows);
+    // --rerun nf drops nf's rows and plays them again (now at the end of the file, after
+    // the other policies' kept rows), with the same results.
+    let rerun: Vec<&str> = args.iter().copied().chain(["--rerun", "nf"]).collect();
+    eval_ok(&rerun, &out);
+    let after = std::fs::read_to_string(out.join("episodes.csv")).expect("csv");
+    let policy_col = rows
+        .lines()
+        .next()
+        .and_then(|h| h.split(',').position(|c| c == "policy"))
+        .expect("a policy column");
+    let is_nf = |l: &&str| l.split(',').nth(policy_col) == Some("nf");
+    let n_nf = rows.lines().skip(1).filter(is_nf).count();
+    assert!(n_nf > 0 && n_nf < n - 1, "{n_nf} nf rows of {}", n - 1);
+    let tail: Vec<&str> = after.lines().skip(n - n_nf).collect();
+    assert_eq!(tail.len(), n_nf, "the same number of rows");
+    assert!(tail.iter().all(|l| is_nf(l)), "nf's rows ran again, last");
+    let sorted = |csv: &str| {
+        let mut v: Vec<String> = csv.lines().map(|l| strip_wall_time(l, &rows)).collect();
+        v.sort();
+        v
+    };
+    assert_eq!(sorted(&after), sorted(&rows), "the same results");
 }
 
 #[test]

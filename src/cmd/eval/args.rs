@@ -57,6 +57,10 @@ pub struct EvalArgs {
     /// Learned ones without a checkpoint are skipped.
     #[arg(long, value_parser = crate::choice_arg::choice::<PolicyKind>(), value_delimiter = ',', default_values_t = DEFAULT_POLICIES)]
     pub policies: Vec<PolicyKind>,
+    /// Policies whose rows in --out's episodes.csv are dropped and run again (for a
+    /// retrained checkpoint), comma-separated; the other policies' rows are kept.
+    #[arg(long, value_parser = crate::choice_arg::choice::<PolicyKind>(), value_delimiter = ',')]
+    pub rerun: Vec<PolicyKind>,
     /// Methods of experiment 3 (NC / CC / LC, paper suite only), comma-separated; the paper
     /// evaluates DME-DRL, and nf gives a reference that needs no checkpoint.
     #[arg(long, value_parser = crate::choice_arg::choice::<PolicyKind>(), value_delimiter = ',', default_values_t = DEFAULT_COMM_POLICIES)]

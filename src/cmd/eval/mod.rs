@@ -100,7 +100,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         plan.all_maps.len()
     );
     let maps = check_maps(&plan, &setup)?;
-    let mut resumed = resume_output(&args.out, &plan, &setup)?;
+    let mut resumed = resume_output(&args.out, &plan, &setup, &args.rerun)?;
     for w in &resumed.warnings {
         eprintln!("dme eval: warning: {w}");
     }

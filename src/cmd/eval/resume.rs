@@ -7,6 +7,7 @@ use super::rows::{self, CsvWriter};
 use super::setup::{EpisodeSettings, Setup};
 use super::{CSV_FILE, SETTINGS_FILE};
 use anyhow::{Context, Result};
+use shared::config::PolicyKind;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -67,34 +68,43 @@ pub(super) fn merge_settings(
     }
 }
 
-/// Writes `settings.json`, or checks it against the settings an earlier run of this
-/// directory used (see [`merge_settings`]).
-fn check_settings(out: &Path, settings: &EpisodeSettings) -> Result<()> {
+/// The settings to write to `settings.json` (`None`: it already holds them), checked
+/// against the settings an earlier run of this directory used (see [`merge_settings`]).
+/// The checkpoints of the `rerun` policies are forgotten first: their rows are dropped.
+fn settings_to_write(
+    out: &Path,
+    settings: &EpisodeSettings,
+    rerun: &[PolicyKind],
+) -> Result<Option<EpisodeSettings>> {
     let path = out.join(SETTINGS_FILE);
-    let merged = match std::fs::read_to_string(&path) {
+    match std::fs::read_to_string(&path) {
         Ok(text) => {
-            let theirs: EpisodeSettings = serde_json::from_str(&text).with_context(|| {
+            let on_disk: EpisodeSettings = serde_json::from_str(&text).with_context(|| {
                 format!(
                     "parsing {} (written by another version of dme eval? use another --out)",
                     path.display()
                 )
             })?;
+            let mut theirs = on_disk.clone();
+            for p in rerun {
+                theirs.checkpoints.remove(p.name());
+            }
             let merged = merge_settings(&theirs, settings).map_err(|why| {
+                let hint = if why.contains("checkpoint") {
+                    " (a retrained checkpoint: --rerun POLICY drops that policy's rows and keeps the others')"
+                } else {
+                    ""
+                };
                 anyhow::anyhow!(
-                    "{} holds episodes run with other settings ({why}); use another --out or the same settings",
+                    "{} holds episodes run with other settings ({why}); use another --out or the same settings{hint}",
                     out.display()
                 )
             })?;
-            if merged == theirs {
-                return Ok(());
-            }
-            merged
+            Ok((merged != on_disk).then_some(merged))
         }
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => settings.clone(),
-        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
-    };
-    std::fs::write(&path, serde_json::to_string_pretty(&merged)?)
-        .with_context(|| format!("writing {}", path.display()))
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Some(settings.clone())),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
 }
 
 /// The state of the output directory when the evaluation starts.
@@ -110,13 +120,40 @@ pub(super) struct Resumed {
 }
 
 /// Creates or reopens the output directory: checks its settings, loads `episodes.csv`,
-/// works out what is left and appends the rows that can be copied.
-pub(super) fn resume_output(out: &Path, plan: &Plan, setup: &Setup) -> Result<Resumed> {
+/// drops the rows of the `rerun` policies, works out what is left and appends the rows
+/// that can be copied. Nothing is changed on disk unless the settings check passes; the
+/// rows are dropped before the new settings are written, so an interruption in between
+/// leaves a directory that the same command resumes.
+pub(super) fn resume_output(
+    out: &Path,
+    plan: &Plan,
+    setup: &Setup,
+    rerun: &[PolicyKind],
+) -> Result<Resumed> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    check_settings(out, &setup.settings)?;
+    let new_settings = settings_to_write(out, &setup.settings, rerun)?;
     let csv_path = out.join(CSV_FILE);
-    let loaded = rows::load(&csv_path)?;
+    let mut loaded = rows::load(&csv_path)?;
     let mut warnings = Vec::new();
+    if !rerun.is_empty() {
+        let before = loaded.rows.len();
+        loaded.rows.retain(|r| !rerun.contains(&r.key.run.policy));
+        let dropped = before - loaded.rows.len();
+        if dropped > 0 {
+            rows::rewrite(&csv_path, &loaded.rows)?;
+        }
+        let names: Vec<&str> = rerun.iter().map(|p| p.name()).collect();
+        warnings.push(format!(
+            "--rerun {}: dropped {dropped} rows of {}; they run again",
+            names.join(","),
+            csv_path.display()
+        ));
+    }
+    if let Some(merged) = new_settings {
+        let path = out.join(SETTINGS_FILE);
+        std::fs::write(&path, serde_json::to_string_pretty(&merged)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     if loaded.truncated_tail {
         warnings.push(format!(
             "{} ended in a partial line (interrupted while writing); it was removed and its episode runs again",

@@ -391,6 +391,21 @@ pub fn load(path: &Path) -> Result<Loaded> {
     Ok(loaded)
 }
 
+/// Replaces `episodes.csv` with the header and `rows` (written beside it, then renamed
+/// over it, so that an interruption leaves either the old file or the new one).
+pub fn rewrite(path: &Path, rows: &[Row]) -> Result<()> {
+    let tmp = path.with_extension("csv.tmp");
+    let mut text = HEADER.join(",");
+    text.push('\n');
+    for row in rows {
+        text.push_str(&format_record(&row.to_fields()));
+        text.push('\n');
+    }
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("replacing {} with {}", path.display(), tmp.display()))
+}
+
 /// Appends rows to `episodes.csv`, one flushed line per row.
 #[derive(Debug)]
 pub struct CsvWriter {
