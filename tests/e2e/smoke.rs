@@ -162,7 +162,7 @@ fn eval_real_quick_plays_the_smallest_real_maps_within_their_tick_budgets() {
     assert!(n_nf > 0 && n_nf < n - 1, "{n_nf} nf rows of {}", n - 1);
     let tail: Vec<&str> = after.lines().skip(n - n_nf).collect();
     assert_eq!(tail.len(), n_nf, "the same number of rows");
-    assert!(tail.iter().all(|l| is_nf(l)), "nf's rows ran again, last");
+    assert!(tail.iter().all(is_nf), "nf's rows ran again, last");
     let sorted = |csv: &str| {
         let mut v: Vec<String> = csv.lines().map(|l| strip_wall_time(l, &rows)).collect();
         v.sort();
