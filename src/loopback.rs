@@ -47,7 +47,11 @@ impl Loopback {
         let mut agents = Vec::with_capacity(n);
         for i in 0..n {
             let policy = robot_agent::make_policy(cfg, "loopback")?;
-            agents.push(Agent::new(i, cfg.clone(), policy));
+            agents.push(Agent::new(
+                shared::msg::RobotId::from_index(i),
+                cfg.clone(),
+                policy,
+            ));
         }
         Ok(Self {
             agents,
@@ -97,7 +101,7 @@ impl Transport for Loopback {
         let tick = wakes.first().map_or(0, |w| w.header.tick);
         let header_bytes = std::mem::size_of::<shared::msg::PeerHeader>() as u64;
         for m in sent {
-            let (from, to) = (m.header.from as usize, m.header.to as usize);
+            let (from, to) = (m.header.from.index(), m.header.to.index());
             if let (Some(a), Some(b)) = (self.agents.get(from), self.agents.get(to)) {
                 self.sent.push(SentMessage {
                     tick,

@@ -37,7 +37,7 @@ use shared::grid::{Belief, BeliefGrid, Cell, Grid};
 use shared::mapcodec::{MapDecodeError, decode_delta, decode_full, encode_delta, encode_full};
 use shared::msg::{
     EpisodeMode, IntentFlags, IntentHeader, IntentKind, LinkFlags, MapCoding, PeerHeader, PeerKind,
-    StartInfo, StepEnd, WakeFlags, WakeHeader, WakeKind, WakeView, pack_cell,
+    RobotId, StartInfo, StepEnd, WakeFlags, WakeHeader, WakeKind, WakeView, pack_cell,
 };
 use shared::plan::{DistanceField, Planner, Reachable, Traversal};
 use shared::rng::{Stream, rng_for};
@@ -104,7 +104,7 @@ pub struct DecisionRecord {
 
 /// One robot's agent state.
 pub struct Agent {
-    robot: usize,
+    robot: RobotId,
     cfg: RunConfig,
     n_robots: usize,
     belief: BeliefGrid,
@@ -187,12 +187,12 @@ pub fn classic_policy(kind: PolicyKind) -> Option<Box<dyn Policy>> {
 
 impl Agent {
     /// An agent for robot `robot` of a run configured by `cfg`, deciding with `policy`.
-    pub fn new(robot: usize, cfg: RunConfig, policy: Box<dyn Policy>) -> Self {
+    pub fn new(robot: RobotId, cfg: RunConfig, policy: Box<dyn Policy>) -> Self {
         let n_robots = cfg.robots as usize;
         Self {
             robot,
-            rng: rng_for(cfg.seed, Stream::Policy, robot as u64),
-            fault_pending: cfg.fault.is_some_and(|f| f.robot as usize == robot),
+            rng: rng_for(cfg.seed, Stream::Policy, u64::from(robot.get())),
+            fault_pending: cfg.fault.is_some_and(|f| f.robot == robot),
             n_robots,
             belief: Grid::new(0, 0, Belief::Unknown),
             stamp: Vec::new(),
@@ -301,10 +301,7 @@ impl Agent {
         self.frontiers.reset(width, height);
         self.changed.clear();
         self.reach_fresh = false;
-        self.fault_pending = self
-            .cfg
-            .fault
-            .is_some_and(|f| f.robot as usize == self.robot);
+        self.fault_pending = self.cfg.fault.is_some_and(|f| f.robot == self.robot);
         self.stamp = vec![0; self.belief.len()];
         self.source = vec![0; self.belief.len()];
         self.path.clear();
@@ -321,7 +318,7 @@ impl Agent {
         self.rng = rng_for(
             self.cfg.seed,
             Stream::Policy,
-            self.robot as u64 | u64::from(episode) << 32,
+            u64::from(self.robot.get()) | u64::from(episode) << 32,
         );
     }
 
@@ -419,7 +416,7 @@ impl Agent {
         let mut sent_mask = 0u64;
         if decide || header.flags.contains(WakeFlags::COMM_DUE) {
             for link in &view.links {
-                if let Some(bit) = self.send(seq, link.peer as usize, link.flags, decide, out) {
+                if let Some(bit) = self.send(seq, link.peer, link.flags, decide, out) {
                     sent_mask |= bit;
                 }
             }
@@ -663,11 +660,11 @@ impl Agent {
     fn receive(&mut self, seq: u64, m: &PeerMsg) {
         let h = &m.header;
 
-        let from = h.from as usize;
-        if h.to as usize != self.robot || from >= self.n_robots || from == self.robot {
+        if h.to != self.robot || h.from.index() >= self.n_robots || h.from == self.robot {
             self.stats.msgs_bad += 1;
             return;
         }
+        let from = h.from.index();
         let peer = &mut self.peers[from];
         if h.msg_seq > peer.last_in + 1 {
             self.stats.msgs_lost += h.msg_seq - peer.last_in - 1;
@@ -698,7 +695,7 @@ impl Agent {
         let source = &mut self.source;
         let changed_cells = &mut self.changed;
         // Robot indices are below MAX_ROBOTS (64), so `from + 1` fits a byte.
-        let from = (h.from as u8).saturating_add(1);
+        let from = u8::try_from(h.from.get()).map_or(u8::MAX, |f| f.saturating_add(1));
         let mut changed = false;
         let sink = |idx: usize, b: Belief| {
             if b.is_known() && belief[idx] == Belief::Unknown {
@@ -726,12 +723,12 @@ impl Agent {
     fn send(
         &mut self,
         seq: u64,
-        peer: usize,
+        peer: RobotId,
         link: LinkFlags,
         decided: bool,
         out: &mut Vec<PeerMsg>,
     ) -> Option<u64> {
-        if peer >= self.n_robots || peer == self.robot {
+        if peer.index() >= self.n_robots || peer == self.robot {
             return None;
         }
         let kind = if link.contains(LinkFlags::MAP) {
@@ -741,7 +738,7 @@ impl Agent {
         } else {
             return None;
         };
-        let state = &mut self.peers[peer];
+        let state = &mut self.peers[peer.index()];
         let period = u64::from(self.cfg.comm_period);
         if !decided && state.last_sent_tick.is_some_and(|t| self.tick < t + period) {
             // Periodic sends: at most one message per peer per communication period.
@@ -752,8 +749,8 @@ impl Agent {
         let (tx, ty) = self.target.map_or((-1, -1), |t| (t.x, t.y));
         let mut header = PeerHeader {
             seq,
-            from: self.robot as u32,
-            to: peer as u32,
+            from: self.robot,
+            to: peer,
             kind: kind as u32,
             coding: MapCoding::Full as u32,
             msg_seq: state.next_out,
@@ -775,7 +772,8 @@ impl Agent {
                     let belief = &self.belief;
                     let stamp = &self.stamp;
                     let source = &self.source;
-                    let peer_tag = (peer as u8).saturating_add(1);
+                    let peer_tag =
+                        u8::try_from(peer.get()).map_or(u8::MAX, |p| p.saturating_add(1));
                     encode_delta(
                         belief,
                         |i| stamp[i] >= since && belief[i].is_known() && source[i] != peer_tag,
@@ -794,7 +792,7 @@ impl Agent {
             self.stats.msgs_position += 1;
         }
         out.push(PeerMsg { header, payload });
-        Some(1u64 << peer)
+        peer.bit()
     }
 
     fn commit(&self, seq: u64, kind: IntentKind, flags: IntentFlags, sent_mask: u64) -> Commit {
@@ -827,7 +825,7 @@ impl Agent {
         Commit {
             header: IntentHeader {
                 seq,
-                robot: self.robot as u32,
+                robot: self.robot,
                 kind: kind as u32,
                 flags,
                 n_path: self.path.len() as u32,
@@ -912,7 +910,7 @@ impl Agent {
 
     /// True if this robot should crash itself now (fault injection).
     pub fn crash_due(&self, tick: u64) -> bool {
-        matches!(self.cfg.fault, Some(spec) if spec.robot as usize == self.robot
+        matches!(self.cfg.fault, Some(spec) if spec.robot == self.robot
             && matches!(spec.fault, Fault::Crash(at) if tick >= at))
     }
 }

@@ -13,7 +13,9 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use shared::iox::{node, svc};
-use shared::msg::{IntentHeader, PeerHeader, TrajHeader, WakeHeader, WeightsHeader, services};
+use shared::msg::{
+    IntentHeader, PeerHeader, RobotId, TrajHeader, WakeHeader, WeightsHeader, services,
+};
 use std::time::{Duration, Instant};
 
 /// How long to keep retrying to open the services the server creates.
@@ -51,7 +53,7 @@ pub struct AgentPorts {
 
 impl AgentPorts {
     /// Opens every port robot `robot` of an `n_robots` team needs.
-    pub fn open(run_id: &str, robot: usize, n_robots: usize) -> Result<Self> {
+    pub fn open(run_id: &str, robot: RobotId, n_robots: usize) -> Result<Self> {
         let node = node(run_id, &format!("agent-{robot}"))?;
         let wake_name = svc(run_id, &format!("{}/{robot}", services::WAKE))?;
         let wake_svc = open_with_retry(&wake_name.to_string(), || {
@@ -106,7 +108,7 @@ impl AgentPorts {
             .context("creating peer inbox subscriber")?;
         let mut peers = Vec::with_capacity(n_robots);
         for j in 0..n_robots {
-            if j == robot {
+            if j == robot.index() {
                 peers.push(None);
                 continue;
             }
@@ -186,7 +188,7 @@ impl AgentPorts {
     /// Publishes peer messages, each written in place into a loaned sample.
     pub fn send_peers(&self, out: &[PeerMsg]) -> Result<()> {
         for m in out {
-            let Some(Some(p)) = self.peers.get(m.header.to as usize) else {
+            let Some(Some(p)) = self.peers.get(m.header.to.index()) else {
                 continue;
             };
             let mut s = p

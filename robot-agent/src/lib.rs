@@ -14,7 +14,7 @@ pub mod policy;
 use agent::{Agent, PeerMsg, classic_policy};
 use anyhow::{Context, Result, bail};
 use shared::config::RunConfig;
-use shared::msg::{EpisodeMode, IntentHeader, IntentKind, TrajHeader, WakeKind, WakeView};
+use shared::msg::{EpisodeMode, IntentHeader, IntentKind, RobotId, TrajHeader, WakeKind, WakeView};
 use std::time::{Duration, Instant};
 
 /// Command-line arguments of a robot process.
@@ -25,7 +25,7 @@ pub struct AgentArgs {
     pub run_id: String,
     /// Index of the robot this process drives (0-based).
     #[arg(long)]
-    pub robot: usize,
+    pub robot: RobotId,
     /// Process id of the world server; the agent exits when it is gone.
     #[arg(long)]
     pub server_pid: Option<u32>,
@@ -123,7 +123,7 @@ fn ensure_weights(
 pub fn run(args: &AgentArgs) -> Result<()> {
     let cfg = RunConfig::read(&shared::config::config_path(&args.run_id))?;
     let n = cfg.robots as usize;
-    if args.robot >= n {
+    if args.robot.index() >= n {
         bail!("robot index {} out of range for a team of {n}", args.robot);
     }
     let policy = make_policy(&cfg, &args.run_id)?;
@@ -137,7 +137,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     };
     ports.send_commit(&agent::Commit {
         header: IntentHeader {
-            robot: args.robot as u32,
+            robot: args.robot,
             kind: IntentKind::Hello as u32,
             pid: std::process::id(),
             target_x: -1,
@@ -180,7 +180,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                 let h = TrajHeader {
                     episode: step.episode,
                     round: step.round,
-                    robot: args.robot as u32,
+                    robot: args.robot,
                     n_robots: n as u32,
                     action: u32::from(step.step.action),
                     action_mask: u32::from(step.step.mask),

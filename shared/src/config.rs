@@ -168,7 +168,7 @@ pub enum Fault {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct FaultSpec {
     /// The robot that misbehaves.
-    pub robot: u32,
+    pub robot: crate::robot_id::RobotId,
     /// What it does.
     pub fault: Fault,
 }
@@ -617,9 +617,9 @@ impl RunConfig {
             return Err(ConfigError::AgentTimeout(self.agent_timeout_ms));
         }
         if let Some(f) = self.fault
-            && f.robot >= self.robots
+            && f.robot.get() >= self.robots
         {
-            return Err(ConfigError::FaultRobot(f.robot, self.robots));
+            return Err(ConfigError::FaultRobot(f.robot.get(), self.robots));
         }
         Ok(())
     }

@@ -17,4 +17,5 @@ pub mod msg;
 pub mod plan;
 pub mod render;
 pub mod rng;
+pub mod robot_id;
 pub mod sensor;

@@ -108,8 +108,8 @@ pub struct MapInfo {
 /// Per-robot results.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct RobotResult {
-    /// Robot index.
-    pub robot: u32,
+    /// The robot.
+    pub robot: crate::robot_id::RobotId,
     /// Start cell `[x, y]`.
     pub start: [i32; 2],
     /// Cells walked (diagonal steps count sqrt(2)).
@@ -166,7 +166,7 @@ pub struct EpisodeResult {
     /// Rounds played (rounds schedule; 0 otherwise).
     pub rounds: u32,
     /// Robots that failed, by index.
-    pub failed_robots: Vec<u32>,
+    pub failed_robots: Vec<crate::robot_id::RobotId>,
     /// Steps the server rejected.
     pub rejected_intents: u64,
     /// Wake-up phases (server round trips).

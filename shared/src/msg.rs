@@ -20,6 +20,7 @@
 //! | `train-evt`        | event                | both ways (trainer)  |
 
 use crate::grid::{Belief, Cell};
+pub use crate::robot_id::RobotId;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Declares a set of flag bits carried in one `u32` message field: a distinct type per
@@ -361,8 +362,8 @@ pub struct TickRecord<'a> {
 /// A link from this robot to a peer at the wake-up's tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Link {
-    /// The peer's robot index.
-    pub peer: u32,
+    /// The peer.
+    pub peer: RobotId,
     /// Euclidean distance in cells.
     pub dist: f32,
     /// What the link carries.
@@ -400,7 +401,7 @@ impl WakeWriter {
     /// Appends one link.
     pub fn push_link(&mut self, link: Link) {
         self.words
-            .extend_from_slice(&[link.peer, link.dist.to_bits(), link.flags.bits()]);
+            .extend_from_slice(&[link.peer.get(), link.dist.to_bits(), link.flags.bits()]);
         self.n_links += 1;
     }
 }
@@ -464,7 +465,7 @@ impl<'a> WakeView<'a> {
         for _ in 0..header.n_links {
             let l = words.get(pos..pos + 3).ok_or(WakeDecodeError::Truncated)?;
             links.push(Link {
-                peer: l[0],
+                peer: RobotId::new(l[0]),
                 dist: f32::from_bits(l[1]),
                 flags: LinkFlags::from_bits_truncate(l[2]),
             });
@@ -528,8 +529,8 @@ flag_set! {
 pub struct IntentHeader {
     /// The `seq` of the wake-up this answers (0 for `Hello`).
     pub seq: u64,
-    /// Robot index.
-    pub robot: u32,
+    /// The robot.
+    pub robot: RobotId,
     /// An [`IntentKind`] as `u32`.
     pub kind: u32,
     /// The state the intent reports.
@@ -589,10 +590,10 @@ pub struct PeerHeader {
     /// The sender's phase `seq` when it sent; receivers consume only messages with a `seq`
     /// smaller than the wake-up they are processing, which keeps runs deterministic.
     pub seq: u64,
-    /// Sender robot index.
-    pub from: u32,
-    /// Receiver robot index.
-    pub to: u32,
+    /// The sender.
+    pub from: RobotId,
+    /// The receiver.
+    pub to: RobotId,
     /// A [`PeerKind`] as `u32`.
     pub kind: u32,
     /// A [`MapCoding`] as `u32` (map messages only).
@@ -657,8 +658,8 @@ pub struct TrajHeader {
     pub episode: u32,
     /// Round index within the episode (one RL timestep).
     pub round: u32,
-    /// Robot index.
-    pub robot: u32,
+    /// The robot.
+    pub robot: RobotId,
     /// Number of robots.
     pub n_robots: u32,
     /// The action taken (sector 0..8).
@@ -835,7 +836,7 @@ mod tests {
         w.push_record(1, Cell::new(5, 6), &[pack_cell(10, Belief::Free)]);
         w.push_record(2, Cell::new(6, 6), &[]);
         w.push_link(Link {
-            peer: 2,
+            peer: RobotId::new(2),
             dist: 12.5,
             flags: LinkFlags::MAP | LinkFlags::POSITION,
         });
@@ -852,7 +853,7 @@ mod tests {
         assert_eq!(view.records.len(), 2);
         assert_eq!(view.records[0].pose, Cell::new(5, 6));
         assert_eq!(unpack_cell(view.records[0].cells[0]), (10, Belief::Free));
-        assert_eq!(view.links[0].peer, 2);
+        assert_eq!(view.links[0].peer, RobotId::new(2));
         assert_eq!(view.links[0].dist, 12.5);
     }
 

@@ -18,6 +18,7 @@ use crate::world::World;
 use anyhow::{Context, Result};
 use shared::config::{EpisodeReport, RunConfig, ServicePlan};
 use shared::map::WorldMap;
+use shared::msg::RobotId;
 use std::collections::HashMap;
 use std::time::Duration;
 
@@ -31,7 +32,7 @@ pub fn unix_ns() -> u64 {
 /// How one episode of the plan went, as far as the service is concerned.
 enum Played {
     /// Played and its outputs written; `failed` lists the robots that failed in it.
-    Done { failed: Vec<u32> },
+    Done { failed: Vec<RobotId> },
     /// Could not be set up; the processes are unaffected.
     Skipped(anyhow::Error),
     /// The transport broke or the outputs could not be written: the service stops.
@@ -123,7 +124,7 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
         let played = play(&mut ports, &pids, episode, &mut maps, run_id);
         let (error, last) = match played {
             Played::Done { failed } => {
-                live.retain(|&i| !failed.contains(&(i as u32)));
+                live.retain(|&i| !failed.contains(&RobotId::from_index(i)));
                 (None, !failed.is_empty())
             }
             Played::Skipped(e) => (Some(format!("{e:#}")), false),

@@ -22,8 +22,8 @@ use shared::grid::{Belief, BeliefGrid, Cell, Grid, Truth, step_allowed};
 use shared::map::WorldMap;
 use shared::metrics::{EndReason, EpisodeResult, MapInfo, Percentiles, RobotResult, Timing};
 use shared::msg::{
-    IntentFlags, IntentHeader, IntentKind, Link, LinkFlags, StartInfo, WakeDecodeError, WakeFlags,
-    WakeHeader, WakeKind, WakeReasons, WakeWriter, pack_cell, unpack_cell,
+    IntentFlags, IntentHeader, IntentKind, Link, LinkFlags, RobotId, StartInfo, WakeDecodeError,
+    WakeFlags, WakeHeader, WakeKind, WakeReasons, WakeWriter, pack_cell, unpack_cell,
 };
 use shared::rng::{Stream, hash_unit, rng_for};
 use shared::sensor::Sensor;
@@ -521,12 +521,12 @@ impl World {
                 }
                 let dist = d as f32;
                 self.links[i].push(Link {
-                    peer: j as u32,
+                    peer: RobotId::from_index(j),
                     dist,
                     flags,
                 });
                 self.links[j].push(Link {
-                    peer: i as u32,
+                    peer: RobotId::from_index(i),
                     dist,
                     flags,
                 });
@@ -723,7 +723,7 @@ impl World {
             .iter()
             .enumerate()
             .map(|(i, r)| RobotResult {
-                robot: i as u32,
+                robot: RobotId::from_index(i),
                 start: [r.start.x, r.start.y],
                 distance_cells: r.distance,
                 decisions: u64::from(r.last.decisions),

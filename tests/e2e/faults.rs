@@ -11,7 +11,7 @@ const SMALL: &str = "gen:office:seed=3:size=120x120";
 fn a_robot_killed_mid_episode_is_reported_and_the_others_finish() {
     let run = TestRun::new("kill");
     let r = run.explore_ok(&["--map", SMALL, "--fault", "1:crash@30"]);
-    assert_eq!(r.failed_robots, vec![1]);
+    assert_eq!(r.failed_robots, vec![shared::msg::RobotId::new(1)]);
     assert!(r.per_robot[1].failed);
     assert!(r.per_robot[1].failed_at_tick.is_some_and(|t| t >= 30));
     assert!(r.ticks > 30);
@@ -288,7 +288,7 @@ fn an_external_sigkill_of_a_robot_is_detected_and_reported() {
         "the run must finish without the killed robot"
     );
     let r: shared::metrics::EpisodeResult = serde_json::from_slice(&out.stdout).expect("json");
-    assert_eq!(r.failed_robots, vec![1]);
+    assert_eq!(r.failed_robots, vec![shared::msg::RobotId::new(1)]);
     assert_eq!(r.pids.agents[1], victim);
     assert!(r.ticks > 0);
 }

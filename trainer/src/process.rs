@@ -15,7 +15,7 @@ use crate::replay::{EpisodeRecord, ReplayBuffer, ReplaySpec, StepRecord};
 use anyhow::{Context, Result, bail};
 use robot_agent::actor::{NetConfig, layout_hash};
 use shared::config::{RunConfig, TrainPlan, config_path};
-use shared::msg::{EpisodeMode, EpisodeSummary, StepEnd, WeightsHeader};
+use shared::msg::{EpisodeMode, EpisodeSummary, RobotId, StepEnd, WeightsHeader};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -228,8 +228,8 @@ fn prepare_csv(path: &Path, header: &str, keep: u32) -> Result<std::fs::File> {
 /// The segments of one episode, by (round, robot).
 #[derive(Debug, Default)]
 struct Assembly {
-    steps: BTreeMap<(u32, u32), Segment>,
-    finals: BTreeMap<u32, u32>,
+    steps: BTreeMap<(u32, RobotId), Segment>,
+    finals: BTreeMap<RobotId, u32>,
     summary: Option<(EpisodeSummary, Instant)>,
 }
 
@@ -245,7 +245,7 @@ impl Assembly {
 
     /// The joint episode; missing segments are counted and cut the episode short.
     fn into_record(self, episode: u32, n: usize, frame_len: usize) -> (Option<EpisodeRecord>, u64) {
-        let rounds_per_robot: Vec<u32> = (0..n as u32)
+        let rounds_per_robot: Vec<u32> = RobotId::team(n)
             .map(|r| self.finals.get(&r).copied().map_or(0, |l| l + 1))
             .collect();
         let expected: u64 = rounds_per_robot.iter().map(|&k| u64::from(k)).sum();
@@ -258,7 +258,7 @@ impl Assembly {
         let mut rounds = Vec::with_capacity(len as usize);
         for t in 0..len {
             let mut row = Vec::with_capacity(n);
-            for r in 0..n as u32 {
+            for r in RobotId::team(n) {
                 let Some(seg) = self.steps.get(&(t, r)) else {
                     return (None, lost + 1);
                 };

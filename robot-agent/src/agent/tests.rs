@@ -13,7 +13,11 @@ fn agent(robot: usize) -> Agent {
         robots: 2,
         ..RunConfig::default()
     };
-    Agent::new(robot, cfg, classic_policy(PolicyKind::Nf).expect("nf"))
+    Agent::new(
+        RobotId::from_index(robot),
+        cfg,
+        classic_policy(PolicyKind::Nf).expect("nf"),
+    )
 }
 
 /// A start wake-up at `pose` whose scan reveals the cells `known` as free.
@@ -74,8 +78,8 @@ fn map_msg(from: u32, seq: u64, episode: u32, known: &[(Cell, Belief)]) -> PeerM
     PeerMsg {
         header: PeerHeader {
             seq,
-            from,
-            to: 0,
+            from: RobotId::new(from),
+            to: RobotId::new(0),
             kind: PeerKind::Map as u32,
             coding: MapCoding::Full as u32,
             msg_seq: 1,

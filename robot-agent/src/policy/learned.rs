@@ -75,7 +75,7 @@ impl LearnedPolicy {
             .teammates
             .iter()
             .enumerate()
-            .filter(|&(j, _)| j != ctx.robot)
+            .filter(|&(j, _)| j != ctx.robot.index())
             .map(|(_, m)| MateView {
                 pose: m.pose,
                 target: m.target,
@@ -162,7 +162,7 @@ impl Policy for LearnedPolicy {
         self.rng = rng_for(
             start.seed,
             Stream::Exploration,
-            start.robot as u64 | u64::from(start.episode) << 32,
+            u64::from(start.robot.get()) | u64::from(start.episode) << 32,
         );
     }
 
@@ -241,7 +241,7 @@ mod tests {
         p.start_episode(&EpisodeStart {
             episode: 0,
             mode,
-            robot: 0,
+            robot: shared::msg::RobotId::new(0),
             seed: 9,
             epsilon,
         });

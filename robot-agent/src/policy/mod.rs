@@ -34,8 +34,8 @@ pub struct Teammate {
 /// What a decision looks at; a [`DecisionCtx`] derefs to it, so policies read
 /// `ctx.belief`, `ctx.pose`, ... directly.
 pub struct DecisionView<'a> {
-    /// This robot's index.
-    pub robot: usize,
+    /// This robot.
+    pub robot: shared::msg::RobotId,
     /// This robot's belief map.
     pub belief: &'a BeliefGrid,
     /// This robot's cell.
@@ -223,8 +223,8 @@ pub struct EpisodeStart {
     pub episode: u32,
     /// What the episode is for.
     pub mode: shared::msg::EpisodeMode,
-    /// This robot's index.
-    pub robot: usize,
+    /// This robot.
+    pub robot: shared::msg::RobotId,
     /// The run seed.
     pub seed: u64,
     /// Probability of a random valid action in training episodes.

@@ -44,7 +44,7 @@ fn decide(policy: &mut dyn Policy, map: &str, teammates: &[Teammate], seed: u64)
     let (mut reach_fresh, mut reachable) = (false, Vec::new());
     let mut ctx = DecisionCtx::new(
         DecisionView {
-            robot: 0,
+            robot: shared::msg::RobotId::new(0),
             belief: &belief,
             pose,
             frontiers: &frontiers,

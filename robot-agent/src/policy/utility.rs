@@ -67,7 +67,7 @@ impl Policy for CostUtility {
                 .count();
             let mut gain = unknown as f64;
             for (j, mate) in teammates.iter().enumerate() {
-                if j == robot {
+                if j == robot.index() {
                     continue;
                 }
                 if let Some(t) = mate.target {

@@ -46,7 +46,7 @@ impl<F: FnMut(usize, &WakeHeader, &WakeView<'_>) -> (Vec<u32>, bool)> Transport 
             let (path, idle) = (self.script)(w.robot, &w.header, &view);
             let header = IntentHeader {
                 seq: w.header.seq,
-                robot: w.robot as u32,
+                robot: RobotId::from_index(w.robot),
                 kind: IntentKind::Commit as u32,
                 flags: if idle {
                     IntentFlags::IDLE
@@ -250,7 +250,7 @@ fn a_failed_robot_is_reported_and_the_episode_goes_on() {
         seen_links: Vec::new(),
     };
     let out = world.run(&mut t).expect("runs");
-    assert_eq!(out.result.failed_robots, vec![1]);
+    assert_eq!(out.result.failed_robots, vec![RobotId::new(1)]);
     assert_eq!(out.result.per_robot[1].failed_at_tick, Some(0));
     // The episode went on without robot 1: robot 0 walked until the tick limit.
     assert_eq!(out.result.end_reason, EndReason::TickLimit);

@@ -107,7 +107,7 @@ pub fn intent_words(robot: usize) -> Vec<u32> {
 pub fn intent_header(seq: u64, robot: usize, kind: IntentKind) -> IntentHeader {
     IntentHeader {
         seq,
-        robot: robot as u32,
+        robot: shared::msg::RobotId::from_index(robot),
         kind: kind as u32,
         n_path: INTENT_WORDS as u32,
         pid: std::process::id(),
@@ -144,8 +144,8 @@ pub fn peer_header(sent_ns: u64, iteration: u64, map_len: usize) -> PeerHeader {
     let side = (map_len as f64).sqrt() as u32;
     PeerHeader {
         seq: sent_ns,
-        from: 0,
-        to: 1,
+        from: shared::msg::RobotId::new(0),
+        to: shared::msg::RobotId::new(1),
         kind: if map_len == 0 {
             PeerKind::Position as u32
         } else {

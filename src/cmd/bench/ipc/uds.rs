@@ -116,7 +116,7 @@ impl IntentMsg {
     pub fn new(h: &IntentHeader, words: Vec<u32>) -> Self {
         Self {
             seq: h.seq,
-            robot: h.robot,
+            robot: h.robot.get(),
             kind: h.kind,
             flags: h.flags.bits(),
             n_path: h.n_path,
@@ -174,8 +174,8 @@ impl MapMsg {
     pub fn new(h: &PeerHeader, map: Vec<u8>) -> Self {
         Self {
             seq: h.seq,
-            from: h.from,
-            to: h.to,
+            from: h.from.get(),
+            to: h.to.get(),
             kind: h.kind,
             coding: h.coding,
             msg_seq: h.msg_seq,
