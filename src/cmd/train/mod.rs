@@ -495,10 +495,20 @@ pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Re
     bar.finish_and_clear();
     run.cleanup();
     match end? {
-        RunEnd::Interrupted => bail!(
-            "interrupted; all processes of run {run_id} were stopped; resume with --resume {}",
-            out.display()
-        ),
+        RunEnd::Interrupted => {
+            let saved = ["checkpoint", "checkpoint.prev"]
+                .iter()
+                .any(|d| out.join(d).join("meta.json").exists());
+            if saved {
+                bail!(
+                    "interrupted; all processes of run {run_id} were stopped; resume with --resume {} (from its last checkpoint, written every --checkpoint-every episodes)",
+                    out.display()
+                )
+            }
+            bail!(
+                "interrupted before the first checkpoint (written every --checkpoint-every episodes); all processes of run {run_id} were stopped; nothing to resume: run the command again"
+            )
+        }
         RunEnd::Finished => Ok(()),
     }
 }
