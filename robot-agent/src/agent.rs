@@ -694,8 +694,7 @@ impl Agent {
         let stamp = &mut self.stamp;
         let source = &mut self.source;
         let changed_cells = &mut self.changed;
-        // Robot indices are below MAX_ROBOTS (64), so `from + 1` fits a byte.
-        let from = u8::try_from(h.from.get()).map_or(u8::MAX, |f| f.saturating_add(1));
+        let from = source_tag(h.from);
         let mut changed = false;
         let sink = |idx: usize, b: Belief| {
             if b.is_known() && belief[idx] == Belief::Unknown {
@@ -772,8 +771,7 @@ impl Agent {
                     let belief = &self.belief;
                     let stamp = &self.stamp;
                     let source = &self.source;
-                    let peer_tag =
-                        u8::try_from(peer.get()).map_or(u8::MAX, |p| p.saturating_add(1));
+                    let peer_tag = source_tag(peer);
                     encode_delta(
                         belief,
                         |i| stamp[i] >= since && belief[i].is_known() && source[i] != peer_tag,
@@ -913,6 +911,12 @@ impl Agent {
         matches!(self.cfg.fault, Some(spec) if spec.robot == self.robot
             && matches!(spec.fault, Fault::Crash(at) if tick >= at))
     }
+}
+
+/// The `source` tag of cells that a map from `robot` changed: `robot + 1` (robot indices
+/// are below `MAX_ROBOTS`, 64, so it fits a byte; 0 is this robot's own scan).
+fn source_tag(robot: RobotId) -> u8 {
+    u8::try_from(robot.get()).map_or(u8::MAX, |r| r.saturating_add(1))
 }
 
 #[cfg(test)]

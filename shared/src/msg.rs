@@ -78,12 +78,6 @@ macro_rules! flag_set {
                 self.bits |= other.bits;
             }
 
-            /// Sets the flags of `other` if `on`.
-            pub fn set(&mut self, other: Self, on: bool) {
-                if on {
-                    self.insert(other);
-                }
-            }
         }
 
         impl std::ops::BitOr for $ty {
@@ -809,7 +803,6 @@ mod tests {
         let mut f = WakeFlags::NONE;
         assert!(f.is_empty());
         f |= WakeFlags::COMM_DUE;
-        f.set(WakeFlags::TERMINAL, false);
         assert!(f.contains(WakeFlags::COMM_DUE) && !f.contains(WakeFlags::REJECTED));
         assert!(!f.contains(WakeFlags::COMM_DUE | WakeFlags::TERMINAL));
         assert_eq!(f.bits(), 2);

@@ -50,13 +50,11 @@ pub(super) fn merge_settings(
     for (policy, id) in &ours.checkpoints {
         match theirs.checkpoints.get(policy) {
             Some(old_id) if old_id.weights_fnv1a64 != id.weights_fnv1a64 => differ.push(format!(
-                "the {policy} checkpoint: {} (weights {}) there, {} (weights {}) now",
+                "the {policy} checkpoint: {} (weights {}) there, {} (weights {}) now; \
+                 --rerun {policy} drops its rows and plays them again",
                 old_id.path, old_id.weights_fnv1a64, id.path, id.weights_fnv1a64
             )),
-            Some(_) => {
-                merged.checkpoints.insert(policy.clone(), id.clone());
-            }
-            None => {
+            _ => {
                 merged.checkpoints.insert(policy.clone(), id.clone());
             }
         }
@@ -90,13 +88,8 @@ fn settings_to_write(
                 theirs.checkpoints.remove(p.name());
             }
             let merged = merge_settings(&theirs, settings).map_err(|why| {
-                let hint = if why.contains("checkpoint") {
-                    " (a retrained checkpoint: --rerun POLICY drops that policy's rows and keeps the others')"
-                } else {
-                    ""
-                };
                 anyhow::anyhow!(
-                    "{} holds episodes run with other settings ({why}); use another --out or the same settings{hint}",
+                    "{} holds episodes run with other settings ({why}); use another --out or the same settings",
                     out.display()
                 )
             })?;

@@ -395,13 +395,17 @@ pub fn load(path: &Path) -> Result<Loaded> {
 /// over it, so that an interruption leaves either the old file or the new one).
 pub fn rewrite(path: &Path, rows: &[Row]) -> Result<()> {
     let tmp = path.with_extension("csv.tmp");
-    let mut text = HEADER.join(",");
-    text.push('\n');
-    for row in rows {
-        text.push_str(&format_record(&row.to_fields()));
-        text.push('\n');
+    match std::fs::remove_file(&tmp) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(e).with_context(|| format!("removing {}", tmp.display()));
+        }
+        _ => {}
     }
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    let mut writer = CsvWriter::open(&tmp)?;
+    for row in rows {
+        writer.append(row)?;
+    }
+    drop(writer);
     std::fs::rename(&tmp, path)
         .with_context(|| format!("replacing {} with {}", path.display(), tmp.display()))
 }

@@ -496,10 +496,7 @@ pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Re
     run.cleanup();
     match end? {
         RunEnd::Interrupted => {
-            let saved = ["checkpoint", "checkpoint.prev"]
-                .iter()
-                .any(|d| out.join(d).join("meta.json").exists());
-            if saved {
+            if trainer::checkpoint::read_meta(&latest_checkpoint(&out)).is_ok() {
                 bail!(
                     "interrupted; all processes of run {run_id} were stopped; resume with --resume {} (from its last checkpoint, written every --checkpoint-every episodes)",
                     out.display()
@@ -545,6 +542,18 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     print_summary(&setup, t0.elapsed())
 }
 
+/// The latest checkpoint directory of the training run in `dir`: `checkpoint/`, or
+/// `checkpoint.prev/` when an interruption came while a new checkpoint was being swapped in
+/// (it may hold none yet).
+fn latest_checkpoint(dir: &Path) -> PathBuf {
+    let ckpt = dir.join(CHECKPOINT_DIR);
+    if ckpt.exists() {
+        ckpt
+    } else {
+        dir.join(format!("{CHECKPOINT_DIR}.prev"))
+    }
+}
+
 /// The setup of the run in `dir`, advanced to continue after its latest checkpoint;
 /// `episodes` replaces the total (to extend a finished run).
 pub fn resume_setup(dir: &Path, episodes: Option<u32>) -> Result<TrainSetup> {
@@ -556,12 +565,7 @@ pub fn resume_setup(dir: &Path, episodes: Option<u32>) -> Result<TrainSetup> {
     if let Some(total) = episodes {
         setup.plan.episodes = total;
     }
-    // An interruption while a new checkpoint was being swapped in leaves the previous one
-    // under checkpoint.prev.
-    let mut ckpt = dir.join(CHECKPOINT_DIR);
-    if !ckpt.exists() {
-        ckpt = dir.join(format!("{CHECKPOINT_DIR}.prev"));
-    }
+    let ckpt = latest_checkpoint(dir);
     let meta = trainer::checkpoint::read_meta(&ckpt)
         .with_context(|| format!("--resume {}: no checkpoint", dir.display()))?;
     if meta.episode >= u64::from(setup.plan.episodes) {
