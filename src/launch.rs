@@ -5,12 +5,14 @@
 //! run has a run id; its iceoryx2 prefix, services, config file and directory derive from
 //! it, so parallel runs never interfere, and teardown removes exactly what the run created:
 //! the run's `/dev/shm/dme<run>_*` objects (including the node counter iceoryx2 0.10 always
-//! leaves behind) and its directory under `/tmp/dme-iox2/`. Runs whose launcher died
+//! leaves behind) and its directory under the user's runs root (`/tmp/dme-iox2-<uid>/`,
+//! see `shared::rundir`). Runs whose launcher died
 //! without cleaning up are found by their `owner.pid` file and removed at the next start.
 
 use anyhow::{Context, Result, bail};
 use shared::config::{RunConfig, config_path};
-use shared::msg::{RUNS_ROOT, iox_prefix, run_dir};
+use shared::msg::iox_prefix;
+use shared::rundir::{ensure_runs_root, run_dir, runs_root};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -143,7 +145,11 @@ pub fn leftovers(run_id: &str) -> Vec<String> {
 /// Returns the ids removed.
 pub fn clean_stale_runs() -> Vec<String> {
     let mut removed = Vec::new();
-    let Ok(entries) = std::fs::read_dir(RUNS_ROOT) else {
+    // A root that is not this user's own is not searched (the next start refuses it).
+    if ensure_runs_root().is_err() {
+        return removed;
+    }
+    let Ok(entries) = std::fs::read_dir(runs_root()) else {
         return removed;
     };
     for e in entries.flatten() {
@@ -231,6 +237,7 @@ impl Run {
         with_trainer: bool,
         extra_files: impl FnOnce(&Path) -> Result<()>,
     ) -> Result<Self> {
+        ensure_runs_root()?;
         clean_stale_runs();
         let dir = PathBuf::from(run_dir(run_id));
         if dir.exists() {

@@ -666,9 +666,9 @@ impl Agent {
         }
         let from = h.from.index();
         let peer = &mut self.peers[from];
-        if h.msg_seq > peer.last_in + 1 {
-            self.stats.msgs_lost += h.msg_seq - peer.last_in - 1;
-        }
+        // Any sequence number may arrive (a peer's counter, or garbage): no overflow.
+        let gap = h.msg_seq.saturating_sub(peer.last_in.saturating_add(1));
+        self.stats.msgs_lost = self.stats.msgs_lost.saturating_add(gap);
         peer.last_in = peer.last_in.max(h.msg_seq);
         let mate = Teammate {
             pose: Some(Cell::new(h.pose_x, h.pose_y)),
@@ -921,3 +921,6 @@ fn source_tag(robot: RobotId) -> u8 {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod fuzz_tests;

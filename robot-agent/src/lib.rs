@@ -53,7 +53,7 @@ pub fn make_policy(cfg: &RunConfig, run_id: &str) -> Result<Box<dyn policy::Poli
         return Ok(p);
     }
     let actor = if cfg.mode == shared::config::RunMode::Train {
-        let path = format!("{}{NET_FILE}", shared::msg::run_dir(run_id));
+        let path = format!("{}{NET_FILE}", shared::rundir::run_dir(run_id));
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading {path}"))?;
         let net: actor::NetConfig =
             serde_json::from_str(&text).with_context(|| format!("parsing {path}"))?;

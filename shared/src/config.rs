@@ -371,7 +371,7 @@ impl TrainPlan {
 
     /// The plan file of run `run_id`.
     pub fn path(run_id: &str) -> String {
-        format!("{}plan.json", crate::msg::run_dir(run_id))
+        format!("{}plan.json", crate::rundir::run_dir(run_id))
     }
 
     /// Reads a plan file.
@@ -403,7 +403,7 @@ pub struct ServicePlan {
 impl ServicePlan {
     /// The plan file of run `run_id`.
     pub fn path(run_id: &str) -> String {
-        format!("{}episodes.json", crate::msg::run_dir(run_id))
+        format!("{}episodes.json", crate::rundir::run_dir(run_id))
     }
 
     /// Reads a plan file.
@@ -418,7 +418,7 @@ impl ServicePlan {
 
     /// The directory of run `run_id` where the server reports each finished episode.
     pub fn done_dir(run_id: &str) -> String {
-        format!("{}done/", crate::msg::run_dir(run_id))
+        format!("{}done/", crate::rundir::run_dir(run_id))
     }
 
     /// The report file of the episode at position `index` of the plan of run `run_id`.
@@ -567,7 +567,7 @@ pub fn write_json<T: Serialize>(value: &T, path: &str) -> Result<(), ConfigFileE
 
 /// The configuration file of run `run_id`.
 pub fn config_path(run_id: &str) -> String {
-    format!("{}config.json", crate::msg::run_dir(run_id))
+    format!("{}config.json", crate::rundir::run_dir(run_id))
 }
 
 impl RunConfig {

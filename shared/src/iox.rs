@@ -5,7 +5,8 @@
 //! holds no ports and does no messaging, only the derivation that all processes must agree
 //! on (prefix, root path, service names).
 
-use crate::msg::{iox_prefix, iox_root, service_name};
+use crate::msg::{iox_prefix, service_name};
+use crate::rundir::iox_root;
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 

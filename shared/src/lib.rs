@@ -18,4 +18,9 @@ pub mod plan;
 pub mod render;
 pub mod rng;
 pub mod robot_id;
+pub mod rundir;
 pub mod sensor;
+pub mod testing;
+
+#[cfg(test)]
+mod fuzz_tests;

@@ -139,19 +139,6 @@ pub fn iox_prefix(run_id: &str) -> String {
     format!("dme{run_id}_")
 }
 
-/// Directory that holds everything of a run outside `/dev/shm`.
-pub fn run_dir(run_id: &str) -> String {
-    format!("{RUNS_ROOT}{run_id}/")
-}
-
-/// The iceoryx2 root path of a run (short: unix socket paths are limited to 108 bytes).
-pub fn iox_root(run_id: &str) -> String {
-    format!("{RUNS_ROOT}{run_id}/iox/")
-}
-
-/// Parent of all run directories.
-pub const RUNS_ROOT: &str = "/tmp/dme-iox2/";
-
 /// The kind of a wake-up the server sends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u32)]
@@ -441,7 +428,9 @@ impl<'a> WakeView<'a> {
         } else {
             None
         };
-        let mut records = Vec::with_capacity(header.n_records as usize);
+        // Capacities are bounded by what the words can hold (a record takes at least 4, a
+        // link 3), not by the counts the header claims.
+        let mut records = Vec::with_capacity((header.n_records as usize).min(words.len() / 4));
         for _ in 0..header.n_records {
             let head = words.get(pos..pos + 4).ok_or(WakeDecodeError::Truncated)?;
             let n = head[3] as usize;
@@ -455,7 +444,7 @@ impl<'a> WakeView<'a> {
             });
             pos += 4 + n;
         }
-        let mut links = Vec::with_capacity(header.n_links as usize);
+        let mut links = Vec::with_capacity((header.n_links as usize).min(words.len() / 3));
         for _ in 0..header.n_links {
             let l = words.get(pos..pos + 3).ok_or(WakeDecodeError::Truncated)?;
             links.push(Link {

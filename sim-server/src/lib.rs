@@ -25,7 +25,7 @@ pub struct ServerArgs {
 /// The directory outputs go to: the configured `out_dir`, else the run directory.
 pub fn output_dir(cfg: &RunConfig, run_id: &str) -> PathBuf {
     cfg.out_dir.as_ref().map_or_else(
-        || PathBuf::from(shared::msg::run_dir(run_id)),
+        || PathBuf::from(shared::rundir::run_dir(run_id)),
         PathBuf::from,
     )
 }
@@ -36,7 +36,7 @@ pub const RUNNING_FILE: &str = "running.json";
 
 /// Writes [`RUNNING_FILE`].
 pub fn mark_running(run_id: &str, pids: &[u32]) -> Result<()> {
-    let path = format!("{}{RUNNING_FILE}", shared::msg::run_dir(run_id));
+    let path = format!("{}{RUNNING_FILE}", shared::rundir::run_dir(run_id));
     std::fs::write(&path, serde_json::to_string(pids)?).with_context(|| format!("writing {path}"))
 }
 

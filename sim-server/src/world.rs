@@ -862,3 +862,6 @@ pub fn line_of_sight(truth: &Grid<Truth>, a: Cell, b: Cell) -> bool {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod fuzz_tests;

@@ -48,7 +48,7 @@ fn bad_arguments_fail_before_anything_starts() {
         assert!(!out.status.success(), "{args:?} should fail");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(needle), "{args:?}: {err}");
-        assert!(!std::path::Path::new(&shared::msg::run_dir(&run.id)).exists());
+        assert!(!std::path::Path::new(&shared::rundir::run_dir(&run.id)).exists());
     }
 }
 
@@ -81,7 +81,7 @@ fn more_robots_than_the_map_can_place_is_a_clear_error() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("too few to place 10 robots"), "{err}");
-    assert!(!std::path::Path::new(&shared::msg::run_dir(&run.id)).exists());
+    assert!(!std::path::Path::new(&shared::rundir::run_dir(&run.id)).exists());
 }
 
 /// Starts a long `dme explore` (a 600 x 600 map, 3 robots, woken every tick) and waits
@@ -164,7 +164,7 @@ fn a_sigkilled_launcher_takes_its_processes_along_and_the_next_start_cleans_up()
 fn wait_running(run_id: &str) {
     let path = format!(
         "{}{}",
-        shared::msg::run_dir(run_id),
+        shared::rundir::run_dir(run_id),
         sim_server::RUNNING_FILE
     );
     // A watchdog against a hung test, not a timing assertion: a healthy start takes well
@@ -207,7 +207,7 @@ fn a_stale_segment_from_a_crashed_run_does_not_break_the_next_run() {
         let mut d = dead;
         d.wait()
     };
-    let dir = shared::msg::run_dir(&stale.id);
+    let dir = shared::rundir::run_dir(&stale.id);
     std::fs::create_dir_all(format!("{dir}iox")).expect("dir");
     std::fs::write(format!("{dir}owner.pid"), dead_pid.to_string()).expect("owner");
     let shm = format!(

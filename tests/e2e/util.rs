@@ -55,7 +55,7 @@ impl TestRun {
     }
 }
 
-/// What a run left in `/dev/shm` and in the runs root (`/tmp/dme-iox2/`): every entry whose
+/// What a run left in `/dev/shm` and in the user's runs root (`/tmp/dme-iox2-<uid>/`): every entry whose
 /// name contains `needle` (a run id, or the `r<pid>x` start of the ids a launcher makes).
 /// Reads the directories itself rather than through the code under test, and fails the
 /// test if `/dev/shm` cannot be read (an empty answer must mean "nothing left").
@@ -71,7 +71,7 @@ pub fn left_behind(needle: &str) -> Vec<String> {
         .filter(|n| n.contains(needle))
         .map(|n| format!("/dev/shm/{n}"))
         .collect();
-    if let Ok(runs) = std::fs::read_dir(shared::msg::RUNS_ROOT) {
+    if let Ok(runs) = std::fs::read_dir(shared::rundir::runs_root()) {
         left.extend(
             runs.map(|e| {
                 e.expect("a runs-root entry")
@@ -80,7 +80,7 @@ pub fn left_behind(needle: &str) -> Vec<String> {
                     .into_owned()
             })
             .filter(|n| n.contains(needle))
-            .map(|n| format!("{}{n}", shared::msg::RUNS_ROOT)),
+            .map(|n| format!("{}{n}", shared::rundir::runs_root())),
         );
     }
     left
@@ -95,7 +95,7 @@ pub fn run_ids_of(pid: u32) -> String {
 impl Drop for TestRun {
     fn drop(&mut self) {
         let left = left_behind(&self.id);
-        let dir_left = std::path::Path::new(&shared::msg::run_dir(&self.id)).exists();
+        let dir_left = std::path::Path::new(&shared::rundir::run_dir(&self.id)).exists();
         dme::launch::cleanup_run(&self.id);
         let _ = std::fs::remove_dir_all(&self.out);
         if !std::thread::panicking() {

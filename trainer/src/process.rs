@@ -234,19 +234,41 @@ struct Assembly {
 }
 
 impl Assembly {
+    /// Files one segment of a team of `n`; a segment of a robot outside the team is
+    /// refused (whatever a header says, nothing else is trusted before
+    /// [`Assembly::into_record`] and the replay buffer's checks).
+    fn file(&mut self, seg: Segment, n: usize) -> Result<(), RobotId> {
+        let h = seg.header;
+        if h.robot.index() >= n {
+            return Err(h.robot);
+        }
+        if StepEnd::from_u32(h.done).is_some_and(StepEnd::is_final) {
+            self.finals.insert(h.robot, h.round);
+        }
+        self.steps.insert((h.round, h.robot), seg);
+        Ok(())
+    }
+
     fn complete(&self, n: usize) -> bool {
+        // A robot's rounds 0..=last cannot all be present if there are fewer segments
+        // than that: checked first, so a claimed last round of u32::MAX costs nothing.
         self.summary.is_some()
             && self.finals.len() == n
-            && self
-                .finals
-                .iter()
-                .all(|(&robot, &last)| (0..=last).all(|t| self.steps.contains_key(&(t, robot))))
+            && self.finals.iter().all(|(&robot, &last)| {
+                (last as usize) < self.steps.len()
+                    && (0..=last).all(|t| self.steps.contains_key(&(t, robot)))
+            })
     }
 
     /// The joint episode; missing segments are counted and cut the episode short.
-    fn into_record(self, episode: u32, n: usize, frame_len: usize) -> (Option<EpisodeRecord>, u64) {
+    fn into_record(self, episode: u32, n: usize) -> (Option<EpisodeRecord>, u64) {
         let rounds_per_robot: Vec<u32> = RobotId::team(n)
-            .map(|r| self.finals.get(&r).copied().map_or(0, |l| l + 1))
+            .map(|r| {
+                self.finals
+                    .get(&r)
+                    .copied()
+                    .map_or(0, |l| l.saturating_add(1))
+            })
             .collect();
         let expected: u64 = rounds_per_robot.iter().map(|&k| u64::from(k)).sum();
         let present = self.steps.len() as u64;
@@ -263,8 +285,9 @@ impl Assembly {
                     return (None, lost + 1);
                 };
                 let h = seg.header;
+                // The header's split is not trusted: a wrong one gives lengths that the
+                // replay buffer refuses.
                 let fl = (h.frame_len as usize).min(seg.data.len());
-                debug_assert!(fl == frame_len || fl == 0);
                 row.push(StepRecord {
                     frame: seg.data[..fl].to_vec(),
                     vector: seg.data[fl..].to_vec(),
@@ -300,7 +323,6 @@ struct Loop {
     state: LoopState,
     plan: TrainPlan,
     n: usize,
-    frame_len: usize,
     out: PathBuf,
     metrics: std::fs::File,
     eval: std::fs::File,
@@ -335,13 +357,18 @@ impl Loop {
     }
 
     fn file_segment(&mut self, seg: Segment) {
-        let h = seg.header;
-
-        let a = self.assemblies.entry(h.episode).or_default();
-        if StepEnd::from_u32(h.done).is_some_and(StepEnd::is_final) {
-            a.finals.insert(h.robot, h.round);
+        let episode = seg.header.episode;
+        let filed = self
+            .assemblies
+            .entry(episode)
+            .or_default()
+            .file(seg, self.n);
+        if let Err(robot) = filed {
+            eprintln!(
+                "trainer: dropped a segment of episode {episode} from robot {robot}, outside the team of {}",
+                self.n
+            );
         }
-        a.steps.insert((h.round, h.robot), seg);
     }
 
     fn file_summary(&mut self, s: EpisodeSummary) -> Result<()> {
@@ -437,7 +464,7 @@ impl Loop {
                 let Some((summary, _)) = a.summary else {
                     bail!("episode {e} has no summary");
                 };
-                let (record, lost) = a.into_record(e, self.n, self.frame_len);
+                let (record, lost) = a.into_record(e, self.n);
                 self.state.segments_lost += lost;
                 if record.is_none() {
                     self.state.episodes_dropped += 1;
@@ -554,7 +581,7 @@ fn policy_name(net: &NetConfig) -> &'static str {
 
 /// Runs the trainer process of run `args.run_id`.
 pub fn run(args: &TrainerArgs) -> Result<()> {
-    let dir = PathBuf::from(shared::msg::run_dir(&args.run_id));
+    let dir = PathBuf::from(shared::rundir::run_dir(&args.run_id));
     let cfg = RunConfig::read(&config_path(&args.run_id))?;
     let plan = TrainPlan::read(&TrainPlan::path(&args.run_id))?;
     let net: NetConfig = read_json(&dir.join(robot_agent::NET_FILE))?;
@@ -601,11 +628,6 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
     ports.wait_for_robots(n, ROBOTS_TIMEOUT)?;
     let mut lp = Loop {
         ports,
-        frame_len: if net.uses_frames() {
-            net.obs.frame_len()
-        } else {
-            0
-        },
         maddpg,
         replay,
         state,
@@ -664,6 +686,9 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod fuzz_tests;
 
 #[cfg(test)]
 mod tests {

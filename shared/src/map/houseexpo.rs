@@ -35,7 +35,14 @@ pub(super) fn load(spec: &FileSpec) -> Result<WorldMap, MapError> {
         path: path.to_path_buf(),
         source: Arc::new(e),
     })?;
-    let json: Value = serde_json::from_str(&text).map_err(|e| MapError::Json {
+    from_text(spec, &text)
+}
+
+/// Parses and rasterises the json `text` of the file `spec.path` names (the file is not
+/// read again: the fuzz tests feed arbitrary text here).
+pub(crate) fn from_text(spec: &FileSpec, text: &str) -> Result<WorldMap, MapError> {
+    let path = spec.path.as_path();
+    let json: Value = serde_json::from_str(text).map_err(|e| MapError::Json {
         path: path.to_path_buf(),
         source: Arc::new(e),
     })?;

@@ -22,8 +22,8 @@
 mod raster;
 mod spec;
 
-mod houseexpo;
-mod ros;
+pub(crate) mod houseexpo;
+pub(crate) mod ros;
 
 pub mod generator;
 

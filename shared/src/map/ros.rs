@@ -89,7 +89,33 @@ pub(super) fn load(spec: &FileSpec) -> Result<WorldMap, MapError> {
         path: path.to_path_buf(),
         source: Arc::new(e),
     })?;
-    let yaml: RosMapYaml = serde_yaml_ng::from_str(&text).map_err(|e| MapError::Yaml {
+    from_parts(spec, &text, |image_path| {
+        std::fs::read(image_path).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::NotFound {
+                MapError::ImageNotFound {
+                    path: path.to_path_buf(),
+                    image: image_path.to_path_buf(),
+                }
+            } else {
+                MapError::Read {
+                    path: image_path.to_path_buf(),
+                    source: Arc::new(e),
+                }
+            }
+        })
+    })
+}
+
+/// Parses the yaml `text` of the file `spec.path` names and decodes the image whose bytes
+/// `read_image_file` returns for the image path the yaml gives (the fuzz tests feed
+/// arbitrary text and bytes here).
+pub(crate) fn from_parts(
+    spec: &FileSpec,
+    text: &str,
+    read_image_file: impl FnOnce(&Path) -> Result<Vec<u8>, MapError>,
+) -> Result<WorldMap, MapError> {
+    let path = spec.path.as_path();
+    let yaml: RosMapYaml = serde_yaml_ng::from_str(text).map_err(|e| MapError::Yaml {
         path: path.to_path_buf(),
         source: Arc::new(e),
     })?;
@@ -105,7 +131,8 @@ pub(super) fn load(spec: &FileSpec) -> Result<WorldMap, MapError> {
     let interpretation = interpretation(path, &yaml)?;
     let image_path = resolve_image(path, &image_name);
     let label = path.display().to_string();
-    let truth = read_image(path, &image_path, interpretation)?;
+    let bytes = read_image_file(&image_path)?;
+    let truth = read_image(path, &image_path, &bytes, interpretation)?;
     let (truth, res) = match spec.resolution {
         Some(target) => {
             let factor = target / source_res;
@@ -197,32 +224,23 @@ fn resolve_image(yaml_path: &Path, image: &str) -> PathBuf {
 fn read_image(
     yaml_path: &Path,
     image_path: &Path,
+    bytes: &[u8],
     interpretation: Interpretation,
 ) -> Result<TruthGrid, MapError> {
-    let bytes = std::fs::read(image_path).map_err(|e| {
-        if e.kind() == std::io::ErrorKind::NotFound {
-            MapError::ImageNotFound {
-                path: yaml_path.to_path_buf(),
-                image: image_path.to_path_buf(),
-            }
-        } else {
-            MapError::Read {
-                path: image_path.to_path_buf(),
-                source: Arc::new(e),
-            }
-        }
-    })?;
-    let decoded = image::load_from_memory(&bytes).map_err(|e| MapError::ImageDecode {
+    let decode_error = |e| MapError::ImageDecode {
         path: yaml_path.to_path_buf(),
         image: image_path.to_path_buf(),
         source: Arc::new(e),
-    })?;
+    };
     let label = image_path.display().to_string();
-    check_size(
-        &label,
-        u64::from(decoded.width()),
-        u64::from(decoded.height()),
-    )?;
+    // The size the image's header claims is checked before anything is decoded, so a
+    // header that claims a huge image allocates nothing.
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| decode_error(image::ImageError::IoError(e)))?;
+    let (width, height) = reader.into_dimensions().map_err(decode_error)?;
+    check_size(&label, u64::from(width), u64::from(height))?;
+    let decoded = image::load_from_memory(bytes).map_err(decode_error)?;
     let rgb = decoded.to_rgb8();
     let cells = rgb
         .pixels()

@@ -235,7 +235,7 @@ impl BenchPeerArgs {
 
 /// The socket of row `group` of run `run_id`, inside the run directory.
 fn socket_path(run_id: &str, group: &str) -> PathBuf {
-    PathBuf::from(format!("{}{group}.sock", shared::msg::run_dir(run_id)))
+    PathBuf::from(format!("{}{group}.sock", shared::rundir::run_dir(run_id)))
 }
 
 /// Bytes one request and one reply take on the wire.
@@ -716,9 +716,10 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
     let started = Instant::now();
     let machine = report::describe_machine();
     let plan = Plan::new(args, machine.nproc)?;
+    shared::rundir::ensure_runs_root()?;
     crate::launch::clean_stale_runs();
     let run_id = crate::launch::new_run_id();
-    let dir = PathBuf::from(shared::msg::run_dir(&run_id));
+    let dir = PathBuf::from(shared::rundir::run_dir(&run_id));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let measured = std::fs::write(dir.join(OWNER_FILE), std::process::id().to_string())
         .with_context(|| format!("writing {}", dir.join(OWNER_FILE).display()))
