@@ -253,6 +253,23 @@ mod tests {
     }
 
     #[test]
+    fn per_robot_fractions_reset_and_the_map_edge() {
+        // 64 cells: one whole bitset word, so the index just past the map is past the word.
+        let reachable = mask(&"r".repeat(64));
+        let mut tracker = CoverageTracker::new(&reachable, 3);
+        assert_eq!(tracker.n_robots(), 3);
+        tracker.observe(1, &[(0, Belief::Free), (63, Belief::Free)]);
+        assert_eq!(tracker.robot_fraction(1), 2.0 / 64.0);
+        assert_eq!(tracker.robot_fraction(0), 0.0);
+        assert!(tracker.team_sensed(63) && !tracker.team_sensed(64) && !tracker.team_sensed(1));
+        // After a reset the same cells count again: the bits were cleared, not only the counts.
+        tracker.reset();
+        assert!(!tracker.team_sensed(0));
+        let gain = tracker.observe(1, &[(0, Belief::Free), (63, Belief::Free)]);
+        assert_eq!(gain, CoverageGain { robot: 2, team: 2 });
+    }
+
+    #[test]
     fn known_free_fraction_reads_a_belief_map() {
         let reachable = mask("rrx");
         let belief =
