@@ -275,6 +275,10 @@ mod tests {
         let belief =
             Grid::from_vec(3, 1, vec![Belief::Free, Belief::Unknown, Belief::Free]).expect("sized");
         assert_eq!(known_free_fraction(&belief, &reachable), 0.5);
+        // Asymmetric, so that counting the cells that are not free gives another answer.
+        let belief = Grid::from_vec(3, 1, vec![Belief::Free, Belief::Free, Belief::Occupied])
+            .expect("sized");
+        assert_eq!(known_free_fraction(&belief, &mask("rrr")), 2.0 / 3.0);
     }
 
     proptest! {

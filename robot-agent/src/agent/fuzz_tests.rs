@@ -148,6 +148,17 @@ fn peer_msg() -> impl Strategy<Value = PeerMsg> {
         )
 }
 
+/// A tick record as a server (or anything on the network) might send: a pose anywhere,
+/// mostly near the map, and cell words of any index and code.
+fn record() -> impl Strategy<Value = (u32, Cell, Vec<u32>)> {
+    (
+        any::<u32>(),
+        (small_or_any_i32(), small_or_any_i32()),
+        proptest::collection::vec(prop_oneof![0u32..800, any::<u32>()], 0..12),
+    )
+        .prop_map(|(tick, (x, y), cells)| (tick, Cell::new(x, y), cells))
+}
+
 fn link() -> impl Strategy<Value = Link> {
     (small_or_any_u32(), any::<f32>(), any::<u32>()).prop_map(|(peer, dist, flags)| Link {
         peer: RobotId::new(peer),
@@ -170,7 +181,11 @@ proptest! {
         robot in 0u32..ROBOTS,
         pose in (2i32..14, 2i32..10),
         phases in proptest::collection::vec(
-            (proptest::collection::vec(peer_msg(), 0..4), proptest::collection::vec(link(), 0..3)),
+            (
+                proptest::collection::vec(peer_msg(), 0..4),
+                proptest::collection::vec(link(), 0..3),
+                proptest::collection::vec(record(), 0..3),
+            ),
             1..6,
         ),
     ) {
@@ -189,10 +204,14 @@ proptest! {
             .filter(|&i| agent.belief()[i] == Belief::Free)
             .collect();
         let mut offered = 0u32;
-        for (k, (msgs, links)) in phases.into_iter().enumerate() {
+        let no_records = phases.iter().all(|(_, _, r)| r.is_empty());
+        for (k, (msgs, links, records)) in phases.into_iter().enumerate() {
             offered += msgs.len() as u32;
             let mut inbox = msgs;
             let mut w = WakeWriter::default();
+            for (tick, pose, cells) in &records {
+                w.push_record(*tick, *pose, cells);
+            }
             for l in links {
                 w.push_link(l);
             }
@@ -214,8 +233,11 @@ proptest! {
             }
         }
         prop_assert_eq!(agent.belief().len(), (W * H) as usize);
-        // What the robot saw itself is never overwritten by a teammate.
-        prop_assert!(own.iter().all(|&i| agent.belief()[i] == Belief::Free));
+        // What the robot saw itself is never overwritten by a teammate (its own later
+        // scans may change it).
+        if no_records {
+            prop_assert!(own.iter().all(|&i| agent.belief()[i] == Belief::Free));
+        }
         prop_assert!(agent.stats().msgs_bad <= offered);
         prop_assert!(agent.teammates().iter().all(|t| t.pose.is_none() || t.heard_at.is_some()));
     }
