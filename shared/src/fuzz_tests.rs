@@ -128,9 +128,11 @@ proptest! {
 
     #[test]
     fn fuzz_full_map_messages(
-        bytes in proptest::collection::vec(0u8..5, 0..300),
-        n_cells in 0usize..300,
+        bytes in proptest::collection::vec(prop_oneof![8 => 0u8..3, 1 => 3u8..=255], 0..300),
+        n_cells in prop_oneof![Just(None), (0usize..300).prop_map(Some)],
     ) {
+        // Mostly the size the receiver expects, so that the cell codes are what is tested.
+        let n_cells = n_cells.unwrap_or(bytes.len());
         let mut seen = Vec::new();
         let r = decode_full(&bytes, n_cells, |i, b| seen.push((i, b)));
         match r {

@@ -188,6 +188,29 @@ mod tests {
     }
 
     #[test]
+    fn a_full_map_round_trips_every_state_and_refuses_code_3() {
+        let g = grid_from(&[0, 1, 2, 2, 1, 0], 3);
+        let mut out = Vec::new();
+        encode_full(&g, &mut out);
+        let mut seen = Vec::new();
+        decode_full(&out, 6, |i, b| seen.push((i, b))).expect("a valid full map");
+        assert_eq!(
+            seen,
+            vec![
+                (1, Belief::Free),
+                (2, Belief::Occupied),
+                (3, Belief::Occupied),
+                (4, Belief::Free)
+            ]
+        );
+        out[0] = 3;
+        assert_eq!(
+            decode_full(&out, 6, |_, _| panic!("a refused message delivers nothing")),
+            Err(MapDecodeError::BadCode(3))
+        );
+    }
+
+    #[test]
     fn delta_of_nothing_is_one_byte() {
         let g = Grid::new(20, 10, Belief::Free);
         let mut out = Vec::new();
