@@ -292,6 +292,12 @@ mod tests {
             decode_delta(&out, 50, |_, _| {}),
             Err(MapDecodeError::OutOfRange(_, 50))
         ));
+        // The error names the last cell the run addresses: cells 91..=99 of a 100-cell
+        // map, sent to a receiver of 95 cells.
+        assert_eq!(
+            decode_delta(&out, 95, |_, _| {}),
+            Err(MapDecodeError::OutOfRange(99, 95))
+        );
     }
 
     proptest! {
