@@ -751,6 +751,72 @@ mod tests {
     }
 
     #[test]
+    fn every_kind_and_mode_decodes_what_it_encodes() {
+        for k in [
+            WakeKind::Start,
+            WakeKind::Step,
+            WakeKind::RoundStart,
+            WakeKind::End,
+            WakeKind::Shutdown,
+        ] {
+            assert_eq!(WakeKind::from_u32(k as u32), Some(k));
+        }
+        for k in [IntentKind::Hello, IntentKind::Commit, IntentKind::Bye] {
+            assert_eq!(IntentKind::from_u32(k as u32), Some(k));
+        }
+        for m in [EpisodeMode::Explore, EpisodeMode::Train, EpisodeMode::Eval] {
+            assert_eq!(EpisodeMode::from_u32(m as u32), Some(m));
+        }
+    }
+
+    #[test]
+    fn names_separate_runs_and_services() {
+        // Every service of a run is its own, and no run's prefix starts another's.
+        assert_eq!(service_name("r1", services::WAKE), "dme/r1/wake");
+        assert_ne!(service_name("r1", "a"), service_name("r1", "b"));
+        assert_ne!(service_name("r1", "a"), service_name("r2", "a"));
+        let (p1, p12) = (iox_prefix("r1"), iox_prefix("r12"));
+        assert!(p1.contains("r1") && !p12.starts_with(&p1) && !p1.starts_with(&p12));
+    }
+
+    #[test]
+    fn the_largest_cell_index_round_trips_through_a_cell_word() {
+        let last = u32::try_from(MAX_CELLS - 1).expect("cell indices fit 30 bits");
+        for b in [Belief::Unknown, Belief::Free, Belief::Occupied] {
+            assert_eq!(unpack_cell(pack_cell(last, b)), (last, b));
+        }
+    }
+
+    #[test]
+    fn a_cleared_writer_starts_over_and_links_decode_in_order() {
+        let mut w = WakeWriter::default();
+        w.push_record(1, Cell::new(1, 1), &[9]);
+        w.clear();
+        w.push_record(2, Cell::new(3, 4), &[pack_cell(5, Belief::Free)]);
+        for (peer, dist) in [(1, 2.5), (2, 7.0)] {
+            w.push_link(Link {
+                peer: RobotId::new(peer),
+                dist,
+                flags: LinkFlags::POSITION,
+            });
+        }
+        let header = WakeHeader {
+            kind: WakeKind::Step as u32,
+            n_records: w.n_records,
+            n_links: w.n_links,
+            ..WakeHeader::default()
+        };
+        let view = WakeView::decode(&header, &w.words).expect("valid");
+        assert_eq!(view.records.len(), 1);
+        assert_eq!(
+            (view.records[0].tick, view.records[0].pose),
+            (2, Cell::new(3, 4))
+        );
+        let links: Vec<(u32, f32)> = view.links.iter().map(|l| (l.peer.get(), l.dist)).collect();
+        assert_eq!(links, vec![(1, 2.5), (2, 7.0)]);
+    }
+
+    #[test]
     fn unknown_kinds_and_modes_are_refused_not_read_as_a_default() {
         let mut words = Vec::new();
         StartInfo {
