@@ -2,7 +2,7 @@
 # One round of the training protocol of issue 8 (docs/RESULTS.md, "Round 2" and after):
 # `scripts/protocol.sh r3` trains every run listed in scripts/rounds/r3.jobs, two at a time,
 # niced, then puts each run's best/ through `dme eval --suite paper` and `--suite real`.
-# A job line is `name|policy|train flags`; a run whose directory exists is resumed, a
+# A job line is `name|policy|train flags` (200 episodes unless the flags give --episodes); a run whose directory exists is resumed, a
 # finished one skipped, so rerunning the script continues where it stopped.
 # Output under runs/ROUND/ (the held-out reports: runs/ROUND/heldout, runs/ROUND/real).
 cd "$(dirname "$0")/.."
@@ -13,13 +13,20 @@ jobs_file=scripts/rounds/$round.jobs
 cargo build --release --workspace --quiet || exit 1
 B=./target/release/dme
 M='office,house,hospital:1-100000:size=100-500:resolution=0.05-0.1:realism=1'
-COMMON="--maps $M --episodes 200 --updates-per-round 1 --ema 0.995 --eval-every 50 --quiet"
+# Every run trains 200 episodes unless its flags say otherwise (`--episodes N`).
+COMMON="--maps $M --updates-per-round 1 --ema 0.995 --eval-every 50 --quiet"
 R=runs/$round
 mkdir -p "$R"
 run() {
   local name=${1%%|*} rest=${1#*|}
   local policy=${rest%%|*} args=${rest#*|}
-  if ! grep -q '"episodes_done": 200' "$R/$name/progress.json" 2>/dev/null; then
+  local episodes=200
+  if [[ $args =~ --episodes\ ([0-9]+) ]]; then
+    episodes=${BASH_REMATCH[1]}
+  else
+    args="$args --episodes $episodes"
+  fi
+  if ! grep -q "\"episodes_done\": $episodes" "$R/$name/progress.json" 2>/dev/null; then
     if [ -d "$R/$name" ]; then
       nice -n 10 $B train --resume "$R/$name" > "$R/$name.log" 2>&1
     else
