@@ -303,7 +303,16 @@ fn published_weights_load_into_the_robot_actor() {
             *m = mask_row[k] == 1.0;
         }
         let got = rt.logits(&frames, &vector, &mask).expect("logits");
-        assert_eq!(got, want[..N_SECTORS].to_vec(), "{kind:?}");
+        // The same function, not always the same bits: a one-row forward and a batched one
+        // may take different gemm kernels (on an AMD EPYC the last bit of a logit differs;
+        // on the Intel Xeon of earlier runs they were equal). Wrongly loaded weights miss
+        // by orders of magnitude more than this tolerance.
+        for (k, (g, w)) in got.iter().zip(&want[..N_SECTORS]).enumerate() {
+            assert!(
+                (g - w).abs() <= 1e-5 * w.abs().max(1e-3),
+                "{kind:?} sector {k}: robot {g}, trainer {w}"
+            );
+        }
     }
 }
 
