@@ -141,14 +141,49 @@ pub fn leftovers(run_id: &str) -> Vec<String> {
         .unwrap_or_default()
 }
 
+/// Name of the lock file in the runs root (see [`RootLock`]).
+const LOCK_FILE: &str = ".lock";
+
+/// An exclusive lock on the runs root, held while stale runs are removed and while a run id
+/// is claimed. Without it, a launcher that had read a dead owner's pid could remove the
+/// directory another launcher had just created for the same run id (a resumed run that
+/// reuses the id of a killed one): the stale check and the removal are not one step.
+struct RootLock(std::fs::File);
+
+impl RootLock {
+    fn take() -> Result<Self> {
+        ensure_runs_root()?;
+        let path = format!("{}{LOCK_FILE}", runs_root());
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("opening {path}"))?;
+        file.lock().with_context(|| format!("locking {path}"))?;
+        Ok(Self(file))
+    }
+}
+
+impl Drop for RootLock {
+    fn drop(&mut self) {
+        let _ = self.0.unlock();
+    }
+}
+
 /// Removes runs whose launcher is gone (crashed or killed before it could clean up).
 /// Returns the ids removed.
 pub fn clean_stale_runs() -> Vec<String> {
-    let mut removed = Vec::new();
     // A root that is not this user's own is not searched (the next start refuses it).
-    if ensure_runs_root().is_err() {
-        return removed;
+    match RootLock::take() {
+        Ok(_lock) => clean_stale_locked(),
+        Err(_) => Vec::new(),
     }
+}
+
+/// [`clean_stale_runs`] with the root's lock already held.
+fn clean_stale_locked() -> Vec<String> {
+    let mut removed = Vec::new();
     let Ok(entries) = std::fs::read_dir(runs_root()) else {
         return removed;
     };
@@ -165,6 +200,27 @@ pub fn clean_stale_runs() -> Vec<String> {
         }
     }
     removed
+}
+
+/// Removes stale runs, then creates the directory of run `run_id` with this process as its
+/// owner, all under the root's lock. Fails if a live run already uses the id.
+pub fn claim_run_dir(run_id: &str) -> Result<PathBuf> {
+    let _lock = RootLock::take()?;
+    clean_stale_locked();
+    let dir = PathBuf::from(run_dir(run_id));
+    if dir.exists() {
+        bail!(
+            "run id {run_id} is in use ({} exists); pick another --run-id",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let owner = dir.join(OWNER_FILE);
+    if let Err(e) = std::fs::write(&owner, std::process::id().to_string()) {
+        let _ = std::fs::remove_dir_all(&dir);
+        return Err(e).with_context(|| format!("writing {}", owner.display()));
+    }
+    Ok(dir)
 }
 
 /// A child process of the run and its role.
@@ -237,18 +293,7 @@ impl Run {
         with_trainer: bool,
         extra_files: impl FnOnce(&Path) -> Result<()>,
     ) -> Result<Self> {
-        ensure_runs_root()?;
-        clean_stale_runs();
-        let dir = PathBuf::from(run_dir(run_id));
-        if dir.exists() {
-            bail!(
-                "run id {run_id} is in use ({} exists); pick another --run-id",
-                dir.display()
-            );
-        }
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        std::fs::write(dir.join(OWNER_FILE), std::process::id().to_string())
-            .with_context(|| format!("writing {}", dir.join(OWNER_FILE).display()))?;
+        let dir = claim_run_dir(run_id)?;
         let started = (|| -> Result<Self> {
             cfg.write(&config_path(run_id))?;
             extra_files(&dir)?;
@@ -446,5 +491,62 @@ mod tests {
         assert_eq!(c.to_string_lossy(), format!("{base}-3"));
         assert!(a.is_dir() && b.is_dir() && c.is_dir());
         std::fs::remove_dir_all(&root).expect("cleanup");
+    }
+
+    /// See: the CI failure of 2026-12-21. A run that reuses the id of a killed one (`dme
+    /// train --resume --run-id`) keeps its fresh directory while other launchers sweep
+    /// stale runs at the same moment.
+    #[test]
+    fn a_reused_run_id_survives_concurrent_stale_sweeps() {
+        let mut dead = Command::new("true").spawn().expect("spawn true");
+        let dead_pid = dead.id();
+        dead.wait().expect("reap true");
+        let id = format!("t{}reuse", std::process::id());
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let sweepers: Vec<_> = (0..2)
+            .map(|_| {
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    while !stop.load(Ordering::Relaxed) {
+                        clean_stale_runs();
+                    }
+                })
+            })
+            .collect();
+        let mut lost = 0;
+        for _ in 0..200 {
+            {
+                // The killed run's directory (made under the lock, so no sweep sees it half made).
+                let _lock = RootLock::take().expect("lock");
+                let dir = PathBuf::from(run_dir(&id));
+                std::fs::create_dir_all(&dir).expect("stale dir");
+                std::fs::write(dir.join(OWNER_FILE), dead_pid.to_string()).expect("stale owner");
+                std::fs::write(dir.join("config.json"), "{}").expect("stale config");
+            }
+            let Ok(claimed) = claim_run_dir(&id) else {
+                // A sweep removed the directory between its creation and the owner file.
+                lost += 1;
+                continue;
+            };
+            let written = std::fs::write(claimed.join("config.json"), "{}");
+            std::thread::sleep(Duration::from_micros(200));
+            if written.is_err()
+                || !claimed.join(OWNER_FILE).exists()
+                || !claimed.join("config.json").exists()
+            {
+                lost += 1;
+            }
+            // Let the next round start from a stale directory again.
+            std::fs::write(claimed.join(OWNER_FILE), dead_pid.to_string()).ok();
+        }
+        stop.store(true, Ordering::Relaxed);
+        for s in sweepers {
+            s.join().expect("sweeper");
+        }
+        cleanup_run(&id);
+        assert_eq!(
+            lost, 0,
+            "a sweep removed a freshly claimed run in {lost} of 200 rounds"
+        );
     }
 }

@@ -63,9 +63,6 @@ const HIST_SIGFIG: u8 = 3;
 const SUN_PATH_MAX: usize = 108;
 /// How long to wait, after an error, for a Ctrl-C that may have caused it to be noticed.
 const INTERRUPT_SETTLE: Duration = Duration::from_millis(100);
-/// Name of the file holding the owner's pid in a run directory (the launcher's convention:
-/// a run directory whose owner is gone is cleaned up by the next launcher).
-const OWNER_FILE: &str = "owner.pid";
 
 /// Which part of the benchmark to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -716,14 +713,9 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
     let started = Instant::now();
     let machine = report::describe_machine();
     let plan = Plan::new(args, machine.nproc)?;
-    shared::rundir::ensure_runs_root()?;
-    crate::launch::clean_stale_runs();
     let run_id = crate::launch::new_run_id();
-    let dir = PathBuf::from(shared::rundir::run_dir(&run_id));
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let measured = std::fs::write(dir.join(OWNER_FILE), std::process::id().to_string())
-        .with_context(|| format!("writing {}", dir.join(OWNER_FILE).display()))
-        .and_then(|()| measure(&run_id, &plan));
+    crate::launch::claim_run_dir(&run_id)?;
+    let measured = measure(&run_id, &plan);
     let measured = measured.map_err(|e| {
         // Ctrl-C also kills the peers, so the first error seen may be their loss; the
         // handler thread sets the flag a moment later.
