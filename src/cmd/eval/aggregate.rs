@@ -58,16 +58,48 @@ impl StartValue {
 pub struct Paired {
     /// `nf - method` per episode pair, in metres: positive when the method walks less.
     pub saved: Summary,
-    /// nf's mean over the same pairs, the base of the percentages.
-    pub nf_mean: f64,
+    /// The baseline's (nf's, unless said otherwise) mean over the same pairs, the base of
+    /// the percentages.
+    pub base_mean: f64,
 }
 
 impl Paired {
     /// The mean saving as a percentage of nf's mean, and its 95 % CI half-width.
     pub fn percent(&self) -> (f64, Option<f64>) {
-        let scale = 100.0 / self.nf_mean;
+        let scale = 100.0 / self.base_mean;
         (self.saved.mean * scale, self.saved.ci95.map(|h| h * scale))
     }
+}
+
+/// The learned methods compared with each other, paired like the comparison with nf: the
+/// full network against raw MADDPG (does the map CNN and the GRU add anything?).
+pub const HEAD_TO_HEAD: [(PolicyKind, PolicyKind); 1] = [(PolicyKind::DmeDrl, PolicyKind::Maddpg)];
+
+/// One method against another over the same episodes (see [`HEAD_TO_HEAD`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct HeadToHead {
+    /// The method.
+    pub method: PolicyKind,
+    /// The baseline it is compared with.
+    pub base: PolicyKind,
+    /// One comparison per row of the table it belongs to (team size, or all maps).
+    pub rows: Vec<Option<Paired>>,
+}
+
+/// The [`HEAD_TO_HEAD`] pairs whose two methods both run, each with `rows` from `pair`.
+fn head_to_head(
+    policies: &[PolicyKind],
+    mut pair: impl FnMut(PolicyKind, PolicyKind) -> Vec<Option<Paired>>,
+) -> Vec<HeadToHead> {
+    HEAD_TO_HEAD
+        .iter()
+        .filter(|(m, b)| policies.contains(m) && policies.contains(b))
+        .map(|&(method, base)| HeadToHead {
+            method,
+            base,
+            rows: pair(method, base),
+        })
+        .collect()
 }
 
 /// Which episodes of one experiment a sample draws from.
@@ -275,6 +307,8 @@ pub struct DistanceResults {
     pub vs_nf: Vec<Vec<Option<Paired>>>,
     /// `vs_nf_all[method]`: the same over every (map, start configuration) pair.
     pub vs_nf_all: Vec<Option<Paired>>,
+    /// The learned methods against each other over every pair (one row).
+    pub head_to_head: Vec<HeadToHead>,
     /// Episodes that failed.
     pub failed: usize,
 }
@@ -366,6 +400,8 @@ pub struct ScalingResults {
     /// `vs_nf[count][method]`: the method against nf over the (map, start) pairs where both
     /// have a result; `None` for nf itself, or when nf is not among the methods.
     pub vs_nf: Vec<Vec<Option<Paired>>>,
+    /// The learned methods against each other, one row per team size.
+    pub head_to_head: Vec<HeadToHead>,
     /// Episodes that failed.
     pub failed: usize,
 }
@@ -465,6 +501,9 @@ fn distance(lookup: &Lookup<'_>) -> DistanceResults {
         .iter()
         .map(|&p| paired_with_nf(lookup, Experiment::Distance, maps, p, robots))
         .collect();
+    let head_to_head = head_to_head(&policies, |m, b| {
+        vec![paired(lookup, Experiment::Distance, maps, m, b, robots)]
+    });
     DistanceResults {
         map_ids: map_ids(maps),
         ranking: Ranking::of(&policies, &means),
@@ -473,6 +512,7 @@ fn distance(lookup: &Lookup<'_>) -> DistanceResults {
         reached,
         vs_nf,
         vs_nf_all,
+        head_to_head,
         failed,
     }
 }
@@ -652,6 +692,12 @@ fn scaling(lookup: &Lookup<'_>) -> ScalingResults {
         reached.push(reached_row);
         vs_nf.push(vs_nf_row);
     }
+    let head_to_head = head_to_head(&policies, |m, b| {
+        robot_counts
+            .iter()
+            .map(|&robots| paired(lookup, Experiment::Scaling, maps, m, b, robots))
+            .collect()
+    });
     ScalingResults {
         robot_counts,
         policies,
@@ -659,6 +705,7 @@ fn scaling(lookup: &Lookup<'_>) -> ScalingResults {
         per_robot,
         reached,
         vs_nf,
+        head_to_head,
         failed,
     }
 }
@@ -675,23 +722,33 @@ fn paired_with_nf(
     if p == PolicyKind::Nf || !lookup.plan.input.policies.contains(&PolicyKind::Nf) {
         return None;
     }
+    paired(lookup, experiment, maps, p, PolicyKind::Nf, robots)
+}
+
+/// Method `p` against `base` with `robots` robots over the `maps` of `experiment`, paired
+/// by (map, start configuration): only pairs where both episodes have a result count.
+fn paired(
+    lookup: &Lookup<'_>,
+    experiment: Experiment,
+    maps: &[MapEntry],
+    p: PolicyKind,
+    base: PolicyKind,
+    robots: u32,
+) -> Option<Paired> {
     let mut saved = Vec::new();
-    let mut nf_values = Vec::new();
+    let mut base_values = Vec::new();
     for map in maps {
         let method = lookup.by_start(lc_full(experiment, &map.spec, p, robots), distance_m);
-        let nf = lookup.by_start(
-            lc_full(experiment, &map.spec, PolicyKind::Nf, robots),
-            distance_m,
-        );
-        for (m, n) in method.iter().zip(&nf) {
-            if let (Some(m), Some(n)) = (m.value(), n.value()) {
-                saved.push(n - m);
-                nf_values.push(n);
+        let other = lookup.by_start(lc_full(experiment, &map.spec, base, robots), distance_m);
+        for (m, b) in method.iter().zip(&other) {
+            if let (Some(m), Some(b)) = (m.value(), b.value()) {
+                saved.push(b - m);
+                base_values.push(b);
             }
         }
     }
     Some(Paired {
         saved: Summary::of(&saved)?,
-        nf_mean: mean(&nf_values)?,
+        base_mean: mean(&base_values)?,
     })
 }

@@ -2,7 +2,8 @@
 //! bold) and `report.md`, which states the setup and embeds the tables and figures.
 
 use super::aggregate::{
-    CommTable, DistanceResults, Paired, Ranking, Reached, Results, ScalingResults, TimeResults,
+    CommTable, DistanceResults, HeadToHead, Paired, Ranking, Reached, Results, ScalingResults,
+    TimeResults,
 };
 use super::plan::{Experiment, FIG_DISTANCE, FIG_SCALING, encoding_name};
 use super::suite::{Limits, NO_ROUND_LIMIT};
@@ -290,6 +291,8 @@ pub fn distance_section(d: &DistanceResults, ctx: TableContext<'_>) -> String {
             .collect();
         out.push_str(&vs_nf_table(&["Map", "Name"], &labels, &d.policies, &rows));
     }
+    let all = [format!("over all {} maps", d.map_ids.len())];
+    out.push_str(&head_to_head_lines(&d.head_to_head, &all));
     if d.failed > 0 {
         let _ = writeln!(out, "\n{} episodes failed and are not counted.", d.failed);
     }
@@ -527,19 +530,52 @@ fn vs_nf_table<const N: usize>(
         .zip(rows)
         .map(|(label, row)| {
             let mut cells: Vec<TableCell> = label.iter().map(TableCell::plain).collect();
-            cells.extend(columns.iter().map(|&j| {
-                TableCell::plain(row[j].map_or_else(
-                    || "-".to_string(),
-                    |p| match p.percent() {
-                        (m, Some(h)) => format!("{m:.1} ± {h:.1} %"),
-                        (m, None) => format!("{m:.1} %"),
-                    },
-                ))
-            }));
+            cells.extend(
+                columns
+                    .iter()
+                    .map(|&j| TableCell::plain(paired_text(row[j], "-"))),
+            );
             cells
         })
         .collect();
     markdown_table(&policy_header(first, &shown), &rows)
+}
+
+/// A paired saving as `m ± h %` (or `m %` from one pair), `none` without pairs.
+fn paired_text(p: Option<Paired>, none: &str) -> String {
+    p.map_or_else(
+        || none.to_string(),
+        |p| match p.percent() {
+            (m, Some(h)) => format!("{m:.1} ± {h:.1} %"),
+            (m, None) => format!("{m:.1} %"),
+        },
+    )
+}
+
+/// The learned methods against each other (see `aggregate::HEAD_TO_HEAD`): a sentence per
+/// pair, a paired saving per row labelled by `labels`; empty when no pair ran.
+fn head_to_head_lines(pairs: &[HeadToHead], labels: &[String]) -> String {
+    let mut out = String::new();
+    for h in pairs {
+        let values: Vec<String> = labels
+            .iter()
+            .zip(&h.rows)
+            .map(|(label, row)| format!("{label} {}", paired_text(*row, "no pairs")))
+            .collect();
+        let _ = writeln!(
+            out,
+            "\n{} against {}, paired the same way (the mean of {}'s distance minus {}'s, as a \
+             percentage of {}'s mean; positive: {} walks less): {}.",
+            h.method.name(),
+            h.base.name(),
+            h.base.name(),
+            h.method.name(),
+            h.base.name(),
+            h.method.name(),
+            values.join("; ")
+        );
+    }
+    out
 }
 
 /// Experiment 4's tables (the body of `scaling.md`).
@@ -572,6 +608,12 @@ pub fn scaling_section(s: &ScalingResults, n_maps: usize, ctx: TableContext<'_>)
         let labels: Vec<[String; 1]> = s.robot_counts.iter().map(|r| [r.to_string()]).collect();
         out.push_str(&vs_nf_table(&["Robots"], &labels, &s.policies, &s.vs_nf));
     }
+    let counts: Vec<String> = s
+        .robot_counts
+        .iter()
+        .map(|&r| format!("{r} robot{}", if r == 1 { "" } else { "s" }))
+        .collect();
+    out.push_str(&head_to_head_lines(&s.head_to_head, &counts));
     if s.reached.iter().flatten().any(Reached::incomplete) {
         let _ = writeln!(out, "\n{REACHED_NOTE}");
     }

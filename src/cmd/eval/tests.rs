@@ -544,7 +544,7 @@ fn methods_are_compared_with_nf_over_the_same_episodes_only() {
     );
     let rf = s.vs_nf[three][1].expect("one pair");
     assert_eq!(rf.saved.n, 1);
-    check_close(rf.nf_mean, 10.0);
+    check_close(rf.base_mean, 10.0);
     let (pct, ci) = rf.percent();
     check_close(pct, 20.0);
     assert!(ci.is_none());
@@ -812,4 +812,64 @@ fn distance_is_compared_with_nf_per_map_and_over_all_maps() {
     let all = d.vs_nf_all[1].expect("three pairs");
     assert_eq!(all.saved.n, 3);
     check_close(all.percent().0, (2.0 + 4.0 - 5.0) / 40.0 * 100.0);
+}
+
+#[test]
+fn dme_drl_is_compared_with_maddpg_over_the_same_episodes_without_nf() {
+    let policies = [PolicyKind::DmeDrl, PolicyKind::Maddpg, PolicyKind::Rf];
+    let plan = Plan::build(input(paper_quick(), &policies, &[]));
+    let map = plan.maps[&Experiment::Scaling][0].spec.clone();
+    let row = |policy, start, d| {
+        ok_row(
+            Experiment::Scaling,
+            run_key(&map, policy, start),
+            metrics(d, 100, true, 0),
+        )
+    };
+    // MADDPG 10 and 20 m, DME-DRL 9 and 16 m (start 2 has DME-DRL only: not a pair).
+    let rows = vec![
+        row(PolicyKind::Maddpg, 0, 10.0),
+        row(PolicyKind::Maddpg, 1, 20.0),
+        row(PolicyKind::DmeDrl, 0, 9.0),
+        row(PolicyKind::DmeDrl, 1, 16.0),
+        row(PolicyKind::DmeDrl, 2, 1.0),
+    ];
+    let lookup = Lookup::new(&plan, rows::latest_by_key(&rows));
+    let s = Results::compute(&lookup).scaling.expect("scaling");
+    assert!(
+        s.vs_nf.iter().flatten().all(Option::is_none),
+        "no nf, no comparison with it"
+    );
+    assert_eq!(s.head_to_head.len(), 1);
+    let h = &s.head_to_head[0];
+    assert_eq!((h.method, h.base), (PolicyKind::DmeDrl, PolicyKind::Maddpg));
+    assert_eq!(h.rows.len(), s.robot_counts.len());
+    let three = s
+        .robot_counts
+        .iter()
+        .position(|&n| n == 3)
+        .expect("the quick plan has 3 robots");
+    let p = h.rows[three].expect("two pairs");
+    assert_eq!(p.saved.n, 2);
+    check_close(p.base_mean, 15.0);
+    check_close(p.percent().0, 5.0 / 2.0 / 15.0 * 100.0);
+    let ctx = super::report::TableContext {
+        maps: &[],
+        starts: 3,
+        robots: 3,
+    };
+    let section = super::report::scaling_section(&s, 1, ctx);
+    assert!(
+        section.contains("dme-drl against maddpg") && section.contains("3 robots 16.7 ± "),
+        "{section}"
+    );
+
+    let without = Plan::build(input(
+        paper_quick(),
+        &[PolicyKind::DmeDrl, PolicyKind::Rf],
+        &[],
+    ));
+    let lookup = Lookup::new(&without, rows::latest_by_key(&rows));
+    let s = Results::compute(&lookup).scaling.expect("scaling");
+    assert!(s.head_to_head.is_empty(), "MADDPG did not run");
 }
