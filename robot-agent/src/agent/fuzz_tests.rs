@@ -10,46 +10,25 @@ use super::*;
 use proptest::prelude::*;
 use shared::grid::Grid;
 use shared::mapcodec::encode_full;
-use shared::msg::{Link, WakeWriter, pack_cell};
+use shared::msg::{Link, WakeWriter};
 use shared::testing::fuzz_cases;
 
 const W: u32 = 16;
 const H: u32 = 12;
 const ROBOTS: u32 = 3;
 
+/// A start wake-up at `pose` that reveals the 5 x 5 free square around the robot.
 fn start_wake(pose: Cell) -> (WakeHeader, Vec<u32>) {
-    let mut w = WakeWriter::default();
-    StartInfo {
-        width: W,
-        height: H,
-        resolution: 0.05,
-        n_robots: ROBOTS,
-        episode: 0,
-        mode: EpisodeMode::Explore,
-        weights_version: 0,
-        epsilon: 0.0,
-    }
-    .write(&mut w.words);
-    // The robot sees a 5 x 5 free square around itself.
-    let mut cells = Vec::new();
+    let mut known = Vec::new();
     for dy in -2..=2 {
         for dx in -2..=2 {
             let c = Cell::new(pose.x + dx, pose.y + dy);
             if c.x >= 0 && c.y >= 0 && c.x < W as i32 && c.y < H as i32 {
-                cells.push(pack_cell((c.y * W as i32 + c.x) as u32, Belief::Free));
+                known.push(c);
             }
         }
     }
-    w.push_record(0, pose, &cells);
-    let header = WakeHeader {
-        seq: 0,
-        tick: 0,
-        kind: WakeKind::Start as u32,
-        flags: WakeFlags::NONE,
-        n_records: w.n_records,
-        n_links: w.n_links,
-    };
-    (header, w.words)
+    super::tests::start_wake_on((W, H), ROBOTS, pose, &known, 0)
 }
 
 /// A payload: a valid full or delta map of random cells, random bytes, or either with a

@@ -22,12 +22,25 @@ fn agent(robot: usize) -> Agent {
 
 /// A start wake-up at `pose` whose scan reveals the cells `known` as free.
 fn start_wake(pose: Cell, known: &[Cell], episode: u32) -> (WakeHeader, Vec<u32>) {
+    start_wake_on((W, H), 2, pose, known, episode)
+}
+
+/// A start wake-up of a `size` map (width, height) and a team of `n_robots`, at `pose`,
+/// whose scan reveals the cells `known` as free (the fuzz harness uses it too).
+pub(super) fn start_wake_on(
+    size: (u32, u32),
+    n_robots: u32,
+    pose: Cell,
+    known: &[Cell],
+    episode: u32,
+) -> (WakeHeader, Vec<u32>) {
+    let (width, height) = size;
     let mut w = WakeWriter::default();
     StartInfo {
-        width: W,
-        height: H,
+        width,
+        height,
         resolution: 0.05,
-        n_robots: 2,
+        n_robots,
         episode,
         mode: EpisodeMode::Explore,
         weights_version: 0,
@@ -36,7 +49,7 @@ fn start_wake(pose: Cell, known: &[Cell], episode: u32) -> (WakeHeader, Vec<u32>
     .write(&mut w.words);
     let cells: Vec<u32> = known
         .iter()
-        .map(|c| pack_cell((c.y * W as i32 + c.x) as u32, Belief::Free))
+        .map(|c| pack_cell((c.y * width as i32 + c.x) as u32, Belief::Free))
         .collect();
     w.push_record(0, pose, &cells);
     let header = WakeHeader {

@@ -5,11 +5,12 @@
 //! time, and a finite distance. CI runs a few hundred episodes;
 //! `DME_FUZZ_CASES=1000000 cargo test --release -p sim-server fuzz_` is the long run.
 
+use super::tests::answer_each;
 use super::*;
 use proptest::prelude::*;
 use shared::config::Schedule;
 use shared::grid::Truth;
-use shared::msg::{IntentHeader, WakeView};
+use shared::msg::IntentHeader;
 use shared::testing::fuzz_cases;
 
 /// One scripted reply: header fields and words, all from the fuzzer.
@@ -72,13 +73,11 @@ impl Transport for Fuzzed {
         wakes: &[Wake<'_>],
         answers: &mut Vec<(usize, Answer)>,
     ) -> Result<(), TransportError> {
-        for w in wakes {
-            WakeView::decode(&w.header, w.words)?;
+        answer_each(wakes, answers, |w, _| {
             let g = &self.script[self.next % self.script.len()];
             self.next += 1;
             if g.fail {
-                answers.push((w.robot, Answer::Failed));
-                continue;
+                return Answer::Failed;
             }
             let header = IntentHeader {
                 seq: w.header.seq.wrapping_add(g.seq_offset),
@@ -90,32 +89,12 @@ impl Transport for Fuzzed {
                 sent_mask: g.sent_mask,
                 ..IntentHeader::default()
             };
-            answers.push((
-                w.robot,
-                Answer::Reply(Reply {
-                    header,
-                    words: g.words.clone(),
-                }),
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// A 20 x 10 map: two rooms joined by a door.
-fn rooms() -> WorldMap {
-    let rows: Vec<String> = (0..10)
-        .map(|y| {
-            (0..20)
-                .map(|x| {
-                    let border = x == 0 || y == 0 || x == 19 || y == 9;
-                    let wall = x == 10 && !(4..=5).contains(&y);
-                    if border || wall { '#' } else { '.' }
-                })
-                .collect()
+            Answer::Reply(Reply {
+                header,
+                words: g.words.clone(),
+            })
         })
-        .collect();
-    WorldMap::from_ascii(&rows.join("\n"), 0.05).expect("valid map")
+    }
 }
 
 proptest! {
@@ -128,7 +107,7 @@ proptest! {
         rounds in any::<bool>(),
         seed in 0u64..1000,
     ) {
-        let map = rooms();
+        let map = super::tests::two_rooms_of(20, 10);
         let truth = map.truth.clone();
         let cfg = RunConfig {
             robots,

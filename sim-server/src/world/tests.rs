@@ -6,18 +6,39 @@ use shared::msg::{IntentHeader, WakeView};
 
 /// A 30 x 12 map: two rooms joined by a door in a wall at x = 15.
 fn two_rooms() -> WorldMap {
-    let mut rows = Vec::new();
-    for y in 0..12 {
-        let row: String = (0..30)
-            .map(|x| {
-                let border = x == 0 || y == 0 || x == 29 || y == 11;
-                let wall = x == 15 && !(5..=6).contains(&y);
-                if border || wall { '#' } else { '.' }
-            })
-            .collect();
-        rows.push(row);
-    }
+    two_rooms_of(30, 12)
+}
+
+/// A `width` x `height` map: two rooms joined by a two-cell door in the middle of a wall
+/// at x = width / 2 (the fuzz harness uses it too).
+pub(super) fn two_rooms_of(width: i32, height: i32) -> WorldMap {
+    let door = (height / 2 - 1)..=(height / 2);
+    let rows: Vec<String> = (0..height)
+        .map(|y| {
+            (0..width)
+                .map(|x| {
+                    let border = x == 0 || y == 0 || x == width - 1 || y == height - 1;
+                    let wall = x == width / 2 && !door.contains(&y);
+                    if border || wall { '#' } else { '.' }
+                })
+                .collect()
+        })
+        .collect();
     WorldMap::from_ascii(&rows.join("\n"), 0.05).expect("valid map")
+}
+
+/// Decodes every wake-up (as a robot would) and answers it with what `answer` returns for
+/// it; the scripted transports of these tests and of the fuzz harness.
+pub(super) fn answer_each(
+    wakes: &[Wake<'_>],
+    answers: &mut Vec<(usize, Answer)>,
+    mut answer: impl FnMut(&Wake<'_>, &WakeView<'_>) -> Answer,
+) -> Result<(), TransportError> {
+    for w in wakes {
+        let view = WakeView::decode(&w.header, w.words)?;
+        answers.push((w.robot, answer(w, &view)));
+    }
+    Ok(())
 }
 
 /// Replies to every wake-up with what `script` returns (path words, idle).
@@ -33,17 +54,15 @@ impl<F: FnMut(usize, &WakeHeader, &WakeView<'_>) -> (Vec<u32>, bool)> Transport 
         wakes: &[Wake<'_>],
         answers: &mut Vec<(usize, Answer)>,
     ) -> Result<(), TransportError> {
-        for w in wakes {
+        answer_each(wakes, answers, |w, view| {
             if self.fail.contains(&w.robot) {
-                answers.push((w.robot, Answer::Failed));
-                continue;
+                return Answer::Failed;
             }
-            let view = WakeView::decode(&w.header, w.words)?;
             if self.seen_links.len() <= w.robot {
                 self.seen_links.resize(w.robot + 1, Vec::new());
             }
             self.seen_links[w.robot] = view.links.clone();
-            let (path, idle) = (self.script)(w.robot, &w.header, &view);
+            let (path, idle) = (self.script)(w.robot, &w.header, view);
             let header = IntentHeader {
                 seq: w.header.seq,
                 robot: RobotId::from_index(w.robot),
@@ -56,15 +75,11 @@ impl<F: FnMut(usize, &WakeHeader, &WakeView<'_>) -> (Vec<u32>, bool)> Transport 
                 n_path: path.len() as u32,
                 ..IntentHeader::default()
             };
-            answers.push((
-                w.robot,
-                Answer::Reply(Reply {
-                    header,
-                    words: path,
-                }),
-            ));
-        }
-        Ok(())
+            Answer::Reply(Reply {
+                header,
+                words: path,
+            })
+        })
     }
 }
 
