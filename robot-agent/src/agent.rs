@@ -186,6 +186,16 @@ pub fn classic_policy(kind: PolicyKind) -> Option<Box<dyn Policy>> {
 }
 
 impl Agent {
+    /// The robot this agent drives.
+    pub fn robot(&self) -> RobotId {
+        self.robot
+    }
+
+    /// The team size.
+    pub fn n_robots(&self) -> usize {
+        self.n_robots
+    }
+
     /// An agent for robot `robot` of a run configured by `cfg`, deciding with `policy`.
     pub fn new(robot: RobotId, cfg: RunConfig, policy: Box<dyn Policy>) -> Self {
         let n_robots = cfg.robots as usize;
@@ -920,7 +930,7 @@ fn source_tag(robot: RobotId) -> u8 {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
 
 #[cfg(test)]
 mod fuzz_tests;

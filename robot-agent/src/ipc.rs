@@ -1,4 +1,5 @@
-//! The robot process's iceoryx2 ports: wake-ups in, commitments out, peer messages both ways.
+//! The robot process's iceoryx2 ports: wake-ups in, commitments out, peer messages both ways
+//! (the [`RobotLink`] and [`TrainerLink`] of one host).
 //!
 //! This is the only module of the crate that touches iceoryx2. The world server creates
 //! every service of the run with its final QoS; agents open them (with retries, since the
@@ -6,39 +7,18 @@
 //! SIGINT keep their default effect on a robot process; the launcher cleans up after it.
 
 use crate::agent::{Commit, PeerMsg};
-use anyhow::{Context, Result, bail};
+use crate::link::{LinkError, RobotLink, TrainerLink};
+use anyhow::{Context, Result};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use shared::iox::{node, svc};
+use shared::iox::{node, open_with_retry, svc};
 use shared::msg::{
     IntentHeader, PeerHeader, RobotId, TrajHeader, WakeHeader, WeightsHeader, services,
 };
-use std::time::{Duration, Instant};
-
-/// How long to keep retrying to open the services the server creates.
-pub const OPEN_TIMEOUT: Duration = Duration::from_secs(30);
-/// Pause between attempts to open a service.
-const OPEN_RETRY: Duration = Duration::from_millis(10);
-
-/// Calls `open` until it succeeds or [`OPEN_TIMEOUT`] passes.
-pub fn open_with_retry<T, E: std::fmt::Debug>(
-    what: &str,
-    mut open: impl FnMut() -> std::result::Result<T, E>,
-) -> Result<T> {
-    let t0 = Instant::now();
-    loop {
-        match open() {
-            Ok(v) => return Ok(v),
-            Err(e) if t0.elapsed() > OPEN_TIMEOUT => {
-                bail!("opening service {what}: gave up after {OPEN_TIMEOUT:?}: {e:?}")
-            }
-            Err(_) => std::thread::sleep(OPEN_RETRY),
-        }
-    }
-}
+use std::time::Duration;
 
 /// The ports of one robot process.
 pub struct AgentPorts {
@@ -144,39 +124,48 @@ impl AgentPorts {
     pub fn node(&self) -> &Node<ipc::Service> {
         &self.node
     }
+}
 
-    /// Waits up to `timeout` for a wake-up and calls `f` on each one received (zero copy:
-    /// the slice is read in place).
-    pub fn wait_wake(
+impl RobotLink for AgentPorts {
+    /// Drains waiting wake-ups first (notifications coalesce), then waits on the wake
+    /// event; each slice is read in place (zero copy).
+    fn wait_wake<E: From<LinkError>>(
         &self,
         timeout: Duration,
-        mut f: impl FnMut(&WakeHeader, &[u32]) -> Result<()>,
-    ) -> Result<usize> {
+        mut f: impl FnMut(&WakeHeader, &[u32]) -> Result<(), E>,
+    ) -> Result<usize, E> {
+        let receive = || {
+            self.wake
+                .receive()
+                .map_err(|e| LinkError::new("receiving a wake-up", e))
+        };
         let mut n = 0;
-        // Drain first: a wake-up may already be waiting (notifications coalesce).
-        while let Some(s) = self.wake.receive().context("receiving wake-up")? {
+        while let Some(s) = receive()? {
             f(s.user_header(), s.payload())?;
             n += 1;
         }
         if n > 0 {
             self.wake_listener
                 .try_wait(|_| {})
-                .context("clearing wake events")?;
+                .map_err(|e| LinkError::new("clearing wake events", e))?;
             return Ok(n);
         }
         self.wake_listener
             .timed_wait(|_| {}, timeout)
-            .context("waiting for wake event")?;
-        while let Some(s) = self.wake.receive().context("receiving wake-up")? {
+            .map_err(|e| LinkError::new("waiting for a wake event", e))?;
+        while let Some(s) = receive()? {
             f(s.user_header(), s.payload())?;
             n += 1;
         }
         Ok(n)
     }
 
-    /// Moves every waiting peer message into `inbox`.
-    pub fn drain_inbox(&self, inbox: &mut Vec<PeerMsg>) -> Result<()> {
-        while let Some(s) = self.inbox.receive().context("receiving peer message")? {
+    fn drain_inbox(&self, inbox: &mut Vec<PeerMsg>) -> Result<(), LinkError> {
+        while let Some(s) = self
+            .inbox
+            .receive()
+            .map_err(|e| LinkError::new("receiving a peer message", e))?
+        {
             inbox.push(PeerMsg {
                 header: *s.user_header(),
                 payload: s.payload().to_vec(),
@@ -185,34 +174,35 @@ impl AgentPorts {
         Ok(())
     }
 
-    /// Publishes peer messages, each written in place into a loaned sample.
-    pub fn send_peers(&self, out: &[PeerMsg]) -> Result<()> {
+    /// Each message is written in place into a loaned sample.
+    fn send_peers(&self, out: &[PeerMsg]) -> Result<(), LinkError> {
         for m in out {
             let Some(Some(p)) = self.peers.get(m.header.to.index()) else {
                 continue;
             };
             let mut s = p
                 .loan_slice_uninit(m.payload.len())
-                .with_context(|| format!("loaning a peer message to robot {}", m.header.to))?;
+                .map_err(|e| LinkError::new("loaning a peer message", e))?;
             *s.user_header_mut() = m.header;
             s.write_from_slice(&m.payload)
                 .send()
-                .with_context(|| format!("sending a peer message to robot {}", m.header.to))?;
+                .map_err(|e| LinkError::new("sending a peer message", e))?;
         }
         Ok(())
     }
 
-    /// Publishes a commitment and notifies the server.
-    pub fn send_commit(&self, c: &Commit) -> Result<()> {
+    fn send_commit(&self, c: &Commit) -> Result<(), LinkError> {
         let mut s = self
             .intent
             .loan_slice_uninit(c.words.len())
-            .context("loaning an intent")?;
+            .map_err(|e| LinkError::new("loaning an intent", e))?;
         *s.user_header_mut() = c.header;
         s.write_from_slice(&c.words)
             .send()
-            .context("sending an intent")?;
-        self.reply.notify().context("notifying the server")?;
+            .map_err(|e| LinkError::new("sending an intent", e))?;
+        self.reply
+            .notify()
+            .map_err(|e| LinkError::new("notifying the server", e))?;
         Ok(())
     }
 }
@@ -269,25 +259,31 @@ impl TrainPorts {
             notify,
         })
     }
+}
 
-    /// Publishes one trajectory segment and wakes the trainer.
-    pub fn send_traj(&self, header: &TrajHeader, data: &[f32]) -> Result<()> {
+impl TrainerLink for TrainPorts {
+    fn send_traj(&self, header: &TrajHeader, data: &[f32]) -> Result<(), LinkError> {
         let mut s = self
             .traj
             .loan_slice_uninit(data.len())
-            .context("loaning a trajectory segment")?;
+            .map_err(|e| LinkError::new("loaning a trajectory segment", e))?;
         *s.user_header_mut() = *header;
         s.write_from_slice(data)
             .send()
-            .context("sending a trajectory segment")?;
-        self.notify.notify().context("notifying the trainer")?;
+            .map_err(|e| LinkError::new("sending a trajectory segment", e))?;
+        self.notify
+            .notify()
+            .map_err(|e| LinkError::new("notifying the trainer", e))?;
         Ok(())
     }
 
-    /// The newest weights received since the last call, if any.
-    pub fn receive_weights(&self) -> Result<Option<(WeightsHeader, Vec<f32>)>> {
+    fn receive_weights(&self) -> Result<Option<(WeightsHeader, Vec<f32>)>, LinkError> {
         let mut newest: Option<(WeightsHeader, Vec<f32>)> = None;
-        while let Some(s) = self.weights.receive().context("receiving weights")? {
+        while let Some(s) = self
+            .weights
+            .receive()
+            .map_err(|e| LinkError::new("receiving weights", e))?
+        {
             let h = *s.user_header();
             if newest.as_ref().is_none_or(|(n, _)| h.version > n.version) {
                 newest = Some((h, s.payload().to_vec()));

@@ -1,18 +1,21 @@
 //! The robot-agent process: one per robot. It holds the robot's belief map, decides where
 //! to go with its policy, talks to teammates in radio range, and answers the world server's
-//! wake-ups. The pure logic is in [`agent`] and [`policy`]; [`ipc`] is the only module that
-//! touches iceoryx2.
+//! wake-ups. The pure logic is in [`agent`] and [`policy`]; [`serve`] is the process's loop
+//! over the transport boundary of [`link`], and [`ipc`] is the only module that touches
+//! iceoryx2.
 
 pub mod actor;
 pub mod agent;
 pub mod checkpoint;
 pub mod ipc;
 pub mod kernels;
+pub mod link;
 pub mod obs;
 pub mod policy;
 
 use agent::{Agent, PeerMsg, classic_policy};
 use anyhow::{Context, Result, bail};
+use link::{RobotLink, TrainerLink};
 use shared::config::RunConfig;
 use shared::msg::{EpisodeMode, IntentHeader, IntentKind, RobotId, TrajHeader, WakeKind, WakeView};
 use std::time::{Duration, Instant};
@@ -81,7 +84,7 @@ struct ReceivedWeights {
 /// average (when the trainer publishes one) for evaluation episodes.
 fn ensure_weights(
     agent: &mut Agent,
-    train: &ipc::TrainPorts,
+    train: &impl TrainerLink,
     latest: &mut Option<ReceivedWeights>,
     want: u32,
     mode: EpisodeMode,
@@ -128,16 +131,31 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     }
     let policy = make_policy(&cfg, &args.run_id)?;
     let training = cfg.mode == shared::config::RunMode::Train;
-    let mut agent = Agent::new(args.robot, cfg, policy);
+    let agent = Agent::new(args.robot, cfg, policy);
     let ports = ipc::AgentPorts::open(&args.run_id, args.robot, n)?;
     let train = if training {
         Some(ipc::TrainPorts::open(&ports, &args.run_id)?)
     } else {
         None
     };
-    ports.send_commit(&agent::Commit {
+    serve(agent, &ports, train.as_ref(), args.server_pid)
+}
+
+/// The robot's loop: says hello, then answers every wake-up (decode, peers in, decide,
+/// peers out, trajectory out, commitment out) until a shutdown wake-up, or until the world
+/// server's process `server_pid` is gone. With `train`, it loads the weights each
+/// episode asks for and sends a trajectory segment per decision.
+pub fn serve(
+    mut agent: Agent,
+    link: &impl RobotLink,
+    train: Option<&impl TrainerLink>,
+    server_pid: Option<u32>,
+) -> Result<()> {
+    let robot = agent.robot();
+    let n = agent.n_robots();
+    link.send_commit(&agent::Commit {
         header: IntentHeader {
-            robot: args.robot,
+            robot,
             kind: IntentKind::Hello as u32,
             pid: std::process::id(),
             target_x: -1,
@@ -154,13 +172,13 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     let mut traj_buf: Vec<f32> = Vec::new();
     loop {
         let mut shutdown = false;
-        let woken = ports.wait_wake(POLL, |header, words| {
+        let woken = link.wait_wake(POLL, |header, words| -> Result<()> {
             if agent.crash_due(header.tick) {
                 // Fault injection for the failure tests: a real SIGKILL of this process.
                 let _ = nix::sys::signal::kill(nix::unistd::Pid::this(), nix::sys::signal::SIGKILL);
             }
             let view = WakeView::decode(header, words).context("decoding a wake-up")?;
-            if let (Some(start), Some(train)) = (view.start, train.as_ref()) {
+            if let (Some(start), Some(train)) = (view.start, train) {
                 ensure_weights(
                     &mut agent,
                     train,
@@ -169,18 +187,18 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                     start.mode,
                 )?;
             }
-            ports.drain_inbox(&mut inbox)?;
+            link.drain_inbox(&mut inbox)?;
             out.clear();
             let commit = agent.handle_wake(header, &view, &mut inbox, &mut out);
-            ports.send_peers(&out)?;
-            if let (Some(step), Some(train)) = (agent.take_traj(), train.as_ref()) {
+            link.send_peers(&out)?;
+            if let (Some(step), Some(train)) = (agent.take_traj(), train) {
                 traj_buf.clear();
                 traj_buf.extend_from_slice(&step.step.frame);
                 traj_buf.extend_from_slice(&step.step.vector);
                 let h = TrajHeader {
                     episode: step.episode,
                     round: step.round,
-                    robot: args.robot,
+                    robot,
                     n_robots: n as u32,
                     action: u32::from(step.step.action),
                     action_mask: u32::from(step.step.mask),
@@ -193,7 +211,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                 };
                 train.send_traj(&h, &traj_buf)?;
             }
-            ports.send_commit(&commit)?;
+            link.send_commit(&commit)?;
             if view.kind == WakeKind::Shutdown {
                 shutdown = true;
             }
@@ -206,7 +224,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         if shutdown {
             return Ok(());
         }
-        if let Some(pid) = args.server_pid
+        if let Some(pid) = server_pid
             && !process_alive(pid)
         {
             bail!("world server (pid {pid}) is gone");
@@ -216,3 +234,6 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         }
     }
 }
+
+#[cfg(test)]
+mod serve_tests;

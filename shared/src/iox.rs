@@ -3,7 +3,8 @@
 //!
 //! This is the one place outside the binaries' `ipc` modules that names iceoryx2 types; it
 //! holds no ports and does no messaging, only the derivation that all processes must agree
-//! on (prefix, root path, service names).
+//! on (prefix, root path, service names) and the retrying open every process that joins
+//! the server's services needs.
 
 use crate::msg::{iox_prefix, service_name};
 use crate::rundir::iox_root;
@@ -30,6 +31,43 @@ pub enum IoxSetupError {
         /// What iceoryx2 said.
         reason: String,
     },
+    /// A service the world server creates did not become available in time.
+    #[error("opening service {service}: gave up after {waited:?}: {reason}")]
+    Open {
+        /// The service name.
+        service: String,
+        /// How long the opener retried.
+        waited: std::time::Duration,
+        /// What iceoryx2 said the last time.
+        reason: String,
+    },
+}
+
+/// How long [`open_with_retry`] keeps retrying to open a service the server creates.
+pub const OPEN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+/// Pause between attempts to open a service.
+const OPEN_RETRY: std::time::Duration = std::time::Duration::from_millis(10);
+
+/// Calls `open` (the opening of service `what`) until it succeeds or [`OPEN_TIMEOUT`]
+/// passes: the processes of a run start concurrently, and the server creates the services.
+pub fn open_with_retry<T, E: std::fmt::Debug>(
+    what: &str,
+    mut open: impl FnMut() -> Result<T, E>,
+) -> Result<T, IoxSetupError> {
+    let t0 = std::time::Instant::now();
+    loop {
+        match open() {
+            Ok(v) => return Ok(v),
+            Err(e) if t0.elapsed() > OPEN_TIMEOUT => {
+                return Err(IoxSetupError::Open {
+                    service: what.to_string(),
+                    waited: OPEN_TIMEOUT,
+                    reason: format!("{e:?}"),
+                });
+            }
+            Err(_) => std::thread::sleep(OPEN_RETRY),
+        }
+    }
 }
 
 /// The iceoryx2 configuration of run `run_id`: its own prefix and root path, nothing read

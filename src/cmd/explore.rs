@@ -205,6 +205,8 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let mut cfg = args.episode.to_config();
     cfg.gif = args.gif;
     let map = preflight(&cfg)?;
+    // Refuse an unsafe runs root before the output directory is made.
+    shared::rundir::ensure_runs_root()?;
     let out = match &args.out {
         Some(out) => out.clone(),
         None => default_out(&cfg)?,

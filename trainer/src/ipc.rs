@@ -9,7 +9,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use robot_agent::ipc::open_with_retry;
+use shared::iox::open_with_retry;
 use shared::iox::{node, svc};
 use shared::msg::{EpisodeSummary, TrainReady, TrajHeader, WeightsHeader, services};
 use std::time::{Duration, Instant};

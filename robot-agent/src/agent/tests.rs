@@ -26,8 +26,9 @@ fn start_wake(pose: Cell, known: &[Cell], episode: u32) -> (WakeHeader, Vec<u32>
 }
 
 /// A start wake-up of a `size` map (width, height) and a team of `n_robots`, at `pose`,
-/// whose scan reveals the cells `known` as free (the fuzz harness uses it too).
-pub(super) fn start_wake_on(
+/// whose scan reveals the cells `known` as free (the fuzz harness and the loop's tests use
+/// it too).
+pub(crate) fn start_wake_on(
     size: (u32, u32),
     n_robots: u32,
     pose: Cell,

@@ -24,7 +24,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use robot_agent::ipc::open_with_retry;
+use shared::iox::open_with_retry;
 use shared::iox::{node, svc};
 use shared::msg::{IntentHeader, IntentKind, PeerHeader, WakeHeader, WakeKind};
 use std::time::Instant;
