@@ -1,7 +1,9 @@
 //! The trainer process's iceoryx2 ports: trajectory segments and episode summaries in,
-//! actor weights and readiness out. The only module of the crate that touches iceoryx2; the
-//! world server creates the services, the trainer opens them.
+//! actor weights and readiness out (the [`crate::link::TeamLink`] of one host). The only
+//! module of the crate that touches iceoryx2; the world server creates the services, the
+//! trainer opens them.
 
+use crate::link::Segment;
 use anyhow::{Context, Result, bail};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -9,19 +11,10 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use shared::iox::open_with_retry;
-use shared::iox::{node, svc};
+use robot_agent::link::LinkError;
+use shared::iox::{node, open_with_retry, svc};
 use shared::msg::{EpisodeSummary, TrainReady, TrajHeader, WeightsHeader, services};
 use std::time::{Duration, Instant};
-
-/// One received trajectory segment.
-#[derive(Debug, Clone)]
-pub struct Segment {
-    /// The header.
-    pub header: TrajHeader,
-    /// Frame then vector.
-    pub data: Vec<f32>,
-}
 
 /// The trainer's ports.
 pub struct TrainerPorts {
@@ -133,20 +126,23 @@ impl TrainerPorts {
             .context("connecting the weights publisher")?;
         Ok(())
     }
+}
 
-    /// Publishes actor weights (written in place into the loaned sample).
-    pub fn publish_weights(&self, header: WeightsHeader, flat: &[f32]) -> Result<()> {
+impl crate::link::TeamLink for TrainerPorts {
+    /// Written in place into the loaned sample.
+    fn publish_weights(&self, header: WeightsHeader, flat: &[f32]) -> Result<(), LinkError> {
         let mut s = self
             .weights
             .loan_slice_uninit(flat.len())
-            .context("loaning a weights sample")?;
+            .map_err(|e| LinkError::new("loaning a weights sample", e))?;
         *s.user_header_mut() = header;
-        s.write_from_slice(flat).send().context("sending weights")?;
+        s.write_from_slice(flat)
+            .send()
+            .map_err(|e| LinkError::new("sending weights", e))?;
         Ok(())
     }
 
-    /// Tells the server that weights `version` are ready for episodes from `episode` on.
-    pub fn announce_ready(&self, version: u32, episode: u32, stopping: bool) -> Result<()> {
+    fn announce_ready(&self, version: u32, episode: u32, stopping: bool) -> Result<(), LinkError> {
         self.ready
             .send_copy(TrainReady {
                 version,
@@ -154,33 +150,41 @@ impl TrainerPorts {
                 stopping: u32::from(stopping),
                 pid: std::process::id(),
             })
-            .context("sending readiness")?;
-        self.ready_notify.notify().context("notifying the server")?;
+            .map_err(|e| LinkError::new("sending readiness", e))?;
+        self.ready_notify
+            .notify()
+            .map_err(|e| LinkError::new("notifying the server", e))?;
         Ok(())
     }
 
-    /// Waits up to `timeout` for a wake-up, then moves every waiting segment and summary
-    /// into the given vectors.
-    pub fn poll(
+    fn poll(
         &self,
         timeout: Duration,
         segments: &mut Vec<Segment>,
         summaries: &mut Vec<EpisodeSummary>,
-    ) -> Result<()> {
+    ) -> Result<(), LinkError> {
         self.wake
             .timed_wait(|_| {}, timeout)
-            .context("waiting for trajectory segments")?;
+            .map_err(|e| LinkError::new("waiting for trajectory segments", e))?;
         // Late subscribers receive the latest weights (history) on a connection update.
         self.weights
             .update_connections()
-            .context("updating weights connections")?;
-        while let Some(s) = self.traj.receive().context("receiving a segment")? {
+            .map_err(|e| LinkError::new("updating weights connections", e))?;
+        while let Some(s) = self
+            .traj
+            .receive()
+            .map_err(|e| LinkError::new("receiving a segment", e))?
+        {
             segments.push(Segment {
                 header: *s.user_header(),
                 data: s.payload().to_vec(),
             });
         }
-        while let Some(s) = self.summary.receive().context("receiving a summary")? {
+        while let Some(s) = self
+            .summary
+            .receive()
+            .map_err(|e| LinkError::new("receiving a summary", e))?
+        {
             summaries.push(*s.payload());
         }
         Ok(())

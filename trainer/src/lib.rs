@@ -9,6 +9,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod critic;
 pub mod ipc;
+pub mod link;
 pub mod maddpg;
 pub mod process;
 pub mod replay;

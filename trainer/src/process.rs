@@ -9,7 +9,8 @@
 
 use crate::checkpoint::{CheckpointExtra, read_meta};
 use crate::config::TrainConfig;
-use crate::ipc::{Segment, TrainerPorts};
+use crate::ipc::TrainerPorts;
+use crate::link::{Segment, TeamLink};
 use crate::maddpg::{Maddpg, UpdateStats};
 use crate::replay::{EpisodeRecord, ReplayBuffer, ReplaySpec, StepRecord};
 use anyhow::{Context, Result, bail};
@@ -317,7 +318,7 @@ struct EpisodeTraining {
 }
 
 struct Loop {
-    ports: TrainerPorts,
+    ports: Box<dyn TeamLink>,
     maddpg: Maddpg,
     replay: ReplayBuffer,
     state: LoopState,
@@ -353,7 +354,7 @@ impl Loop {
             },
             &flat,
         )?;
-        self.ports.announce_ready(self.version, episode, false)
+        Ok(self.ports.announce_ready(self.version, episode, false)?)
     }
 
     fn file_segment(&mut self, seg: Segment) {
@@ -627,7 +628,7 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
     let ports = TrainerPorts::open(&args.run_id, n_params)?;
     ports.wait_for_robots(n, ROBOTS_TIMEOUT)?;
     let mut lp = Loop {
-        ports,
+        ports: Box::new(ports),
         maddpg,
         replay,
         state,
