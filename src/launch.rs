@@ -11,15 +11,12 @@
 
 use anyhow::{Context, Result, bail};
 use shared::config::{RunConfig, config_path};
-use shared::msg::iox_prefix;
 use shared::rundir::{ensure_runs_root, run_dir, runs_root};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-/// Where iceoryx2 keeps its shared-memory objects.
-const SHM_DIR: &str = "/dev/shm";
 /// Name of the file holding the launcher's pid in a run directory.
 const OWNER_FILE: &str = "owner.pid";
 /// How long children get after SIGTERM before SIGKILL.
@@ -110,35 +107,16 @@ fn pid_alive(pid: i32) -> bool {
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), None).is_ok()
 }
 
-/// Removes everything run `run_id` left in `/dev/shm` and its run directory.
+/// Removes everything run `run_id` left: its transport's objects (iceoryx2's in
+/// `/dev/shm`, see `shared::iox::remove_run`) and its run directory.
 pub fn cleanup_run(run_id: &str) {
-    // Let iceoryx2 release what dead nodes of the run still hold.
-    if let Ok(node) = shared::iox::node(run_id, "cleanup") {
-        let _ = node.try_cleanup_dead_nodes();
-    }
-    let prefix = iox_prefix(run_id);
-    if let Ok(entries) = std::fs::read_dir(SHM_DIR) {
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&prefix) {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
-    }
+    shared::iox::remove_run(run_id);
     let _ = std::fs::remove_dir_all(run_dir(run_id));
 }
 
-/// The `/dev/shm` objects of run `run_id` that still exist.
+/// The transport objects of run `run_id` that still exist (`/dev/shm` names).
 pub fn leftovers(run_id: &str) -> Vec<String> {
-    let prefix = iox_prefix(run_id);
-    std::fs::read_dir(SHM_DIR)
-        .map(|entries| {
-            entries
-                .flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with(&prefix))
-                .collect()
-        })
-        .unwrap_or_default()
+    shared::iox::leftovers(run_id)
 }
 
 /// Name of the lock file in the runs root (see [`RootLock`]).

@@ -3,8 +3,8 @@
 //!
 //! This is the one place outside the binaries' `ipc` modules that names iceoryx2 types; it
 //! holds no ports and does no messaging, only the derivation that all processes must agree
-//! on (prefix, root path, service names) and the retrying open every process that joins
-//! the server's services needs.
+//! on (prefix, root path, service names), the retrying open every process that joins the
+//! server's services needs, and the removal of what a finished or killed run left.
 
 use crate::msg::{iox_prefix, service_name};
 use crate::rundir::iox_root;
@@ -101,4 +101,38 @@ pub fn node(run_id: &str, name: &str) -> Result<Node<ipc::Service>, IoxSetupErro
 pub fn svc(run_id: &str, suffix: &str) -> Result<ServiceName, IoxSetupError> {
     let name = service_name(run_id, suffix);
     ServiceName::new(&name).map_err(|_| IoxSetupError::Name(name))
+}
+
+/// Where iceoryx2 keeps its shared-memory objects.
+const SHM_DIR: &str = "/dev/shm";
+
+/// Removes what run `run_id` left in iceoryx2: the resources of its dead nodes, then every
+/// `/dev/shm` object with the run's prefix (including the node counter iceoryx2 0.10 always
+/// leaves behind). Call it only when no process of the run is alive.
+pub fn remove_run(run_id: &str) {
+    if let Ok(node) = node(run_id, "cleanup") {
+        let _ = node.try_cleanup_dead_nodes();
+    }
+    let prefix = iox_prefix(run_id);
+    if let Ok(entries) = std::fs::read_dir(SHM_DIR) {
+        for e in entries.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
+
+/// The `/dev/shm` objects of run `run_id` that still exist.
+pub fn leftovers(run_id: &str) -> Vec<String> {
+    let prefix = iox_prefix(run_id);
+    std::fs::read_dir(SHM_DIR)
+        .map(|entries| {
+            entries
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
+        .unwrap_or_default()
 }
