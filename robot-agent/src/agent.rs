@@ -31,7 +31,7 @@ use crate::policy::{
     RandomFrontier, Scratch, SectorGreedy, StepOut, Teammate, shortest_path,
 };
 use rand_chacha::ChaCha8Rng;
-use shared::config::{Fault, MapEncoding, PlanMode, PolicyKind, RunConfig, Schedule};
+use shared::config::{Fault, MapEncoding, Novelty, PlanMode, PolicyKind, RunConfig, Schedule};
 use shared::frontier::FrontierSet;
 use shared::grid::{Belief, BeliefGrid, Cell, Grid};
 use shared::mapcodec::{MapDecodeError, decode_delta, decode_full, encode_delta, encode_full};
@@ -147,6 +147,9 @@ pub struct Agent {
     weights_version: u32,
     /// Cells this robot's own scans revealed since its last decision.
     new_cells: u64,
+    /// Reachable free cells this robot sensed first in the team since the last reward
+    /// (the server's count; the reward's area term with `Novelty::Team`).
+    team_new_cells: u64,
     /// Cells walked since the last decision.
     walked: f64,
     /// Decisions taken in this episode (the round index in the rounds schedule).
@@ -233,6 +236,7 @@ impl Agent {
             episode: 0,
             weights_version: 0,
             new_cells: 0,
+            team_new_cells: 0,
             walked: 0.0,
             round: 0,
             traj: None,
@@ -296,6 +300,7 @@ impl Agent {
         self.episode = episode;
         self.weights_version = start.weights_version;
         self.new_cells = 0;
+        self.team_new_cells = 0;
         self.walked = 0.0;
         self.round = 0;
         self.last_decision_tick = None;
@@ -357,6 +362,7 @@ impl Agent {
                 self.walked += self.pose.step_length(rec.pose);
             }
             self.pose = rec.pose;
+            self.team_new_cells += u64::from(rec.team_new);
             for &word in rec.cells {
                 let (idx, b) = shared::msg::unpack_cell(word);
                 let idx = idx as usize;
@@ -523,11 +529,20 @@ impl Agent {
         }
     }
 
+    /// The cells the reward's area term counts since the last decision (see `Novelty`).
+    fn novel_cells(&self) -> u64 {
+        match self.cfg.reward_novelty {
+            Novelty::Own => self.new_cells,
+            Novelty::Team => self.team_new_cells,
+        }
+    }
+
     /// The reward earned since the last decision; resets the counters.
     fn take_reward(&mut self) -> f32 {
-        let r =
-            self.cfg.reward_area * self.new_cells as f64 + self.cfg.reward_distance * self.walked;
+        let r = self.cfg.reward_area * self.novel_cells() as f64
+            + self.cfg.reward_distance * self.walked;
         self.new_cells = 0;
+        self.team_new_cells = 0;
         self.walked = 0.0;
         r as f32
     }

@@ -70,6 +70,26 @@ impl LearnedKind {
 }
 
 crate::choice_enum! {
+    /// Which newly sensed cells the area term (w1) of the training reward counts.
+    pub enum Novelty {
+        /// Cells new to the robot's own belief map, its own scans only (the paper's reward).
+        Own => "own",
+        /// Reachable free cells the robot sensed before any teammate did (ground truth from
+        /// the world server, for the centralized training only; no policy observes it), so
+        /// re-exploring what a teammate already covered earns nothing.
+        Team => "team",
+    }
+}
+
+// `choice_enum!` takes doc comments only on variants, so no `#[default]` there.
+#[allow(clippy::derivable_impls)]
+impl Default for Novelty {
+    fn default() -> Self {
+        Self::Own
+    }
+}
+
+crate::choice_enum! {
     /// Communication model (design section 5).
     pub enum CommModel {
         /// No communication at all.
@@ -230,8 +250,12 @@ pub struct RunConfig {
     pub mode: RunMode,
     /// Learned policies: actor weights version to act with (0: the checkpoint file).
     pub weights_version: u32,
-    /// Reward weight w1 per cell newly sensed by the robot itself.
+    /// Reward weight w1 per cell newly sensed (which cells count: `reward_novelty`).
     pub reward_area: f64,
+    /// Which newly sensed cells the area term counts (configurations written before it
+    /// existed read as the paper's `own`).
+    #[serde(default)]
+    pub reward_novelty: Novelty,
     /// Reward weight w2 per cell walked (negative).
     pub reward_distance: f64,
     /// Training: probability of acting with a uniformly random valid sector.
@@ -278,6 +302,7 @@ impl Default for RunConfig {
             mode: RunMode::Explore,
             weights_version: 0,
             reward_area: DEFAULT_REWARD_AREA,
+            reward_novelty: Novelty::Own,
             reward_distance: DEFAULT_REWARD_DISTANCE,
             epsilon: 0.0,
         }

@@ -205,12 +205,14 @@ flag_set! {
 /// Header of a server -> agent wake-up.
 ///
 /// Slice layout (`[u32]`): for `Start`, first the [`StartInfo`] words; then `n_records` tick
-/// records, each `[tick, x, y, n_cells, cells...]` where a cell word is
+/// records, each `[tick, x, y, team_new, n_cells, cells...]` where a cell word is
 /// `index << 2 | belief code` (the cells of the robot's own scan at that tick that differ from
-/// what its own earlier scans reported); then `n_links` link records `[peer, dist_bits,
+/// what its own earlier scans reported) and `team_new` counts the reachable free cells of
+/// that scan no robot of the team had sensed before (ground truth, for a training reward
+/// only; no policy sees it); then `n_links` link records `[peer, dist_bits,
 /// link_flags]` for the links at `tick` (see [`LinkFlags`]).
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[type_name("dme::WakeHeader.v3")]
+#[type_name("dme::WakeHeader.v4")]
 #[repr(C)]
 pub struct WakeHeader {
     /// Phase sequence number, strictly increasing over the episode (`2 * tick + phase`).
@@ -326,6 +328,9 @@ pub const fn unpack_cell(word: u32) -> (u32, Belief) {
     (word >> 2, Belief::from_code((word & 3) as u8))
 }
 
+/// Words before a tick record's cells: tick, x, y, team_new, n_cells.
+const RECORD_HEAD: usize = 5;
+
 /// Most cells a packed cell word can address (30 bits).
 pub const MAX_CELLS: usize = 1 << 30;
 
@@ -336,6 +341,9 @@ pub struct TickRecord<'a> {
     pub tick: u32,
     /// The robot's pose at that tick (after moving).
     pub pose: Cell,
+    /// Reachable free cells of this scan that no robot of the team had sensed before
+    /// (ground truth from the server; only a training reward may use it).
+    pub team_new: u32,
     /// Packed cell words (see [`unpack_cell`]).
     pub cells: &'a [u32],
 }
@@ -370,11 +378,17 @@ impl WakeWriter {
         self.n_links = 0;
     }
 
-    /// Appends one tick record. Records must all come before the links.
-    pub fn push_record(&mut self, tick: u32, pose: Cell, cells: &[u32]) {
+    /// Appends one tick record (`team_new`: see [`TickRecord::team_new`]). Records must all
+    /// come before the links.
+    pub fn push_record(&mut self, tick: u32, pose: Cell, team_new: u32, cells: &[u32]) {
         debug_assert_eq!(self.n_links, 0, "records after links");
-        self.words
-            .extend_from_slice(&[tick, pose.x as u32, pose.y as u32, cells.len() as u32]);
+        self.words.extend_from_slice(&[
+            tick,
+            pose.x as u32,
+            pose.y as u32,
+            team_new,
+            cells.len() as u32,
+        ]);
         self.words.extend_from_slice(cells);
         self.n_records += 1;
     }
@@ -428,21 +442,25 @@ impl<'a> WakeView<'a> {
         } else {
             None
         };
-        // Capacities are bounded by what the words can hold (a record takes at least 4, a
-        // link 3), not by the counts the header claims.
-        let mut records = Vec::with_capacity((header.n_records as usize).min(words.len() / 4));
+        // Capacities are bounded by what the words can hold (a record takes at least
+        // RECORD_HEAD words, a link 3), not by the counts the header claims.
+        let mut records =
+            Vec::with_capacity((header.n_records as usize).min(words.len() / RECORD_HEAD));
         for _ in 0..header.n_records {
-            let head = words.get(pos..pos + 4).ok_or(WakeDecodeError::Truncated)?;
-            let n = head[3] as usize;
+            let head = words
+                .get(pos..pos + RECORD_HEAD)
+                .ok_or(WakeDecodeError::Truncated)?;
+            let n = head[4] as usize;
             let cells = words
-                .get(pos + 4..pos + 4 + n)
+                .get(pos + RECORD_HEAD..pos + RECORD_HEAD + n)
                 .ok_or(WakeDecodeError::Truncated)?;
             records.push(TickRecord {
                 tick: head[0],
                 pose: Cell::new(head[1] as i32, head[2] as i32),
+                team_new: head[3],
                 cells,
             });
-            pos += 4 + n;
+            pos += RECORD_HEAD + n;
         }
         let mut links = Vec::with_capacity((header.n_links as usize).min(words.len() / 3));
         for _ in 0..header.n_links {
@@ -790,9 +808,9 @@ mod tests {
     #[test]
     fn a_cleared_writer_starts_over_and_links_decode_in_order() {
         let mut w = WakeWriter::default();
-        w.push_record(1, Cell::new(1, 1), &[9]);
+        w.push_record(1, Cell::new(1, 1), 0, &[9]);
         w.clear();
-        w.push_record(2, Cell::new(3, 4), &[pack_cell(5, Belief::Free)]);
+        w.push_record(2, Cell::new(3, 4), 1, &[pack_cell(5, Belief::Free)]);
         for (peer, dist) in [(1, 2.5), (2, 7.0)] {
             w.push_link(Link {
                 peer: RobotId::new(peer),
@@ -881,8 +899,8 @@ mod tests {
             epsilon: 0.25,
         };
         start.write(&mut w.words);
-        w.push_record(1, Cell::new(5, 6), &[pack_cell(10, Belief::Free)]);
-        w.push_record(2, Cell::new(6, 6), &[]);
+        w.push_record(1, Cell::new(5, 6), 7, &[pack_cell(10, Belief::Free)]);
+        w.push_record(2, Cell::new(6, 6), 0, &[]);
         w.push_link(Link {
             peer: RobotId::new(2),
             dist: 12.5,
@@ -900,7 +918,9 @@ mod tests {
         assert_eq!(view.start, Some(start));
         assert_eq!(view.records.len(), 2);
         assert_eq!(view.records[0].pose, Cell::new(5, 6));
+        assert_eq!((view.records[0].team_new, view.records[1].team_new), (7, 0));
         assert_eq!(unpack_cell(view.records[0].cells[0]), (10, Belief::Free));
+        assert_eq!(view.records[1].cells.len(), 0);
         assert_eq!(view.links[0].peer, RobotId::new(2));
         assert_eq!(view.links[0].dist, 12.5);
     }
@@ -916,6 +936,12 @@ mod tests {
             WakeView::decode(&header, &[1, 2]).err(),
             Some(WakeDecodeError::Truncated)
         );
+        // A record head is five words (tick, x, y, team_new, n_cells).
+        assert_eq!(
+            WakeView::decode(&header, &[1, 2, 3, 0]).err(),
+            Some(WakeDecodeError::Truncated)
+        );
+        assert!(WakeView::decode(&header, &[1, 2, 3, 0, 0]).is_ok());
     }
 
     #[test]

@@ -445,6 +445,7 @@ impl World {
     /// Scans robot `i` (if `scan`) and appends its tick record when anything is new.
     fn sense(&mut self, i: usize, scan: bool) {
         self.changed_buf.clear();
+        let mut team_new = 0;
         if scan {
             let r = &mut self.robots[i];
             self.scan_buf.clear();
@@ -466,7 +467,7 @@ impl World {
                     r.reasons |= WakeReasons::WATCH;
                 }
             }
-            self.coverage.observe(i, &self.scan_buf);
+            team_new = self.coverage.observe(i, &self.scan_buf).team;
             if r.idle && !self.changed_buf.is_empty() {
                 r.reasons |= WakeReasons::CHANGED;
             }
@@ -475,7 +476,7 @@ impl World {
         let moved = r.trail.len() < 2 || r.trail[r.trail.len() - 2] != r.pose;
         if moved || !self.changed_buf.is_empty() {
             r.batch
-                .push_record(self.tick as u32, r.pose, &self.changed_buf);
+                .push_record(self.tick as u32, r.pose, team_new as u32, &self.changed_buf);
         }
     }
 

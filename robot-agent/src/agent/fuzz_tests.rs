@@ -189,7 +189,7 @@ proptest! {
             let mut inbox = msgs;
             let mut w = WakeWriter::default();
             for (tick, pose, cells) in &records {
-                w.push_record(*tick, *pose, cells);
+                w.push_record(*tick, *pose, *tick, cells);
             }
             for l in links {
                 w.push_link(l);

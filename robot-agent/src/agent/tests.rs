@@ -52,7 +52,7 @@ pub(crate) fn start_wake_on(
         .iter()
         .map(|c| pack_cell((c.y * width as i32 + c.x) as u32, Belief::Free))
         .collect();
-    w.push_record(0, pose, &cells);
+    w.push_record(0, pose, 0, &cells);
     let header = WakeHeader {
         seq: 0,
         tick: 0,
@@ -198,4 +198,51 @@ fn the_commitment_leads_to_the_nearest_frontier_and_watches_it() {
         c.header.n_watch >= 5,
         "target and its neighbours are watched"
     );
+}
+
+#[test]
+fn the_reward_counts_own_or_team_novelty_as_configured() {
+    let idx = |x: i32, y: i32| (y * W as i32 + x) as u32;
+    for (novelty, want) in [(Novelty::Own, 2.0), (Novelty::Team, 3.0)] {
+        let cfg = RunConfig {
+            robots: 2,
+            reward_area: 1.0,
+            reward_distance: 0.0,
+            reward_novelty: novelty,
+            ..RunConfig::default()
+        };
+        let mut a = Agent::new(
+            RobotId::from_index(0),
+            cfg,
+            classic_policy(PolicyKind::Nf).expect("nf"),
+        );
+        let pose = Cell::new(3, 3);
+        // The start decides, which takes (and resets) the reward earned so far.
+        handle(
+            &mut a,
+            &start_wake(pose, &[pose, Cell::new(4, 3)], 0),
+            &mut Vec::new(),
+        );
+        // Two cells new to this robot's map, three the server counts as new to the team.
+        let mut w = WakeWriter::default();
+        w.push_record(
+            1,
+            pose,
+            3,
+            &[
+                pack_cell(idx(5, 3), Belief::Free),
+                pack_cell(idx(6, 3), Belief::Occupied),
+            ],
+        );
+        let end = WakeHeader {
+            seq: 1,
+            tick: 1,
+            kind: WakeKind::End as u32,
+            n_records: w.n_records,
+            ..WakeHeader::default()
+        };
+        handle(&mut a, &(end, w.words), &mut Vec::new());
+        assert_eq!(a.take_reward(), want, "{novelty}");
+        assert_eq!(a.take_reward(), 0.0, "{novelty}: the counters reset");
+    }
 }

@@ -277,3 +277,61 @@ fn a_failed_robot_is_reported_and_the_episode_goes_on() {
     );
     assert_eq!(out.result.per_robot[1].distance_cells, 0.0);
 }
+
+#[test]
+fn records_count_the_cells_each_robot_sensed_first_in_the_team() {
+    let map = two_rooms();
+    let width = map.truth.width();
+    let reachable = (0..map.truth.len())
+        .filter(|&i| {
+            let c = Cell::new((i % width as usize) as i32, (i / width as usize) as i32);
+            map.is_reachable(c)
+        })
+        .count();
+    let cfg = RunConfig {
+        robots: 3,
+        max_ticks: 60,
+        ..RunConfig::default()
+    };
+    let world = World::new(map, cfg).expect("world");
+    let starts = world.starts().to_vec();
+    let index = |c: Cell| (c.y as usize * width as usize + c.x as usize) as u32;
+    let mut team_new = [0u64; 3];
+    let mut bad_records = 0;
+    let mut t = Scripted {
+        script: |robot: usize, _: &WakeHeader, view: &WakeView<'_>| {
+            for r in &view.records {
+                team_new[robot] += u64::from(r.team_new);
+                let free = r
+                    .cells
+                    .iter()
+                    .filter(|&&w| shared::msg::unpack_cell(w).1 == Belief::Free)
+                    .count();
+                if r.team_new as usize > free {
+                    bad_records += 1;
+                }
+            }
+            // Each robot walks back and forth along its row.
+            let start = starts[robot];
+            let pose = view.records.last().map_or(start, |r| r.pose);
+            let side = if start.x > 1 && start.x != 16 { -1 } else { 1 };
+            let there = Cell::new(start.x + side, start.y);
+            let next = if pose == start { there } else { start };
+            (vec![index(next)], false)
+        },
+        fail: Vec::new(),
+        seen_links: Vec::new(),
+    };
+    let out = world.run(&mut t).expect("runs");
+    assert_eq!(
+        bad_records, 0,
+        "a record counted more team-new cells than it sensed"
+    );
+    assert!(team_new.iter().all(|&n| n > 0), "{team_new:?}");
+    let team: u64 = team_new.iter().sum();
+    let known = (out.result.explored_fraction * reachable as f64).round() as u64;
+    assert_eq!(
+        team, known,
+        "every cell the team knows was new to exactly one robot"
+    );
+}

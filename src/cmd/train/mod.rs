@@ -9,8 +9,8 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use robot_agent::actor::{LearnedKind, NetConfig};
 use shared::config::{
-    CommModel, DEFAULT_D1, DEFAULT_D2, EVAL_EPISODE_BASE, MapDistribution, PolicyKind, RunConfig,
-    RunMode, Schedule, TrainPlan, VALIDATION_SEED_BASE,
+    CommModel, DEFAULT_D1, DEFAULT_D2, EVAL_EPISODE_BASE, MapDistribution, Novelty, PolicyKind,
+    RunConfig, RunMode, Schedule, TrainPlan, VALIDATION_SEED_BASE,
 };
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -175,6 +175,11 @@ pub struct TrainArgs {
     /// Reward weight per newly sensed cell, w1 (paper 2e-4).
     #[arg(long, default_value_t = shared::config::DEFAULT_REWARD_AREA)]
     pub w1: f64,
+    /// Which newly sensed cells the w1 term counts: `own` (new to the robot's belief, the
+    /// paper's reward) or `team` (sensed by this robot before any teammate, from the world
+    /// server's ground truth; a training signal only, no policy observes it).
+    #[arg(long, value_parser = crate::choice_arg::choice::<Novelty>(), default_value_t = Novelty::Own)]
+    pub reward_novelty: Novelty,
     /// Reward weight per cell walked, w2 (paper -1e-3).
     #[arg(long, default_value_t = shared::config::DEFAULT_REWARD_DISTANCE, allow_hyphen_values = true)]
     pub w2: f64,
@@ -351,6 +356,7 @@ impl TrainArgs {
             max_rounds: self.max_rounds,
             mode: RunMode::Train,
             reward_area: self.w1,
+            reward_novelty: self.reward_novelty,
             reward_distance: self.w2,
             ..RunConfig::default()
         };

@@ -73,7 +73,7 @@ pub fn wake_words() -> Vec<u32> {
         })
         .collect();
     let mut writer = WakeWriter::default();
-    writer.push_record(0, ROBOT_POSE, &cells);
+    writer.push_record(0, ROBOT_POSE, 0, &cells);
     debug_assert_eq!(writer.words.len(), WAKE_WORDS);
     writer.words
 }
