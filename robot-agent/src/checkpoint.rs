@@ -64,6 +64,14 @@ pub enum CheckpointError {
         /// candle's error.
         source: candle_core::Error,
     },
+    /// The weights hold a NaN or an infinity (a diverged training run, a corrupt file).
+    #[error("actor weights {path}: weight {index} (in sorted-name order) is not a finite number")]
+    NotFinite {
+        /// The weights file.
+        path: PathBuf,
+        /// Position in the flat vector of every weight.
+        index: usize,
+    },
 }
 
 /// The `(weights, metadata)` paths of the checkpoint at `path`.
@@ -107,10 +115,19 @@ pub fn load_actor(path: &Path) -> Result<ActorRuntime, CheckpointError> {
         });
     }
     let net = read_net(&meta)?;
-    ActorRuntime::load(&net, &weights).map_err(|source| CheckpointError::Weights {
-        path: weights,
+    let weights_error = |source| CheckpointError::Weights {
+        path: weights.clone(),
         source,
-    })
+    };
+    let actor = ActorRuntime::load(&net, &weights).map_err(weights_error)?;
+    let flat = crate::actor::flat_params(actor.var_map()).map_err(weights_error)?;
+    if let Some(index) = flat.iter().position(|w| !w.is_finite()) {
+        return Err(CheckpointError::NotFinite {
+            path: weights,
+            index,
+        });
+    }
+    Ok(actor)
 }
 
 #[cfg(test)]
@@ -188,6 +205,18 @@ mod tests {
         assert!(matches!(
             load_actor(&d),
             Err(CheckpointError::Weights { .. })
+        ));
+        // A diverged run's weights: the right layout, one NaN.
+        let net = NetConfig::new(LearnedKind::Maddpg);
+        let actor = ActorRuntime::new(&net, 1).expect("actor");
+        let mut flat = crate::actor::flat_params(actor.var_map()).expect("flat");
+        flat[3] = f32::NAN;
+        crate::actor::load_flat(actor.var_map(), &flat).expect("loads into the map");
+        actor.var_map().save(d.join(ACTOR_FILE)).expect("saves");
+        write_meta(&d, &net);
+        assert!(matches!(
+            load_actor(&d),
+            Err(CheckpointError::NotFinite { index: 3, .. })
         ));
         std::fs::remove_dir_all(&d).ok();
     }

@@ -226,6 +226,11 @@ impl Policy for LearnedPolicy {
                 want: self.actor.layout_hash(),
             });
         }
+        // Weights arrive over a transport: a NaN or an infinity would make every later
+        // decision of the robot meaningless, so the message is refused instead.
+        if let Some(index) = weights.iter().position(|w| !w.is_finite()) {
+            return Err(WeightsError::NotFinite { index });
+        }
         load_flat(self.actor.var_map(), weights).map_err(|e| WeightsError::Load(e.to_string()))
     }
 }
@@ -254,6 +259,25 @@ mod tests {
         let mut mask = [true; N_SECTORS];
         mask[0] = false;
         (0..400).filter_map(|_| p.pick(&logits, &mask)).collect()
+    }
+
+    #[test]
+    fn weights_with_a_nan_or_an_infinity_are_refused_and_the_actor_kept() {
+        let mut p = policy(EpisodeMode::Eval, 0.0);
+        let hash = p.actor.layout_hash();
+        let good = crate::actor::flat_params(p.actor.var_map()).expect("flat");
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let mut w = good.clone();
+            let at = w.len() / 2;
+            w[at] = bad;
+            assert_eq!(
+                p.load_weights(hash, &w),
+                Err(WeightsError::NotFinite { index: at })
+            );
+        }
+        let kept = crate::actor::flat_params(p.actor.var_map()).expect("flat");
+        assert_eq!(kept, good, "a refused message changed nothing");
+        assert_eq!(p.load_weights(hash, &good), Ok(()));
     }
 
     #[test]

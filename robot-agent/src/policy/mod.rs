@@ -287,6 +287,12 @@ pub enum WeightsError {
         /// Layout hash of this policy's actor.
         want: u64,
     },
+    /// The weights hold a NaN or an infinity (at `index` of the flat vector).
+    #[error("weight {index} is not a finite number")]
+    NotFinite {
+        /// Position in the flat vector.
+        index: usize,
+    },
     /// candle refused the values (wrong count).
     #[error("loading the weights: {0}")]
     Load(String),
