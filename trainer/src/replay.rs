@@ -622,9 +622,13 @@ impl ReplayBuffer {
         Ok(())
     }
 
-    /// Reads a snapshot written by [`save`](Self::save), checking its layout.
+    /// Reads a snapshot written by [`save`](Self::save), checking its layout. What the
+    /// decoder may allocate is bounded by the file's size (see [`decode_bounded`]), so a
+    /// corrupt length is an error, not an allocation of its size.
     pub fn load(path: &Path) -> Result<Self, ReplayError> {
-        let mut r = BufReader::new(std::fs::File::open(path)?);
+        let file = std::fs::File::open(path)?;
+        let file_len = file.metadata()?.len();
+        let mut r = BufReader::new(file);
         let cfg = bincode::config::standard();
         let (magic, version): ([u8; 8], u32) = bincode::decode_from_std_read(&mut r, cfg)?;
         if magic != SNAPSHOT_MAGIC {
@@ -636,7 +640,7 @@ impl ReplayBuffer {
             )));
         }
         let (spec, capacity, episodes): (ReplaySpec, u64, VecDeque<StoredEpisode>) =
-            bincode::decode_from_std_read(&mut r, cfg)?;
+            decode_bounded(&mut r, file_len)?;
         let mut len = 0;
         for ep in &episodes {
             let rounds = ep.stored_rounds();
@@ -664,6 +668,29 @@ impl ReplayBuffer {
             len,
         })
     }
+}
+
+/// Decodes a `T` from `r` (bincode 2, standard config) with a limit on the bytes the
+/// decoder may claim, read or allocate: the smallest power of 4 from 4 MiB up that is at
+/// least 8 times `file_len` (integers take one to ten bytes in the file, eight in memory).
+/// bincode takes its limit as a constant, hence the buckets.
+fn decode_bounded<T: Decode<()>>(
+    r: &mut impl std::io::Read,
+    file_len: u64,
+) -> Result<T, bincode::error::DecodeError> {
+    let need = file_len.saturating_mul(8);
+    let cfg = bincode::config::standard();
+    macro_rules! bucket {
+        ($($exp:literal),+) => {
+            $(
+                if need <= 1u64 << $exp {
+                    return bincode::decode_from_std_read(r, cfg.with_limit::<{ 1usize << $exp }>());
+                }
+            )+
+        };
+    }
+    bucket!(22, 24, 26, 28, 30, 32, 34, 36, 38, 40, 42);
+    bincode::decode_from_std_read(r, cfg.with_limit::<{ 1usize << 44 }>())
 }
 
 #[cfg(test)]

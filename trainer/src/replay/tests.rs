@@ -323,3 +323,25 @@ fn a_snapshot_round_trip_is_bit_exact() {
     std::fs::write(&path, b"not a snapshot at all").expect("write");
     assert!(ReplayBuffer::load(&path).is_err());
 }
+
+#[test]
+fn a_snapshot_claiming_more_than_its_file_can_hold_is_an_error_not_an_allocation() {
+    let dir = ScratchDir::new("replay-huge");
+    let spec = spec_for(true, 2, 3);
+    let cfg = bincode::config::standard();
+    let mut bytes = bincode::encode_to_vec((*b"DMEREPLY", 1u32), cfg).expect("header");
+    bytes.extend(bincode::encode_to_vec((&spec, 30u64), cfg).expect("spec"));
+    // The episode count as a bincode varint: 0xfd then a u64, here 2^40 episodes.
+    bytes.push(0xfd);
+    bytes.extend((1u64 << 40).to_le_bytes());
+    let path = dir.path().join("replay.bin");
+    std::fs::write(&path, &bytes).expect("write");
+    let err = ReplayBuffer::load(&path).expect_err("refused");
+    assert!(
+        matches!(
+            err,
+            ReplayError::Decode(bincode::error::DecodeError::LimitExceeded)
+        ),
+        "{err:?}"
+    );
+}
