@@ -300,6 +300,10 @@ pub struct DistanceResults {
     pub cells: Vec<Vec<Option<Summary>>>,
     /// `reached[map][method]`: episodes that reached 95 % (the others stopped at a limit).
     pub reached: Vec<Vec<Reached>>,
+    /// `overlap[map][method]`: the team's sensing overlap over the start configurations
+    /// (each robot's sensed cells summed over the team's, minus 1: 0 when no cell was
+    /// sensed by two robots).
+    pub overlap: Vec<Vec<Option<Summary>>>,
     /// Ranking by the average distance.
     pub ranking: Ranking,
     /// `vs_nf[map][method]`: the method against nf on that map, paired by start
@@ -461,19 +465,23 @@ fn distance(lookup: &Lookup<'_>) -> DistanceResults {
     let policies = plan.input.policies.clone();
     let mut failed = 0;
     let mut reached = Vec::new();
+    let mut overlap = Vec::new();
     let mut cells: Vec<Vec<Option<Summary>>> = Vec::new();
     for map in maps {
         let mut cell_row = Vec::new();
         let mut reached_row = Vec::new();
+        let mut overlap_row = Vec::new();
         for &p in &policies {
             let sel = lc_full(Experiment::Distance, &map.spec, p, plan.input.robots);
             let sample = lookup.sample(sel, distance_m);
             failed += sample.failed;
             cell_row.push(Summary::of(&sample.values));
             reached_row.push(lookup.reached(sel));
+            overlap_row.push(Summary::of(&lookup.sample(sel, |m| Some(m.overlap)).values));
         }
         cells.push(cell_row);
         reached.push(reached_row);
+        overlap.push(overlap_row);
     }
     let means: Vec<Vec<Option<f64>>> = cells
         .iter()
@@ -510,6 +518,7 @@ fn distance(lookup: &Lookup<'_>) -> DistanceResults {
         policies,
         cells,
         reached,
+        overlap,
         vs_nf,
         vs_nf_all,
         head_to_head,

@@ -25,6 +25,8 @@ pub const PAPER_LC_EXTRA_DISTANCE: f64 = 0.1078;
 const DECIMALS_DISTANCE: usize = 1;
 /// Decimals of megabytes in the tables.
 const DECIMALS_MB: usize = 3;
+/// Decimals of the team overlap.
+const DECIMALS_OVERLAP: usize = 2;
 /// Failed episodes listed in full in the report; the rest are counted.
 const MAX_FAILED_LISTED: usize = 20;
 
@@ -293,6 +295,9 @@ pub fn distance_section(d: &DistanceResults, ctx: TableContext<'_>) -> String {
     }
     let all = [format!("over all {} maps", d.map_ids.len())];
     out.push_str(&head_to_head_lines(&d.head_to_head, &all));
+    if ctx.robots > 1 {
+        out.push_str(&overlap_table(d, ctx));
+    }
     if d.failed > 0 {
         let _ = writeln!(out, "\n{} episodes failed and are not counted.", d.failed);
     }
@@ -539,6 +544,38 @@ fn vs_nf_table<const N: usize>(
         })
         .collect();
     markdown_table(&policy_header(first, &shown), &rows)
+}
+
+/// The team overlap per map and method (the cells sensed twice that the distance pays for).
+fn overlap_table(d: &DistanceResults, ctx: TableContext<'_>) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "\nTeam overlap, mean ± 95 % CI over the start configurations: each robot's sensed \
+         cells summed over the team's, minus 1 (0: no cell sensed by two robots; lower: less \
+         ground covered twice).\n"
+    );
+    let rows: Vec<Vec<TableCell>> = d
+        .map_ids
+        .iter()
+        .zip(&d.overlap)
+        .map(|(&id, row)| {
+            let mut cells = vec![
+                TableCell::plain(id.to_string()),
+                TableCell::plain(ctx.name(id)),
+            ];
+            cells.extend(
+                row.iter()
+                    .map(|c| TableCell::plain(mean_ci(c.as_ref(), DECIMALS_OVERLAP))),
+            );
+            cells
+        })
+        .collect();
+    out.push_str(&markdown_table(
+        &policy_header(&["Map", "Name"], &d.policies),
+        &rows,
+    ));
+    out
 }
 
 /// A paired saving as `m ± h %` (or `m %` from one pair), `none` without pairs.

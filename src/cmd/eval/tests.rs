@@ -873,3 +873,40 @@ fn dme_drl_is_compared_with_maddpg_over_the_same_episodes_without_nf() {
     let s = Results::compute(&lookup).scaling.expect("scaling");
     assert!(s.head_to_head.is_empty(), "MADDPG did not run");
 }
+
+#[test]
+fn the_distance_section_tabulates_each_methods_team_overlap() {
+    let plan = Plan::build(input(paper_quick(), &[PolicyKind::Nf, PolicyKind::Rf], &[]));
+    let map = plan.maps_of(Experiment::Distance)[0].spec.clone();
+    let row = |policy, start, overlap| {
+        let mut m = metrics(10.0, 100, true, 0);
+        m.overlap = overlap;
+        ok_row(Experiment::Distance, run_key(&map, policy, start), m)
+    };
+    let rows = vec![
+        row(PolicyKind::Nf, 0, 0.5),
+        row(PolicyKind::Nf, 1, 0.75),
+        row(PolicyKind::Rf, 0, 1.5),
+    ];
+    let lookup = Lookup::new(&plan, rows::latest_by_key(&rows));
+    let d = Results::compute(&lookup).distance.expect("distance");
+    let nf = d.overlap[0][0].expect("two episodes");
+    assert_eq!(nf.n, 2);
+    check_close(nf.mean, 0.625);
+    check_close(d.overlap[0][1].expect("one episode").mean, 1.5);
+    assert!(d.overlap[1].iter().all(Option::is_none), "no rows on map 1");
+    let ctx = super::report::TableContext {
+        maps: &[],
+        starts: 2,
+        robots: 3,
+    };
+    let section = super::report::distance_section(&d, ctx);
+    assert!(section.contains("Team overlap"), "{section}");
+    assert!(
+        section.contains("| 0.62 ± ") || section.contains("| 0.63 ± "),
+        "{section}"
+    );
+    assert!(section.contains("| 1.50 |"), "{section}");
+    let solo = super::report::TableContext { robots: 1, ..ctx };
+    assert!(!super::report::distance_section(&d, solo).contains("Team overlap"));
+}
