@@ -329,7 +329,7 @@ pub const fn unpack_cell(word: u32) -> (u32, Belief) {
 }
 
 /// Words before a tick record's cells: tick, x, y, team_new, n_cells.
-const RECORD_HEAD: usize = 5;
+pub const RECORD_HEAD: usize = 5;
 
 /// Most cells a packed cell word can address (30 bits).
 pub const MAX_CELLS: usize = 1 << 30;

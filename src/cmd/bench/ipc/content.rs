@@ -13,12 +13,11 @@ use shared::msg::{
 };
 use std::time::{SystemTime, UNIX_EPOCH};
 
-/// Words in a wake-up slice: one tick record (4 words of record header plus the scan cells).
+/// Words in a wake-up slice: one tick record (its header, `shared::msg::RECORD_HEAD` words,
+/// plus the scan cells).
 pub const WAKE_WORDS: usize = 200;
-/// Words of a tick record before its cells (`tick, x, y, n_cells`).
-const RECORD_HEAD_WORDS: usize = 4;
 /// Cells in the scan delta of a wake-up.
-const SCAN_CELLS: usize = WAKE_WORDS - RECORD_HEAD_WORDS;
+const SCAN_CELLS: usize = WAKE_WORDS - shared::msg::RECORD_HEAD;
 /// Words in an intent slice: a path of this many cells.
 pub const INTENT_WORDS: usize = 100;
 /// Width of the map the cell indices refer to (a 1000 x 1000 map).
