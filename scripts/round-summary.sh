@@ -1,7 +1,8 @@
 #!/bin/bash
 # Summarizes one round of the training protocol (scripts/protocol.sh ROUND): per run, the
 # best validation score (geometric mean of distance / nf's over the validation episodes, as
-# `dme train` selects; every episode must reach 95 %) and its episode, the last score, the
+# `dme train` selects: each distance at least 1 cell, and every episode of the policy must
+# reach 95 %) and its episode, the last score, the
 # trainer's wall time, and the paired savings against nf of its best/ checkpoint on the
 # held-out suite (2 and 3 robots) and the real suite (all maps).
 # Usage: scripts/round-summary.sh r4 [NAME_FILTER]
@@ -17,7 +18,7 @@ for dir in "$R"/*/; do
   [[ -z $filter || $name == *$filter* ]] || continue
   scores=$(awk -F, 'NR > 1 {
       n[$1]++; if ($8 != 1) bad[$1] = 1;
-      s[$1] += log($5 / $9)
+      s[$1] += log(($5 > 1 ? $5 : 1) / ($9 > 1 ? $9 : 1))
     }
     END { for (e in n) if (!(e in bad)) printf "%d %.3f\n", e, exp(s[e] / n[e]) }' "$dir/eval.csv" | sort -n)
   best=$(echo "$scores" | sort -k2 -g | head -1)

@@ -149,17 +149,9 @@ impl Drop for RootLock {
     }
 }
 
-/// Removes runs whose launcher is gone (crashed or killed before it could clean up).
-/// Returns the ids removed.
-pub fn clean_stale_runs() -> Vec<String> {
-    // A root that is not this user's own is not searched (the next start refuses it).
-    match RootLock::take() {
-        Ok(_lock) => clean_stale_locked(),
-        Err(_) => Vec::new(),
-    }
-}
-
-/// [`clean_stale_runs`] with the root's lock already held.
+/// Removes runs whose launcher is gone (crashed or killed before it could clean up), with
+/// the root's lock held (see [`claim_run_dir`], the one caller outside tests). Returns the
+/// ids removed.
 fn clean_stale_locked() -> Vec<String> {
     let mut removed = Vec::new();
     let Ok(entries) = std::fs::read_dir(runs_root()) else {
@@ -486,7 +478,8 @@ mod tests {
                 let stop = stop.clone();
                 std::thread::spawn(move || {
                     while !stop.load(Ordering::Relaxed) {
-                        clean_stale_runs();
+                        let _lock = RootLock::take().expect("lock");
+                        clean_stale_locked();
                     }
                 })
             })

@@ -180,13 +180,20 @@ impl RobotLink for AgentPorts {
             let Some(Some(p)) = self.peers.get(m.header.to.index()) else {
                 continue;
             };
+            let to = m.header.to;
             let mut s = p
                 .loan_slice_uninit(m.payload.len())
-                .map_err(|e| LinkError::new("loaning a peer message", e))?;
+                .map_err(|e| LinkError {
+                    what: "loaning a peer message",
+                    reason: format!("to robot {to}: {e:?}"),
+                })?;
             *s.user_header_mut() = m.header;
             s.write_from_slice(&m.payload)
                 .send()
-                .map_err(|e| LinkError::new("sending a peer message", e))?;
+                .map_err(|e| LinkError {
+                    what: "sending a peer message",
+                    reason: format!("to robot {to}: {e:?}"),
+                })?;
         }
         Ok(())
     }

@@ -76,7 +76,9 @@ crate::choice_enum! {
         Own => "own",
         /// Reachable free cells the robot sensed before any teammate did (ground truth from
         /// the world server, for the centralized training only; no policy observes it), so
-        /// re-exploring what a teammate already covered earns nothing.
+        /// re-exploring what a teammate already covered earns nothing. Cells two robots
+        /// sense in the same tick go to the lower-indexed one; walls and unreachable cells
+        /// never count, so the same w1 weighs less than with `own`.
         Team => "team",
     }
 }

@@ -9,7 +9,7 @@
 use crate::grid::{Belief, Grid};
 use crate::map::{FileFormat, FileSpec, MAX_MAP_CELLS, MapError, WorldMap, houseexpo, ros};
 use crate::mapcodec::{MapDecodeError, decode_delta, decode_full, encode_delta};
-use crate::msg::{WakeDecodeError, WakeFlags, WakeHeader, WakeKind, WakeView};
+use crate::msg::{RECORD_HEAD, WakeDecodeError, WakeFlags, WakeHeader, WakeKind, WakeView};
 use crate::testing::fuzz_cases;
 use proptest::prelude::*;
 use std::path::PathBuf;
@@ -196,7 +196,7 @@ proptest! {
                 prop_assert!(WakeKind::from_u32(kind).is_some());
                 prop_assert_eq!(view.records.len(), n_records as usize);
                 prop_assert_eq!(view.links.len(), n_links as usize);
-                let cell_words: usize = view.records.iter().map(|r| 4 + r.cells.len()).sum();
+                let cell_words: usize = view.records.iter().map(|r| RECORD_HEAD + r.cells.len()).sum();
                 prop_assert!(cell_words + 3 * view.links.len() <= words.len());
             }
             Err(WakeDecodeError::UnknownKind(k)) => {

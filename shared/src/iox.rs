@@ -61,7 +61,7 @@ pub fn open_with_retry<T, E: std::fmt::Debug>(
             Err(e) if t0.elapsed() > OPEN_TIMEOUT => {
                 return Err(IoxSetupError::Open {
                     service: what.to_string(),
-                    waited: OPEN_TIMEOUT,
+                    waited: t0.elapsed(),
                     reason: format!("{e:?}"),
                 });
             }

@@ -53,10 +53,11 @@ impl StartValue {
     }
 }
 
-/// A method against nearest frontier over the same episodes (same maps, same starts).
+/// A method against a baseline (nearest frontier, or see [`HEAD_TO_HEAD`]) over the same
+/// episodes (same maps, same starts).
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Paired {
-    /// `nf - method` per episode pair, in metres: positive when the method walks less.
+    /// `baseline - method` per episode pair, in metres: positive when the method walks less.
     pub saved: Summary,
     /// The baseline's (nf's, unless said otherwise) mean over the same pairs, the base of
     /// the percentages.
@@ -64,7 +65,7 @@ pub struct Paired {
 }
 
 impl Paired {
-    /// The mean saving as a percentage of nf's mean, and its 95 % CI half-width.
+    /// The mean saving as a percentage of the baseline's mean, and its 95 % CI half-width.
     pub fn percent(&self) -> (f64, Option<f64>) {
         let scale = 100.0 / self.base_mean;
         (self.saved.mean * scale, self.saved.ci95.map(|h| h * scale))
