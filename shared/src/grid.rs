@@ -49,14 +49,23 @@ impl Cell {
 
     /// Chebyshev (king-move) distance.
     pub fn chebyshev(self, other: Cell) -> i32 {
-        (self.x - other.x).abs().max((self.y - other.y).abs())
+        let (dx, dy) = self.abs_deltas(other);
+        i32::try_from(dx.max(dy)).unwrap_or(i32::MAX)
+    }
+
+    /// The coordinate differences `|dx|, |dy|` in 64 bits: any two cells, even ones far
+    /// outside a grid (poses decoded from a message), without overflow.
+    fn abs_deltas(self, other: Cell) -> (i64, i64) {
+        (
+            (i64::from(self.x) - i64::from(other.x)).abs(),
+            (i64::from(self.y) - i64::from(other.y)).abs(),
+        )
     }
 
     /// Squared Euclidean distance in cells.
     pub fn dist_sq(self, other: Cell) -> i64 {
-        let dx = i64::from(self.x - other.x);
-        let dy = i64::from(self.y - other.y);
-        dx * dx + dy * dy
+        let (dx, dy) = self.abs_deltas(other);
+        dx.saturating_mul(dx).saturating_add(dy.saturating_mul(dy))
     }
 
     /// Euclidean distance in cells.
@@ -67,10 +76,9 @@ impl Cell {
     /// Octile distance: the length of the shortest 8-connected path on an empty grid, with
     /// orthogonal steps of 1 and diagonal steps of sqrt(2).
     pub fn octile(self, other: Cell) -> f64 {
-        let dx = (self.x - other.x).abs();
-        let dy = (self.y - other.y).abs();
+        let (dx, dy) = self.abs_deltas(other);
         let (lo, hi) = if dx < dy { (dx, dy) } else { (dy, dx) };
-        f64::from(hi - lo) + std::f64::consts::SQRT_2 * f64::from(lo)
+        (hi - lo) as f64 + std::f64::consts::SQRT_2 * lo as f64
     }
 
     /// The four orthogonal neighbours (right, down, left, up); they may lie outside a grid.
@@ -86,7 +94,7 @@ impl Cell {
     /// The distance walked by one step from `self` to `next` (1 orthogonal, sqrt(2) diagonal,
     /// 0 for no move). Only meaningful for neighbouring cells.
     pub fn step_length(self, next: Cell) -> f64 {
-        match ((self.x - next.x).abs(), (self.y - next.y).abs()) {
+        match self.abs_deltas(next) {
             (0, 0) => 0.0,
             (1, 1) => std::f64::consts::SQRT_2,
             _ => 1.0,
@@ -352,6 +360,22 @@ pub fn step_allowed(from: Cell, to: Cell, passable: impl Fn(Cell) -> bool) -> bo
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn distances_between_any_two_cells_do_not_overflow() {
+        let (a, b) = (Cell::new(i32::MIN, i32::MAX), Cell::new(i32::MAX, i32::MIN));
+        assert_eq!(a.step_length(b), 1.0, "not neighbours: counted as one step");
+        assert_eq!(a.chebyshev(b), i32::MAX);
+        assert_eq!(a.dist_sq(b), i64::MAX);
+        let span = (i64::from(i32::MAX) - i64::from(i32::MIN)) as f64;
+        assert!((a.octile(b) - span * std::f64::consts::SQRT_2).abs() < 1e-3 * span);
+        assert_eq!(
+            Cell::new(2, 3).step_length(Cell::new(3, 4)),
+            std::f64::consts::SQRT_2
+        );
+        assert_eq!(Cell::new(2, 3).dist_sq(Cell::new(5, 7)), 25);
+        assert_eq!(Cell::new(2, 3).chebyshev(Cell::new(5, 7)), 4);
+    }
 
     #[test]
     fn index_and_cell_round_trip() {
