@@ -13,8 +13,9 @@ jobs_file=scripts/rounds/$round.jobs
 cargo build --release --workspace --quiet || exit 1
 B=./target/release/dme
 M='office,house,hospital:1-100000:size=100-500:resolution=0.05-0.1:realism=1'
-# Every run trains 200 episodes unless its flags say otherwise (`--episodes N`).
-COMMON="--maps $M --updates-per-round 1 --ema 0.995 --eval-every 50 --quiet"
+# Every run trains 200 episodes on $M unless its flags say otherwise (`--episodes N`,
+# `--maps DIST`).
+COMMON="--updates-per-round 1 --ema 0.995 --eval-every 50 --quiet"
 R=runs/$round
 mkdir -p "$R"
 run() {
@@ -26,6 +27,7 @@ run() {
   else
     args="$args --episodes $episodes"
   fi
+  [[ $args =~ --maps\  ]] || args="$args --maps $M"
   if ! grep -q "\"episodes_done\": $episodes" "$R/$name/progress.json" 2>/dev/null; then
     if [ -d "$R/$name" ]; then
       nice -n 10 $B train --resume "$R/$name" > "$R/$name.log" 2>&1
