@@ -315,6 +315,18 @@ impl Default for RunConfig {
 /// training seed and disjoint from the held-out maps (`EVAL_SEED_BASE + k` for small `k`),
 /// so picking the best checkpoint by them does not bias the evaluation.
 pub const VALIDATION_SEED_BASE: u64 = 1_900_000;
+/// The map distribution of the training recipe since round 5 (`dme train --maps`): three
+/// families, sides of 100-500 cells, 0.05-0.2 m per cell, every realism knob. `dme eval
+/// --suite validation` draws its maps from it.
+pub const RECIPE_MAPS: &str =
+    "office,house,hospital:1-100000:size=100-500:resolution=0.05-0.2:realism=1";
+/// First map seed of `dme eval --suite validation`: validation seeds (above every training
+/// seed, disjoint from the held-out maps) that no training run's own validation draws
+/// (those start at [`VALIDATION_SEED_BASE`] and number `--eval-maps`).
+pub const SELECTION_SEED_BASE: u64 = VALIDATION_SEED_BASE + MAX_EVAL_MAPS as u64;
+/// Most validation maps a training run may have (`dme train --eval-maps`): its seeds stay
+/// below [`SELECTION_SEED_BASE`].
+pub const MAX_EVAL_MAPS: u32 = 10_000;
 /// Generator families of the held-out maps, alternating with the map index.
 pub const HELD_OUT_FAMILIES: [&str; 2] = ["office", "house"];
 

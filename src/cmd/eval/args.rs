@@ -117,7 +117,7 @@ pub fn plan_help() -> String {
         let _ = writeln!(out, "--suite {}: {}.", def.name, def.title);
         let files = match def.maps {
             SuiteMaps::Files(files) => files,
-            SuiteMaps::HeldOut => &[],
+            SuiteMaps::HeldOut | SuiteMaps::Drawn { .. } => &[],
         };
         let end = if files.is_empty() { "." } else { ":" };
         out.push_str(&wrap(

@@ -1,12 +1,16 @@
 //! The evaluation suites as data. A [`SuiteDef`] says which experiments a suite runs on
 //! which of its maps, how big its plan is (full and `--quick`) and how long an episode may
 //! last; the tables and figures it produces are those of its experiments
-//! ([`Experiment::table_file`], [`Experiment::figure_file`]). `paper` and `real` are two
-//! values of that type: the plan builder, the runner and the report read nothing else.
+//! ([`Experiment::table_file`], [`Experiment::figure_file`]). `paper`, `real` and
+//! `validation` are three values of that type: the plan builder, the runner and the report
+//! read nothing else.
 
 use super::plan::{Experiment, ExperimentMaps, PlanSizes};
 use serde::{Deserialize, Serialize};
-use shared::config::{EVAL_SEED_BASE, HELD_OUT_FAMILIES, VALIDATION_SEED_BASE, held_out_spec};
+use shared::config::{
+    EVAL_SEED_BASE, HELD_OUT_FAMILIES, MapDistribution, RECIPE_MAPS, SELECTION_SEED_BASE,
+    VALIDATION_SEED_BASE, held_out_spec,
+};
 
 /// Which suite to run (`--suite`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -20,17 +24,22 @@ pub enum Suite {
     /// maps in maps/, each at a resolution that gives 100 to 500 cells a side, with tick
     /// limits that scale with the map's reachable area.
     Real,
+    /// Experiments 1 and 2 on generated validation maps spanning the training recipe's
+    /// distribution (never training maps, never held out): for choosing among checkpoints
+    /// of several runs (seeds, recipes) on the same episodes.
+    Validation,
 }
 
 impl Suite {
     /// Every suite, in `--help` order.
-    pub const ALL: [Suite; 2] = [Suite::Paper, Suite::Real];
+    pub const ALL: [Suite; 3] = [Suite::Paper, Suite::Real, Suite::Validation];
 
     /// What the suite is.
     pub fn definition(self) -> &'static SuiteDef {
         match self {
             Suite::Paper => &PAPER,
             Suite::Real => &REAL,
+            Suite::Validation => &VALIDATION,
         }
     }
 }
@@ -75,6 +84,17 @@ pub enum SuiteMaps {
     /// Map files of the repository, map `k` the `k`-th file at its resolution. They are
     /// test data: nothing in training or checkpoint selection reads them.
     Files(&'static [MapFile]),
+    /// Generated maps spanning a training distribution: map `k` is the `k`-th of the `n`
+    /// validation specs of `dist` ([`MapDistribution::validation_specs`]) with map seeds
+    /// from `seed_base`.
+    Drawn {
+        /// The distribution (`dme train --maps` syntax).
+        dist: &'static str,
+        /// Map seed of map 0.
+        seed_base: u64,
+        /// How many maps span it.
+        n: u32,
+    },
 }
 
 impl SuiteMaps {
@@ -83,6 +103,11 @@ impl SuiteMaps {
         match self {
             SuiteMaps::HeldOut => Some(held_out_spec(k)),
             SuiteMaps::Files(files) => files.get(k).map(MapFile::spec),
+            SuiteMaps::Drawn { dist, seed_base, n } => MapDistribution::parse(dist)
+                .ok()?
+                .validation_specs(*seed_base, *n)
+                .into_iter()
+                .nth(k),
         }
     }
 
@@ -92,6 +117,9 @@ impl SuiteMaps {
             SuiteMaps::HeldOut => format!(
                 "held-out generated floor plans: map k is gen:{}:seed={EVAL_SEED_BASE}+k for even k, gen:{}:seed={EVAL_SEED_BASE}+k for odd k (training only draws seeds below {EVAL_SEED_BASE}, validation seeds from {VALIDATION_SEED_BASE})",
                 HELD_OUT_FAMILIES[0], HELD_OUT_FAMILIES[1]
+            ),
+            SuiteMaps::Drawn { dist, seed_base, n } => format!(
+                "{n} generated validation floor plans spanning {dist} (families in turn; sides, resolutions and realism levels spread over their ranges), map k with seed {seed_base}+k: validation seeds, which training never draws and no run's own validation uses (those start at {VALIDATION_SEED_BASE}), disjoint from the held-out maps (seeds from {EVAL_SEED_BASE})"
             ),
             SuiteMaps::Files(_) => "the real maps in maps/ (sources and licences in maps/README.md), smallest reachable area first, each loaded at the resolution in its spec so that a side has 100 to 500 cells; they are test data, which nothing in training or checkpoint selection reads".to_string(),
         }
@@ -334,4 +362,56 @@ pub static REAL: SuiteDef = SuiteDef {
         max_rounds: None,
     },
     limits_note: "B = 0.5: with 3 robots from the default starts, every classic method (rf, nf, nf-sector, utility) reached 95 % on every one of these maps within 0.29 ticks per reachable cell (nf-sector on intel_lab; `REAL_TICKS_PER_CELL` in src/cmd/eval/suite.rs), a margin of 1.7x; there is no round limit because nf needs up to 434 rounds on intel_lab, which the paper's 100 would cut off",
+};
+
+/// Maps of the validation suite.
+pub const VALIDATION_MAPS: u32 = 40;
+
+/// The validation suite: experiments 1 and 2 (the same episodes) on [`VALIDATION_MAPS`]
+/// generated maps spanning the training recipe's distribution, 5 start configurations
+/// each, with the real suite's limits (a tick budget per reachable cell, no round limit)
+/// so that no method is cut off on the largest maps. Every candidate checkpoint meets the
+/// same 100 episodes, unlike the validation inside `dme train`, whose start poses follow
+/// the run's seed.
+pub static VALIDATION: SuiteDef = SuiteDef {
+    name: "validation",
+    title: "experiments 1 and 2 on generated validation maps, to select checkpoints",
+    maps: SuiteMaps::Drawn {
+        dist: RECIPE_MAPS,
+        seed_base: SELECTION_SEED_BASE,
+        n: VALIDATION_MAPS,
+    },
+    full: PlanSizes {
+        experiments: &[
+            ExperimentMaps {
+                experiment: Experiment::Distance,
+                maps: 0..VALIDATION_MAPS as usize,
+            },
+            ExperimentMaps {
+                experiment: Experiment::Time,
+                maps: 0..VALIDATION_MAPS as usize,
+            },
+        ],
+        starts: 5,
+        robot_counts: &[],
+    },
+    quick: PlanSizes {
+        experiments: &[
+            ExperimentMaps {
+                experiment: Experiment::Distance,
+                maps: 0..2,
+            },
+            ExperimentMaps {
+                experiment: Experiment::Time,
+                maps: 0..2,
+            },
+        ],
+        starts: 2,
+        robot_counts: &[],
+    },
+    limits: EpisodeLimits {
+        ticks: TickLimit::PerReachableCell(REAL_TICKS_PER_CELL),
+        max_rounds: None,
+    },
+    limits_note: "the real suite's budget (B = 0.5, no round limit), so that no method is cut off on the largest generated maps either",
 };

@@ -7,9 +7,15 @@ use super::plan::{Experiment, Plan, PlanInput, PlanSizes, RowKey, RunKey};
 use super::report::{TableCell, bold_smallest, markdown_table, short_name};
 use super::rows::{self, Metrics, Outcome, Row, format_record, parse_record};
 use super::setup::{Setup, check_maps};
-use super::suite::{NO_ROUND_LIMIT, REAL_MAPS, REAL_TICKS_PER_CELL, Suite, SuiteMaps};
+use super::suite::{
+    NO_ROUND_LIMIT, REAL_MAPS, REAL_TICKS_PER_CELL, Suite, SuiteMaps, VALIDATION_MAPS,
+};
 use crate::stats::{Summary, reduction, t_975};
-use shared::config::{CommModel, MapEncoding, PolicyKind, held_out_spec};
+use shared::config::{
+    CommModel, MAX_EVAL_MAPS, MapDistribution, MapEncoding, PolicyKind, RECIPE_MAPS,
+    SELECTION_SEED_BASE, VALIDATION_SEED_BASE, held_out_spec,
+};
+use shared::map::MapSpec;
 
 const BASELINES: [PolicyKind; 4] = [
     PolicyKind::Rf,
@@ -159,6 +165,22 @@ fn ok_row(experiment: Experiment, run: RunKey, m: Metrics) -> Row {
         seed: 1,
         outcome: Outcome::Ok(m),
     }
+}
+
+/// A finished episode of `experiment` (3 robots, LC) that reached 95 % after walking
+/// `distance_m`.
+fn walked(
+    experiment: Experiment,
+    map: &str,
+    policy: PolicyKind,
+    start: u32,
+    distance_m: f64,
+) -> Row {
+    ok_row(
+        experiment,
+        run_key(map, policy, start),
+        metrics(distance_m, 100, true, 0),
+    )
 }
 
 #[track_caller]
@@ -516,13 +538,7 @@ fn resuming_accepts_a_new_checkpoint_but_not_a_changed_one_or_another_seed() {
 fn methods_are_compared_with_nf_over_the_same_episodes_only() {
     let plan = Plan::build(input(paper_quick(), &[PolicyKind::Nf, PolicyKind::Rf], &[]));
     let map = plan.maps[&Experiment::Scaling][0].spec.clone();
-    let row = |policy, start, d| {
-        ok_row(
-            Experiment::Scaling,
-            run_key(&map, policy, start),
-            metrics(d, 100, true, 0),
-        )
-    };
+    let row = |policy, start, d| walked(Experiment::Scaling, &map, policy, start, d);
     // rf has no result for start 1, so only start 0 pairs: nf 10 m, rf 8 m.
     let rows = vec![
         row(PolicyKind::Nf, 0, 10.0),
@@ -714,12 +730,46 @@ fn suites_list_the_same_experiments_full_and_quick_within_their_maps() {
 }
 
 #[test]
-fn the_plan_help_describes_both_suites_with_their_episode_counts() {
+fn the_validation_suite_draws_generated_maps_no_run_trains_or_validates_on() {
+    let maps = &Suite::Validation.definition().maps;
+    let recipe = MapDistribution::parse(RECIPE_MAPS).expect("the recipe parses");
+    let mut resolutions = Vec::new();
+    for k in 0..VALIDATION_MAPS as usize {
+        let spec = maps.spec(k).expect("a map per index");
+        assert_eq!(
+            maps.spec(k).as_deref(),
+            Some(spec.as_str()),
+            "deterministic"
+        );
+        let MapSpec::Generated(g) = MapSpec::parse(&spec).expect("a valid spec") else {
+            panic!("{spec}: not generated");
+        };
+        assert_eq!(g.seed, SELECTION_SEED_BASE + k as u64, "{spec}");
+        assert!(!recipe.contains_seed(g.seed), "{spec}: a training seed");
+        let in_run = VALIDATION_SEED_BASE..VALIDATION_SEED_BASE + u64::from(MAX_EVAL_MAPS);
+        assert!(
+            !in_run.contains(&g.seed),
+            "{spec}: an in-run validation seed"
+        );
+        assert_ne!(spec, held_out_spec(k));
+        resolutions.push(g.resolution);
+    }
+    assert_eq!(maps.spec(VALIDATION_MAPS as usize), None);
+    let range = recipe.resolution.expect("the recipe draws resolutions");
+    let lo = resolutions.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = resolutions.iter().copied().fold(0.0, f64::max);
+    assert_eq!((lo, hi), range, "the maps span the recipe's resolutions");
+}
+
+#[test]
+fn the_plan_help_describes_every_suite_with_its_episode_counts() {
     let help = super::args::plan_help();
     let words = help.split_whitespace().collect::<Vec<_>>().join(" ");
     for needle in [
         "--suite paper",
         "--suite real",
+        "--suite validation",
+        "800 episodes, 1600 rows",
         "3300 episodes, 4100 rows",
         "5200 episodes, 6400 rows",
         "34 episodes, 58 rows",
@@ -782,13 +832,7 @@ fn distance_is_compared_with_nf_per_map_and_over_all_maps() {
         .iter()
         .map(|m| m.spec.clone())
         .collect();
-    let row = |map: &str, policy, start, d| {
-        ok_row(
-            Experiment::Distance,
-            run_key(map, policy, start),
-            metrics(d, 100, true, 0),
-        )
-    };
+    let row = |map: &str, policy, start, d| walked(Experiment::Distance, map, policy, start, d);
     // Map 0: rf saves 2 m of 10 and 4 m of 20; map 1: rf walks 5 m more than nf's 10.
     let rows = vec![
         row(&maps[0], PolicyKind::Nf, 0, 10.0),
@@ -819,13 +863,7 @@ fn dme_drl_is_compared_with_maddpg_over_the_same_episodes_without_nf() {
     let policies = [PolicyKind::DmeDrl, PolicyKind::Maddpg, PolicyKind::Rf];
     let plan = Plan::build(input(paper_quick(), &policies, &[]));
     let map = plan.maps[&Experiment::Scaling][0].spec.clone();
-    let row = |policy, start, d| {
-        ok_row(
-            Experiment::Scaling,
-            run_key(&map, policy, start),
-            metrics(d, 100, true, 0),
-        )
-    };
+    let row = |policy, start, d| walked(Experiment::Scaling, &map, policy, start, d);
     // MADDPG 10 and 20 m, DME-DRL 9 and 16 m (start 2 has DME-DRL only: not a pair).
     let rows = vec![
         row(PolicyKind::Maddpg, 0, 10.0),

@@ -9,8 +9,8 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use robot_agent::actor::{LearnedKind, NetConfig};
 use shared::config::{
-    CommModel, DEFAULT_D1, DEFAULT_D2, EVAL_EPISODE_BASE, MapDistribution, Novelty, PolicyKind,
-    RunConfig, RunMode, Schedule, TrainPlan, VALIDATION_SEED_BASE,
+    CommModel, DEFAULT_D1, DEFAULT_D2, EVAL_EPISODE_BASE, MAX_EVAL_MAPS, MapDistribution, Novelty,
+    PolicyKind, RunConfig, RunMode, Schedule, TrainPlan, VALIDATION_SEED_BASE,
 };
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -111,8 +111,9 @@ pub struct TrainArgs {
     pub eval_every: u32,
     /// Number of validation maps: generated floor plans spanning the training distribution
     /// (families, sizes, resolutions, realism) with seeds 1900000 and up, disjoint from
-    /// training and from `dme eval`'s held-out maps.
-    #[arg(long, default_value_t = 10)]
+    /// training, from `dme eval`'s held-out maps and from `dme eval --suite validation`
+    /// (at most 10000).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_EVAL_MAPS)))]
     pub eval_maps: u32,
     /// Start configurations per validation map (each a different set of start poses).
     #[arg(long, default_value_t = 3)]
