@@ -949,3 +949,6 @@ pub(crate) mod tests;
 
 #[cfg(test)]
 mod fuzz_tests;
+
+#[cfg(test)]
+mod rule_tests;

@@ -1,0 +1,441 @@
+//! Unit tests of the decision rule, the reward terms, the per-episode random streams and
+//! the trajectory records, each driven by hand-made wake-ups (written against the mutants
+//! the robot-agent library's tests used to miss: docs/RESULTS.md, "Mutation testing").
+
+use super::*;
+use crate::actor::{ActorRuntime, LearnedKind, NetConfig};
+use crate::policy::LearnedPolicy;
+use shared::config::FaultSpec;
+use shared::msg::{WakeWriter, pack_cell};
+
+const W: u32 = 20;
+const H: u32 = 10;
+
+fn cfg(schedule: Schedule) -> RunConfig {
+    RunConfig {
+        robots: 2,
+        schedule,
+        seed: 99,
+        ..RunConfig::default()
+    }
+}
+
+fn agent_with(robot: usize, cfg: RunConfig, policy: PolicyKind) -> Agent {
+    Agent::new(
+        RobotId::from_index(robot),
+        cfg,
+        classic_policy(policy).expect("a classic policy"),
+    )
+}
+
+fn idx(c: Cell) -> u32 {
+    (c.y * W as i32 + c.x) as u32
+}
+
+fn free(cells: &[Cell]) -> Vec<u32> {
+    cells
+        .iter()
+        .map(|&c| pack_cell(idx(c), Belief::Free))
+        .collect()
+}
+
+/// Free cells of the rectangle `x0..=x1` by `y0..=y1`.
+fn block(x0: i32, x1: i32, y0: i32, y1: i32) -> Vec<Cell> {
+    (y0..=y1)
+        .flat_map(|y| (x0..=x1).map(move |x| Cell::new(x, y)))
+        .collect()
+}
+
+/// A start wake-up of episode `episode` (mode `mode`, weights version `version`) at `pose`
+/// whose scan reveals `known` as free.
+fn start(pose: Cell, known: &[Cell], episode: u32, mode: EpisodeMode, version: u32) -> Wake {
+    let mut w = WakeWriter::default();
+    StartInfo {
+        width: W,
+        height: H,
+        resolution: 0.05,
+        n_robots: 2,
+        episode,
+        mode,
+        weights_version: version,
+        epsilon: 0.0,
+    }
+    .write(&mut w.words);
+    w.push_record(0, pose, 0, &free(known));
+    let header = WakeHeader {
+        seq: 0,
+        tick: 0,
+        kind: WakeKind::Start as u32,
+        flags: WakeFlags::NONE,
+        n_records: w.n_records,
+        n_links: w.n_links,
+    };
+    (header, w.words)
+}
+
+/// A wake-up of `kind` at `tick` whose records put the robot at each pose in turn, the
+/// last one also sensing the cell words `cells`.
+fn wake(tick: u64, kind: WakeKind, flags: WakeFlags, poses: &[Cell], cells: &[u32]) -> Wake {
+    let mut w = WakeWriter::default();
+    for (k, &p) in poses.iter().enumerate() {
+        let sensed: &[u32] = if k + 1 == poses.len() { cells } else { &[] };
+        w.push_record(tick as u32, p, 0, sensed);
+    }
+    let header = WakeHeader {
+        seq: 2 * tick,
+        tick,
+        kind: kind as u32,
+        flags,
+        n_records: w.n_records,
+        n_links: w.n_links,
+    };
+    (header, w.words)
+}
+
+type Wake = (WakeHeader, Vec<u32>);
+
+fn handle(a: &mut Agent, (h, words): &Wake) -> Commit {
+    let view = WakeView::decode(h, words).expect("decodes");
+    a.handle_wake(h, &view, &mut Vec::new(), &mut Vec::new())
+}
+
+/// The committed path of a commitment (cells in walking order).
+fn path_of(c: &Commit) -> Vec<Cell> {
+    c.words[..c.header.n_path as usize]
+        .iter()
+        .map(|&i| Cell::new(i as i32 % W as i32, i as i32 / W as i32))
+        .collect()
+}
+
+fn decided(c: &Commit) -> bool {
+    c.header.flags.contains(IntentFlags::DECIDED)
+}
+
+#[test]
+fn the_reward_pays_the_distance_walked_since_the_last_decision() {
+    let cfg = RunConfig {
+        reward_area: 0.0,
+        reward_distance: -0.5,
+        ..cfg(Schedule::Async)
+    };
+    let mut a = agent_with(0, cfg, PolicyKind::Nf);
+    let pose = Cell::new(2, 2);
+    handle(
+        &mut a,
+        &start(pose, &block(1, 8, 1, 4), 0, EpisodeMode::Explore, 0),
+    );
+    // One straight step and one diagonal step, both after the decision at the start.
+    let end = wake(
+        1,
+        WakeKind::End,
+        WakeFlags::NONE,
+        &[Cell::new(3, 2), Cell::new(4, 3)],
+        &[],
+    );
+    handle(&mut a, &end);
+    let want = -0.5 * (1.0 + std::f64::consts::SQRT_2);
+    assert!((f64::from(a.take_reward()) - want).abs() < 1e-6);
+    assert_eq!(a.take_reward(), 0.0, "the distance resets with the reward");
+    assert_eq!(a.pose(), Cell::new(4, 3));
+}
+
+/// The target random frontier picks at the start of `episode` for robot `robot`.
+fn rf_first_target(robot: usize, episode: u32) -> Cell {
+    let mut a = agent_with(robot, cfg(Schedule::Async), PolicyKind::Rf);
+    let c = handle(
+        &mut a,
+        &start(
+            Cell::new(5, 4),
+            &block(2, 15, 2, 7),
+            episode,
+            EpisodeMode::Explore,
+            0,
+        ),
+    );
+    *path_of(&c).last().expect("a path to a frontier")
+}
+
+#[test]
+fn every_robot_and_episode_draws_its_own_random_stream() {
+    let targets: Vec<[Cell; 2]> = (0..6)
+        .map(|e| [rf_first_target(0, e), rf_first_target(1, e)])
+        .collect();
+    assert_eq!(targets[3], [rf_first_target(0, 3), rf_first_target(1, 3)]);
+    assert!(
+        targets.iter().any(|t| t[0] != targets[0][0]),
+        "one robot's episodes all drew the same target: {targets:?}"
+    );
+    assert!(
+        targets.iter().any(|t| t[0] != t[1]),
+        "the two robots drew the same targets: {targets:?}"
+    );
+    // Episodes of one agent re-seed at each start: the agent's own history does not leak.
+    let mut a = agent_with(1, cfg(Schedule::Async), PolicyKind::Rf);
+    for e in 0..4 {
+        let c = handle(
+            &mut a,
+            &start(
+                Cell::new(5, 4),
+                &block(2, 15, 2, 7),
+                e,
+                EpisodeMode::Explore,
+                0,
+            ),
+        );
+        assert_eq!(path_of(&c).last(), Some(&targets[e as usize][1]));
+    }
+}
+
+#[test]
+fn the_fault_goes_to_its_robot_in_every_episode() {
+    let cfg = RunConfig {
+        fault: Some(FaultSpec {
+            robot: RobotId::from_index(1),
+            fault: Fault::PathJump,
+        }),
+        ..cfg(Schedule::Async)
+    };
+    let pose = Cell::new(2, 2);
+    for robot in [0, 1] {
+        let mut a = agent_with(robot, cfg.clone(), PolicyKind::Nf);
+        for episode in 0..2 {
+            let c = handle(
+                &mut a,
+                &start(pose, &block(1, 8, 1, 4), episode, EpisodeMode::Explore, 0),
+            );
+            let first = path_of(&c)[0];
+            let want = if robot == 1 { 2 } else { 1 };
+            assert_eq!(
+                first.chebyshev(pose),
+                want,
+                "robot {robot}, episode {episode}: first step {first}"
+            );
+        }
+    }
+}
+
+#[test]
+fn in_rounds_a_walked_path_ends_the_macro_action_until_the_next_round() {
+    let mut a = agent_with(0, cfg(Schedule::Rounds), PolicyKind::Nf);
+    let pose = Cell::new(2, 2);
+    let known: Vec<Cell> = (1..=6).map(|x| Cell::new(x, 2)).collect();
+    let c = handle(&mut a, &start(pose, &known, 0, EpisodeMode::Explore, 0));
+    assert!(decided(&c));
+    assert!(!c.header.flags.contains(IntentFlags::MACRO_DONE));
+    let path = path_of(&c);
+    assert_eq!(a.path().copied().collect::<Vec<_>>(), path);
+    // Half the path walked: the macro-action goes on.
+    if path.len() > 1 {
+        let c = handle(
+            &mut a,
+            &wake(1, WakeKind::Step, WakeFlags::NONE, &path[..1], &[]),
+        );
+        assert!(!decided(&c));
+        assert!(!c.header.flags.contains(IntentFlags::MACRO_DONE));
+    }
+    let c = handle(
+        &mut a,
+        &wake(2, WakeKind::Step, WakeFlags::NONE, &path, &[]),
+    );
+    assert!(!decided(&c), "no decision between rounds");
+    assert!(c.header.flags.contains(IntentFlags::MACRO_DONE));
+    let c = handle(&mut a, &wake(3, WakeKind::Step, WakeFlags::NONE, &[], &[]));
+    assert!(!decided(&c));
+    assert!(c.header.flags.contains(IntentFlags::MACRO_DONE), "it waits");
+    let c = handle(
+        &mut a,
+        &wake(4, WakeKind::RoundStart, WakeFlags::NONE, &[], &[]),
+    );
+    assert!(decided(&c), "the next round decides");
+    assert!(!c.header.flags.contains(IntentFlags::MACRO_DONE));
+    assert_eq!(a.stats().decisions, 2);
+}
+
+#[test]
+fn in_rounds_a_rejected_step_ends_the_macro_action() {
+    let mut a = agent_with(0, cfg(Schedule::Rounds), PolicyKind::Nf);
+    let pose = Cell::new(2, 2);
+    let c = handle(
+        &mut a,
+        &start(pose, &block(1, 8, 1, 4), 0, EpisodeMode::Explore, 0),
+    );
+    assert!(c.header.n_path > 0);
+    let c = handle(&mut a, &wake(1, WakeKind::Step, WakeFlags::NONE, &[], &[]));
+    assert!(!c.header.flags.contains(IntentFlags::MACRO_DONE));
+    let c = handle(
+        &mut a,
+        &wake(2, WakeKind::Step, WakeFlags::REJECTED, &[], &[]),
+    );
+    assert!(!decided(&c));
+    assert!(c.header.flags.contains(IntentFlags::MACRO_DONE));
+    assert_eq!(c.header.n_path, 0);
+}
+
+#[test]
+fn in_async_a_rejected_step_or_a_target_that_stops_being_a_frontier_decides_again() {
+    let mut a = agent_with(0, cfg(Schedule::Async), PolicyKind::Nf);
+    let pose = Cell::new(2, 2);
+    let known: Vec<Cell> = (1..=6).map(|x| Cell::new(x, 2)).collect();
+    handle(&mut a, &start(pose, &known, 0, EpisodeMode::Explore, 0));
+    let c = handle(
+        &mut a,
+        &wake(1, WakeKind::Step, WakeFlags::NONE, &[pose], &[]),
+    );
+    assert!(!decided(&c), "nothing changed: the commitment holds");
+    assert!(a.last_decision().is_none());
+    let c = handle(
+        &mut a,
+        &wake(2, WakeKind::Step, WakeFlags::REJECTED, &[pose], &[]),
+    );
+    assert!(decided(&c), "a rejected step decides again");
+    assert!(a.last_decision().is_some());
+    // The whole map known free: no frontier is left, the target included.
+    let all = free(&block(0, W as i32 - 1, 0, H as i32 - 1));
+    let c = handle(
+        &mut a,
+        &wake(3, WakeKind::Step, WakeFlags::NONE, &[pose], &all),
+    );
+    assert!(
+        decided(&c),
+        "a target that is no longer a frontier decides again"
+    );
+    assert!(c.header.flags.contains(IntentFlags::IDLE));
+    assert_eq!(a.last_decision().map(|d| d.choice), Some(None));
+    let c = handle(
+        &mut a,
+        &wake(4, WakeKind::Step, WakeFlags::NONE, &[pose], &[]),
+    );
+    assert!(
+        !decided(&c),
+        "idle with an unchanged map: nothing to decide"
+    );
+}
+
+#[test]
+fn random_frontier_replans_to_its_target_around_a_cell_found_blocked() {
+    let mut a = agent_with(0, cfg(Schedule::Async), PolicyKind::Rf);
+    let pose = Cell::new(5, 4);
+    let c = handle(
+        &mut a,
+        &start(pose, &block(2, 15, 2, 7), 1, EpisodeMode::Explore, 0),
+    );
+    let path = path_of(&c);
+    let target = *path.last().expect("a path");
+    // A cell in the middle of the path turns out to be a wall.
+    let (k, wall) = path
+        .iter()
+        .enumerate()
+        .find(|&(k, c)| k > 0 && k + 1 < path.len() && c.chebyshev(target) > 1)
+        .map(|(k, &c)| (k, c))
+        .expect("this seed's path has a middle cell away from the target");
+    let walked = &path[..k - 1];
+    let mut poses = vec![pose];
+    poses.extend_from_slice(walked);
+    let c = handle(
+        &mut a,
+        &wake(
+            1,
+            WakeKind::Step,
+            WakeFlags::NONE,
+            &poses,
+            &[pack_cell(idx(wall), Belief::Occupied)],
+        ),
+    );
+    assert!(!decided(&c), "rf keeps its target");
+    let new = path_of(&c);
+    assert_eq!(new.last(), Some(&target), "{new:?}");
+    assert!(!new.contains(&wall), "{new:?} goes through the wall {wall}");
+    assert_eq!(a.path().copied().collect::<Vec<_>>(), new);
+}
+
+#[test]
+fn a_training_episode_records_each_decision_with_the_previous_action() {
+    let actor = ActorRuntime::new(&NetConfig::new(LearnedKind::Maddpg), 1).expect("actor");
+    let mut a = Agent::new(
+        RobotId::from_index(0),
+        cfg(Schedule::Rounds),
+        Box::new(LearnedPolicy::new(actor)),
+    );
+    let pose = Cell::new(2, 2);
+    handle(
+        &mut a,
+        &start(pose, &block(1, 8, 1, 4), 4, EpisodeMode::Train, 7),
+    );
+    assert_eq!(a.weights_version(), 7);
+    let first = a.take_traj().expect("the start decision is recorded");
+    assert_eq!((first.episode, first.round, first.ticks_prev), (4, 0, 0));
+    assert_eq!(first.weights_version, 7);
+    assert_eq!(first.done, StepEnd::Ongoing);
+    assert_eq!(a.take_traj(), None, "taken once");
+    handle(
+        &mut a,
+        &wake(5, WakeKind::RoundStart, WakeFlags::NONE, &[], &[]),
+    );
+    let second = a.take_traj().expect("the second decision");
+    assert_eq!((second.round, second.ticks_prev), (1, 5));
+    for (flags, done) in [
+        (WakeFlags::TERMINAL, StepEnd::Terminal),
+        (WakeFlags::NONE, StepEnd::Truncated),
+    ] {
+        let mut b = Agent::new(
+            RobotId::from_index(0),
+            cfg(Schedule::Rounds),
+            Box::new(LearnedPolicy::new(
+                ActorRuntime::new(&NetConfig::new(LearnedKind::Maddpg), 1).expect("actor"),
+            )),
+        );
+        handle(
+            &mut b,
+            &start(pose, &block(1, 8, 1, 4), 4, EpisodeMode::Train, 7),
+        );
+        b.take_traj();
+        handle(&mut b, &wake(8, WakeKind::End, flags, &[], &[]));
+        let last = b.take_traj().expect("the final observation");
+        assert_eq!((last.done, last.ticks_prev), (done, 8));
+    }
+    // The same end in an evaluation episode records nothing.
+    handle(
+        &mut a,
+        &start(pose, &block(1, 8, 1, 4), 5, EpisodeMode::Eval, 7),
+    );
+    a.take_traj();
+    handle(
+        &mut a,
+        &wake(3, WakeKind::End, WakeFlags::TERMINAL, &[], &[]),
+    );
+    assert_eq!(a.take_traj(), None);
+}
+
+#[test]
+fn the_accessors_report_the_agent_and_its_run() {
+    let mut a = agent_with(1, cfg(Schedule::Async), PolicyKind::Nf);
+    assert_eq!(a.robot(), RobotId::from_index(1));
+    assert_eq!(a.n_robots(), 2);
+    assert_eq!(a.config().seed, 99);
+    assert_eq!(a.teammates().len(), 2);
+    let pose = Cell::new(2, 2);
+    let c = handle(
+        &mut a,
+        &start(pose, &block(1, 8, 1, 4), 0, EpisodeMode::Explore, 3),
+    );
+    assert_eq!(a.pose(), pose);
+    assert_eq!(a.weights_version(), 3);
+    assert_eq!(a.stats().decisions, 1);
+    assert_eq!(a.path().copied().collect::<Vec<_>>(), path_of(&c));
+    // Another policy takes the next decisions: rf does not go to nf's nearest frontier in
+    // every episode.
+    a.set_policy(classic_policy(PolicyKind::Rf).expect("rf"));
+    let picks: Vec<Cell> = (1..6)
+        .map(|e| {
+            let c = handle(
+                &mut a,
+                &start(pose, &block(1, 8, 1, 4), e, EpisodeMode::Explore, 0),
+            );
+            *path_of(&c).last().expect("a path")
+        })
+        .collect();
+    assert!(
+        picks.iter().any(|&t| t.chebyshev(pose) > 1),
+        "rf's targets {picks:?} are all next to the robot"
+    );
+}
