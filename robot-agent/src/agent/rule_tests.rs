@@ -49,6 +49,18 @@ fn block(x0: i32, x1: i32, y0: i32, y1: i32) -> Vec<Cell> {
 /// A start wake-up of episode `episode` (mode `mode`, weights version `version`) at `pose`
 /// whose scan reveals `known` as free.
 fn start(pose: Cell, known: &[Cell], episode: u32, mode: EpisodeMode, version: u32) -> Wake {
+    start_walking(&[pose], known, episode, mode, version)
+}
+
+/// A start wake-up whose records put the robot at each of `poses` in turn (the last one
+/// sensing `known`).
+fn start_walking(
+    poses: &[Cell],
+    known: &[Cell],
+    episode: u32,
+    mode: EpisodeMode,
+    version: u32,
+) -> Wake {
     let mut w = WakeWriter::default();
     StartInfo {
         width: W,
@@ -61,7 +73,14 @@ fn start(pose: Cell, known: &[Cell], episode: u32, mode: EpisodeMode, version: u
         epsilon: 0.0,
     }
     .write(&mut w.words);
-    w.push_record(0, pose, 0, &free(known));
+    for (k, &p) in poses.iter().enumerate() {
+        let sensed = if k + 1 == poses.len() {
+            free(known)
+        } else {
+            Vec::new()
+        };
+        w.push_record(0, p, 0, &sensed);
+    }
     let header = WakeHeader {
         seq: 0,
         tick: 0,
@@ -437,5 +456,31 @@ fn the_accessors_report_the_agent_and_its_run() {
     assert!(
         picks.iter().any(|&t| t.chebyshev(pose) > 1),
         "rf's targets {picks:?} are all next to the robot"
+    );
+}
+
+#[test]
+fn the_start_pose_is_where_the_robot_is_and_later_start_records_are_walked() {
+    let cfg = RunConfig {
+        reward_area: 0.0,
+        reward_distance: -1.0,
+        ..cfg(Schedule::Rounds)
+    };
+    let actor = ActorRuntime::new(&NetConfig::new(LearnedKind::Maddpg), 1).expect("actor");
+    let mut a = Agent::new(
+        RobotId::from_index(0),
+        cfg,
+        Box::new(LearnedPolicy::new(actor)),
+    );
+    // Placed at (4, 4), far from the agent's default cell, then one step to (5, 4).
+    let poses = [Cell::new(4, 4), Cell::new(5, 4)];
+    handle(
+        &mut a,
+        &start_walking(&poses, &block(1, 8, 1, 6), 0, EpisodeMode::Train, 0),
+    );
+    let first = a.take_traj().expect("the start decision is recorded");
+    assert_eq!(
+        first.reward_prev, -1.0,
+        "only the step after placement is walked"
     );
 }
