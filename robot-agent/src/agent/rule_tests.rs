@@ -6,7 +6,7 @@ use super::*;
 use crate::actor::{ActorRuntime, LearnedKind, NetConfig};
 use crate::policy::LearnedPolicy;
 use shared::config::FaultSpec;
-use shared::msg::{WakeWriter, pack_cell};
+use shared::msg::{Link, WakeWriter, pack_cell};
 
 const W: u32 = 20;
 const H: u32 = 10;
@@ -328,6 +328,12 @@ fn in_async_a_rejected_step_or_a_target_that_stops_being_a_frontier_decides_agai
         !decided(&c),
         "idle with an unchanged map: nothing to decide"
     );
+    let wall = pack_cell(idx(Cell::new(9, 9)), Belief::Occupied);
+    let c = handle(
+        &mut a,
+        &wake(5, WakeKind::Step, WakeFlags::NONE, &[pose], &[wall]),
+    );
+    assert!(decided(&c), "idle with a changed map: decides again");
 }
 
 #[test]
@@ -472,15 +478,89 @@ fn the_start_pose_is_where_the_robot_is_and_later_start_records_are_walked() {
         cfg,
         Box::new(LearnedPolicy::new(actor)),
     );
-    // Placed at (4, 4), far from the agent's default cell, then one step to (5, 4).
-    let poses = [Cell::new(4, 4), Cell::new(5, 4)];
+    // Placed at (4, 4), far from the agent's default cell (a jump that would count 1 cell),
+    // then one diagonal step to (5, 5).
+    let poses = [Cell::new(4, 4), Cell::new(5, 5)];
     handle(
         &mut a,
         &start_walking(&poses, &block(1, 8, 1, 6), 0, EpisodeMode::Train, 0),
     );
     let first = a.take_traj().expect("the start decision is recorded");
     assert_eq!(
-        first.reward_prev, -1.0,
+        first.reward_prev,
+        -std::f32::consts::SQRT_2,
         "only the step after placement is walked"
     );
+}
+
+#[test]
+fn nearest_frontier_decides_again_when_its_path_is_blocked_instead_of_replanning() {
+    let mut a = agent_with(0, cfg(Schedule::Async), PolicyKind::Nf);
+    // Deep inside a known room: the nearest frontier is on the room's top row, 3 cells up.
+    let pose = Cell::new(6, 4);
+    let c = handle(
+        &mut a,
+        &start(pose, &block(1, 12, 1, 8), 0, EpisodeMode::Explore, 0),
+    );
+    let path = path_of(&c);
+    assert_eq!(path.len(), 3, "{path:?}");
+    let wall = path[1];
+    let c = handle(
+        &mut a,
+        &wake(
+            1,
+            WakeKind::Step,
+            WakeFlags::NONE,
+            &[pose],
+            &[pack_cell(idx(wall), Belief::Occupied)],
+        ),
+    );
+    assert!(decided(&c), "a blocked path ends nf's commitment");
+    assert_eq!(a.stats().decisions, 2);
+}
+
+#[test]
+fn in_async_a_round_start_decides_even_while_the_commitment_holds() {
+    let mut a = agent_with(0, cfg(Schedule::Async), PolicyKind::Nf);
+    let pose = Cell::new(6, 4);
+    handle(
+        &mut a,
+        &start(pose, &block(1, 12, 1, 8), 0, EpisodeMode::Explore, 0),
+    );
+    let c = handle(
+        &mut a,
+        &wake(1, WakeKind::Step, WakeFlags::NONE, &[pose], &[]),
+    );
+    assert!(!decided(&c));
+    let c = handle(
+        &mut a,
+        &wake(2, WakeKind::RoundStart, WakeFlags::NONE, &[pose], &[]),
+    );
+    assert!(decided(&c));
+}
+
+#[test]
+fn a_decision_sends_to_each_linked_peer_without_waiting_for_a_communication_tick() {
+    let mut a = agent_with(0, cfg(Schedule::Async), PolicyKind::Nf);
+    let pose = Cell::new(6, 4);
+    let (mut h, mut words) = start(pose, &block(1, 12, 1, 8), 0, EpisodeMode::Explore, 0);
+    let mut w = WakeWriter {
+        words: std::mem::take(&mut words),
+        n_records: h.n_records,
+        n_links: 0,
+    };
+    w.push_link(Link {
+        peer: RobotId::from_index(1),
+        dist: 5.0,
+        flags: LinkFlags::MAP | LinkFlags::POSITION,
+    });
+    h.n_links = w.n_links;
+    let view = WakeView::decode(&h, &w.words).expect("decodes");
+    let mut out = Vec::new();
+    let c = a.handle_wake(&h, &view, &mut Vec::new(), &mut out);
+    assert!(decided(&c));
+    assert!(!h.flags.contains(WakeFlags::COMM_DUE));
+    assert_eq!(out.len(), 1, "one message to the one linked peer");
+    assert_eq!(out[0].header.to, RobotId::from_index(1));
+    assert_eq!(a.stats().msgs_map + a.stats().msgs_position, 1);
 }
