@@ -6,7 +6,7 @@ use super::*;
 use crate::actor::{ActorRuntime, LearnedKind, NetConfig};
 use crate::policy::LearnedPolicy;
 use shared::config::FaultSpec;
-use shared::msg::{Link, WakeWriter, pack_cell};
+use shared::msg::{Link, LinkFlags, PeerHeader, PeerKind, WakeWriter, pack_cell};
 
 const W: u32 = 20;
 const H: u32 = 10;
@@ -563,4 +563,155 @@ fn a_decision_sends_to_each_linked_peer_without_waiting_for_a_communication_tick
     assert_eq!(out.len(), 1, "one message to the one linked peer");
     assert_eq!(out[0].header.to, RobotId::from_index(1));
     assert_eq!(a.stats().msgs_map + a.stats().msgs_position, 1);
+}
+
+/// `wake` with links to the given peers appended.
+fn with_links((mut h, mut words): Wake, links: &[(usize, LinkFlags)]) -> Wake {
+    let mut w = WakeWriter {
+        words: std::mem::take(&mut words),
+        n_records: h.n_records,
+        n_links: 0,
+    };
+    for &(peer, flags) in links {
+        w.push_link(Link {
+            peer: RobotId::from_index(peer),
+            dist: 5.0,
+            flags,
+        });
+    }
+    h.n_links = w.n_links;
+    (h, w.words)
+}
+
+fn handle_out(a: &mut Agent, (h, words): &Wake) -> (Commit, Vec<PeerMsg>) {
+    let view = WakeView::decode(h, words).expect("decodes");
+    let mut out = Vec::new();
+    let c = a.handle_wake(h, &view, &mut Vec::new(), &mut out);
+    (c, out)
+}
+
+#[test]
+fn messages_carry_what_each_link_allows_and_periodic_sends_wait_a_period() {
+    let cfg = RunConfig {
+        robots: 3,
+        comm_period: 20,
+        ..cfg(Schedule::Async)
+    };
+    let mut a = agent_with(0, cfg, PolicyKind::Nf);
+    let links = [
+        (0, LinkFlags::MAP),
+        (1, LinkFlags::MAP | LinkFlags::POSITION),
+        (2, LinkFlags::POSITION),
+    ];
+    let pose = Cell::new(6, 4);
+    let (c, out) = handle_out(
+        &mut a,
+        &with_links(
+            start(pose, &block(1, 12, 1, 8), 0, EpisodeMode::Explore, 0),
+            &links,
+        ),
+    );
+    assert!(decided(&c));
+    let header = std::mem::size_of::<PeerHeader>() as u64;
+    let target = *path_of(&c).last().expect("a path");
+    assert_eq!(out.len(), 2, "nothing to itself");
+    let (map, pos) = (&out[0], &out[1]);
+    assert_eq!(
+        (map.header.to, map.header.kind),
+        (RobotId::from_index(1), PeerKind::Map as u32)
+    );
+    assert_eq!(
+        (pos.header.to, pos.header.kind),
+        (RobotId::from_index(2), PeerKind::Position as u32)
+    );
+    assert!(!map.payload.is_empty() && pos.payload.is_empty());
+    for m in &out {
+        assert_eq!(m.header.from, RobotId::from_index(0));
+        assert_eq!(m.header.msg_seq, 1);
+        assert_eq!((m.header.pose_x, m.header.pose_y), (pose.x, pose.y));
+        assert_eq!((m.header.target_x, m.header.target_y), (target.x, target.y));
+        assert_eq!((m.header.width, m.header.height), (W, H));
+    }
+    let bit = |i: usize| RobotId::from_index(i).bit().expect("a bit");
+    assert_eq!(c.header.sent_mask, bit(1) | bit(2));
+    let s = a.stats();
+    assert_eq!((s.msgs_map, s.msgs_position), (1, 1));
+    assert_eq!(s.bytes_map, header + map.payload.len() as u64);
+    assert_eq!(s.bytes_position, header);
+    assert_eq!(
+        (c.header.bytes_map, c.header.bytes_position),
+        (s.bytes_map, s.bytes_position)
+    );
+    // A communication tick inside the period sends nothing; the first one after it does.
+    let due = |tick| {
+        with_links(
+            wake(tick, WakeKind::Step, WakeFlags::COMM_DUE, &[pose], &[]),
+            &links,
+        )
+    };
+    let (c, out) = handle_out(&mut a, &due(19));
+    assert!(!decided(&c));
+    assert!(out.is_empty(), "{} messages within the period", out.len());
+    assert_eq!(c.header.sent_mask, 0);
+    let (_, out) = handle_out(&mut a, &due(20));
+    assert_eq!(out.len(), 2);
+    assert!(out.iter().all(|m| m.header.msg_seq == 2));
+    let s2 = a.stats();
+    assert_eq!((s2.msgs_map, s2.msgs_position), (2, 2));
+    assert_eq!(
+        s2.bytes_map,
+        s.bytes_map + header + out[0].payload.len() as u64
+    );
+    assert_eq!(s2.bytes_position, 2 * header);
+    // Without COMM_DUE and without a decision nothing goes out.
+    let quiet = with_links(
+        wake(45, WakeKind::Step, WakeFlags::NONE, &[pose], &[]),
+        &links,
+    );
+    assert!(handle_out(&mut a, &quiet).1.is_empty());
+}
+
+#[test]
+fn an_idle_robot_announces_no_target_and_watches_nothing() {
+    let mut a = agent_with(0, cfg(Schedule::Async), PolicyKind::Nf);
+    let all = block(0, W as i32 - 1, 0, H as i32 - 1);
+    let (c, out) = handle_out(
+        &mut a,
+        &with_links(
+            start(Cell::new(2, 2), &all, 0, EpisodeMode::Explore, 0),
+            &[(1, LinkFlags::POSITION)],
+        ),
+    );
+    assert!(c.header.flags.contains(IntentFlags::IDLE));
+    assert_eq!((c.header.target_x, c.header.target_y), (-1, -1));
+    assert_eq!(c.header.n_watch, 0);
+    assert_eq!((out[0].header.target_x, out[0].header.target_y), (-1, -1));
+}
+
+#[test]
+fn in_rounds_the_watch_list_is_the_path_only_and_empty_once_the_macro_action_is_done() {
+    let mut a = agent_with(0, cfg(Schedule::Rounds), PolicyKind::Nf);
+    let pose = Cell::new(6, 4);
+    let c = handle(
+        &mut a,
+        &start(pose, &block(1, 12, 1, 8), 0, EpisodeMode::Explore, 0),
+    );
+    assert_eq!(
+        c.header.n_watch, c.header.n_path,
+        "no watch around the target"
+    );
+    let path = path_of(&c);
+    let c = handle(
+        &mut a,
+        &wake(1, WakeKind::Step, WakeFlags::NONE, &path, &[]),
+    );
+    assert!(c.header.flags.contains(IntentFlags::MACRO_DONE));
+    assert_eq!((c.header.n_path, c.header.n_watch), (0, 0));
+    // In async the target and its 4 neighbours are watched too.
+    let mut b = agent_with(0, cfg(Schedule::Async), PolicyKind::Nf);
+    let c = handle(
+        &mut b,
+        &start(pose, &block(1, 12, 1, 8), 0, EpisodeMode::Explore, 0),
+    );
+    assert_eq!(c.header.n_watch, c.header.n_path + 5);
 }
