@@ -6,7 +6,9 @@ use super::*;
 use crate::actor::{ActorRuntime, LearnedKind, NetConfig};
 use crate::policy::LearnedPolicy;
 use shared::config::FaultSpec;
-use shared::msg::{Link, LinkFlags, PeerHeader, PeerKind, WakeWriter, pack_cell};
+use shared::grid::Grid;
+use shared::mapcodec::encode_full;
+use shared::msg::{Link, LinkFlags, MapCoding, PeerHeader, PeerKind, WakeWriter, pack_cell};
 
 const W: u32 = 20;
 const H: u32 = 10;
@@ -714,4 +716,118 @@ fn in_rounds_the_watch_list_is_the_path_only_and_empty_once_the_macro_action_is_
         &start(pose, &block(1, 12, 1, 8), 0, EpisodeMode::Explore, 0),
     );
     assert_eq!(c.header.n_watch, c.header.n_path + 5);
+}
+
+/// The cells a delta map message carries.
+fn delta_cells(m: &PeerMsg) -> Vec<Cell> {
+    assert_eq!(m.header.coding, MapCoding::Delta as u32);
+    let mut cells = Vec::new();
+    shared::mapcodec::decode_delta(&m.payload, (W * H) as usize, |i, _| {
+        cells.push(Cell::new(i as i32 % W as i32, i as i32 / W as i32));
+    })
+    .expect("a valid delta");
+    cells.sort_by_key(|c| (c.y, c.x));
+    cells
+}
+
+#[test]
+fn delta_messages_carry_what_changed_since_the_last_send_and_nothing_of_the_peers_own() {
+    let cfg = RunConfig {
+        robots: 3,
+        comm_period: 20,
+        map_encoding: MapEncoding::Delta,
+        ..cfg(Schedule::Async)
+    };
+    let mut a = agent_with(0, cfg, PolicyKind::Nf);
+    let links = [(1, LinkFlags::MAP), (2, LinkFlags::MAP)];
+    let room = block(1, 12, 1, 8);
+    let (_, out) = handle_out(
+        &mut a,
+        &with_links(
+            start(Cell::new(6, 4), &room, 0, EpisodeMode::Explore, 0),
+            &links,
+        ),
+    );
+    assert_eq!(out.len(), 2);
+    for m in &out {
+        assert_eq!(
+            delta_cells(m),
+            room,
+            "the first delta is the whole known map"
+        );
+    }
+    // Robot 1 sends two cells; this robot then scans one more, and a communication tick
+    // comes after the period.
+    let mut theirs = Grid::new(W, H, Belief::Unknown);
+    let from_peer = [Cell::new(15, 5), Cell::new(16, 5)];
+    for &c in &from_peer {
+        theirs.set(c, Belief::Free);
+    }
+    let mut payload = Vec::new();
+    encode_full(&theirs, &mut payload);
+    let mut inbox = vec![PeerMsg {
+        header: PeerHeader {
+            seq: 1,
+            from: RobotId::from_index(1),
+            to: RobotId::from_index(0),
+            kind: PeerKind::Map as u32,
+            coding: MapCoding::Full as u32,
+            msg_seq: 1,
+            width: W,
+            height: H,
+            episode: 0,
+            target_x: -1,
+            target_y: -1,
+            ..PeerHeader::default()
+        },
+        payload,
+    }];
+    let scanned = Cell::new(14, 5);
+    let (h, words) = with_links(
+        wake(
+            20,
+            WakeKind::Step,
+            WakeFlags::COMM_DUE,
+            &[Cell::new(6, 4)],
+            &free(&[scanned]),
+        ),
+        &links,
+    );
+    let view = WakeView::decode(&h, &words).expect("decodes");
+    let mut out = Vec::new();
+    a.handle_wake(&h, &view, &mut inbox, &mut out);
+    assert_eq!(out.len(), 2);
+    let to = |i: usize| {
+        out.iter()
+            .find(|m| m.header.to == RobotId::from_index(i))
+            .expect("a message to each peer")
+    };
+    assert_eq!(
+        delta_cells(to(1)),
+        vec![scanned],
+        "robot 1's own cells not sent back"
+    );
+    let mut want = vec![scanned];
+    want.extend(from_peer);
+    assert_eq!(delta_cells(to(2)), want);
+}
+
+#[test]
+fn random_frontier_keeps_a_target_that_stops_being_a_frontier_and_watches_only_its_path() {
+    let mut a = agent_with(0, cfg(Schedule::Async), PolicyKind::Rf);
+    let pose = Cell::new(6, 4);
+    let c = handle(
+        &mut a,
+        &start(pose, &block(1, 12, 1, 8), 2, EpisodeMode::Explore, 0),
+    );
+    assert_eq!(
+        c.header.n_watch, c.header.n_path,
+        "no watch around rf's target"
+    );
+    let all = free(&block(0, W as i32 - 1, 0, H as i32 - 1));
+    let c = handle(
+        &mut a,
+        &wake(1, WakeKind::Step, WakeFlags::NONE, &[pose], &all),
+    );
+    assert!(!decided(&c), "rf walks on to its target");
 }
