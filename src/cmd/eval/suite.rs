@@ -269,6 +269,27 @@ pub static PAPER: SuiteDef = SuiteDef {
     limits_note: "",
 };
 
+/// Experiments 1 and 2 (distance and time, the same episodes) on suite maps `0..n`.
+const fn distance_and_time(n: usize) -> [ExperimentMaps; 2] {
+    [
+        ExperimentMaps {
+            experiment: Experiment::Distance,
+            maps: 0..n,
+        },
+        ExperimentMaps {
+            experiment: Experiment::Time,
+            maps: 0..n,
+        },
+    ]
+}
+
+/// The `--quick` plan of the real and validation suites: their first 2 maps x 2 starts.
+const QUICK_TWO_MAPS: PlanSizes = PlanSizes {
+    experiments: &distance_and_time(2),
+    starts: 2,
+    robot_counts: &[],
+};
+
 /// Ticks per reachable cell the real suite gives an episode (B in
 /// `max_ticks = ceil(B x reachable cells)`).
 ///
@@ -330,33 +351,11 @@ pub static REAL: SuiteDef = SuiteDef {
     title: "experiments 1 and 2 on real maps",
     maps: SuiteMaps::Files(&REAL_MAPS),
     full: PlanSizes {
-        experiments: &[
-            ExperimentMaps {
-                experiment: Experiment::Distance,
-                maps: 0..REAL_MAPS.len(),
-            },
-            ExperimentMaps {
-                experiment: Experiment::Time,
-                maps: 0..REAL_MAPS.len(),
-            },
-        ],
+        experiments: &distance_and_time(REAL_MAPS.len()),
         starts: 10,
         robot_counts: &[],
     },
-    quick: PlanSizes {
-        experiments: &[
-            ExperimentMaps {
-                experiment: Experiment::Distance,
-                maps: 0..2,
-            },
-            ExperimentMaps {
-                experiment: Experiment::Time,
-                maps: 0..2,
-            },
-        ],
-        starts: 2,
-        robot_counts: &[],
-    },
+    quick: QUICK_TWO_MAPS,
     limits: EpisodeLimits {
         ticks: TickLimit::PerReachableCell(REAL_TICKS_PER_CELL),
         max_rounds: None,
@@ -382,33 +381,11 @@ pub static VALIDATION: SuiteDef = SuiteDef {
         n: VALIDATION_MAPS,
     },
     full: PlanSizes {
-        experiments: &[
-            ExperimentMaps {
-                experiment: Experiment::Distance,
-                maps: 0..VALIDATION_MAPS as usize,
-            },
-            ExperimentMaps {
-                experiment: Experiment::Time,
-                maps: 0..VALIDATION_MAPS as usize,
-            },
-        ],
+        experiments: &distance_and_time(VALIDATION_MAPS as usize),
         starts: 5,
         robot_counts: &[],
     },
-    quick: PlanSizes {
-        experiments: &[
-            ExperimentMaps {
-                experiment: Experiment::Distance,
-                maps: 0..2,
-            },
-            ExperimentMaps {
-                experiment: Experiment::Time,
-                maps: 0..2,
-            },
-        ],
-        starts: 2,
-        robot_counts: &[],
-    },
+    quick: QUICK_TWO_MAPS,
     limits: EpisodeLimits {
         ticks: TickLimit::PerReachableCell(REAL_TICKS_PER_CELL),
         max_rounds: None,
