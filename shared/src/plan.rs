@@ -10,9 +10,10 @@
 //! - a [`Path`] excludes the start and includes the goal; start == goal gives an empty path
 //!   of cost 0 (the reference implementation failed there).
 //!
-//! Costs are kept exactly while searching: a node stores its numbers of orthogonal and
-//! diagonal steps, and the search orders nodes by the fixed-point key `orthogonal * 2^32 +
-//! diagonal * round(sqrt(2) * 2^32)`, an integer that is independent of summation order. This
+//! Costs are kept exactly while searching: a node stores the fixed-point key `orthogonal *
+//! 2^32 + diagonal * round(sqrt(2) * 2^32)` of its path and its number of diagonal steps
+//! (which together give the number of orthogonal ones), and the search orders nodes by the
+//! key, an integer that is independent of summation order. This
 //! makes the results bit-for-bit deterministic, makes equal-cost ties genuinely equal, and
 //! lets ties be broken by rule: smallest `f`, then largest whole-cell part of `g` (deeper
 //! first, which keeps A* from flooding plateaus of equal `f`), then smallest row-major index.
@@ -56,6 +57,27 @@ impl Traversal {
     }
 }
 
+/// Evaluates `$body` with `$passable` bound to the passability test of `$traversal` over
+/// the belief cells `$cells` (indexed by row-major index), one closure per traversal: a
+/// search called with it is compiled once per traversal, and its inner loop tests a cell
+/// with a single compare instead of matching on the traversal at every neighbour.
+#[macro_export]
+macro_rules! with_passable {
+    ($traversal:expr, $cells:expr, |$passable:ident| $body:expr) => {{
+        let cells: &[$crate::grid::Belief] = $cells;
+        match $traversal {
+            $crate::plan::Traversal::KnownFree => {
+                let $passable = |i: usize| cells[i] == $crate::grid::Belief::Free;
+                $body
+            }
+            $crate::plan::Traversal::Optimistic => {
+                let $passable = |i: usize| cells[i] != $crate::grid::Belief::Occupied;
+                $body
+            }
+        }
+    }};
+}
+
 /// A planned path.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Path {
@@ -71,11 +93,6 @@ fn cost_of(orth: u32, diag: u32) -> f64 {
     f64::from(orth) + f64::from(diag) * SQRT_2
 }
 
-/// The fixed-point search key of a path with these step counts.
-fn key_of(orth: u32, diag: u32) -> u64 {
-    u64::from(orth) * ORTH + u64::from(diag) * DIAG
-}
-
 /// The fixed-point octile distance between two cells (the A* heuristic).
 fn octile_key(ax: i32, ay: i32, bx: i32, by: i32) -> u64 {
     let dx = u64::from(ax.abs_diff(bx));
@@ -85,12 +102,27 @@ fn octile_key(ax: i32, ay: i32, bx: i32, by: i32) -> u64 {
 }
 
 /// Per-cell search state; valid only when `stamp` is this search's open or closed stamp.
+/// The parent is not kept here: the heap search keeps it in [`Search::parents`], and the
+/// bucket search finds it again when a path is read (see [`Search::canonical_parent`]).
 #[derive(Debug, Clone, Copy, Default)]
 struct NodeState {
-    orth: u32,
+    /// The fixed-point key of its path: `orthogonal * ORTH + diagonal * DIAG`.
+    key: u64,
+    /// Number of diagonal steps.
     diag: u32,
-    parent: u32,
     stamp: u32,
+}
+
+impl NodeState {
+    /// Number of orthogonal steps.
+    fn orth(self) -> u32 {
+        ((self.key - u64::from(self.diag) * DIAG) / ORTH) as u32
+    }
+
+    /// The path's length in cells, `f64`.
+    fn cost(self) -> f64 {
+        cost_of(self.orth(), self.diag)
+    }
 }
 
 /// A heap entry packed into one integer so that heap comparisons are a single `u128`
@@ -117,8 +149,8 @@ struct Relax<'a> {
     nodes: &'a mut [NodeState],
     buckets: &'a mut [Vec<u32>; RING],
     pending: &'a mut usize,
-    parent: u32,
-    orth: u32,
+    /// The settled node's key and diagonal steps.
+    key: u64,
     diag: u32,
     open: u32,
     closed: u32,
@@ -126,42 +158,26 @@ struct Relax<'a> {
 
 impl Relax<'_> {
     /// Offers the passable neighbour `n` a path through the settled node, one orthogonal or
-    /// diagonal step away. A strictly cheaper path replaces the old one; between two paths of
-    /// equal cost the parent with the smaller `(key, index)` wins, which is the parent the
-    /// heap search keeps (it settles nodes in `(key, index)` order, and the first optimal
-    /// parent settled is never replaced), whatever order the bucket is settled in.
+    /// diagonal step away; a strictly cheaper key replaces the old one. Which of two equally
+    /// cheap parents a node has does not matter here: [`Search::canonical_parent`] picks the
+    /// heap search's one when a path is read.
     #[inline(always)]
     fn step(&mut self, n: usize, diagonal: bool) {
         let state = self.nodes[n];
         if state.stamp == self.closed {
             return;
         }
-        let (orth, diag) = if diagonal {
-            (self.orth, self.diag + 1)
+        let (key, diag) = if diagonal {
+            (self.key + DIAG, self.diag + 1)
         } else {
-            (self.orth + 1, self.diag)
+            (self.key + ORTH, self.diag)
         };
-        let key = key_of(orth, diag);
-        let improves = if state.stamp != self.open {
-            true
-        } else {
-            let old = key_of(state.orth, state.diag);
-            if key != old {
-                key < old
-            } else {
-                let rival = self.nodes[state.parent as usize];
-                let rival_key = key_of(rival.orth, rival.diag);
-                let own_key = key_of(self.orth, self.diag);
-                (own_key, self.parent) < (rival_key, state.parent)
-            }
-        };
-        if improves {
-            let fresh =
-                state.stamp != self.open || key_of(state.orth, state.diag) >> 32 != key >> 32;
+        let unseen = state.stamp != self.open;
+        if unseen || key < state.key {
+            let fresh = unseen || state.key >> 32 != key >> 32;
             self.nodes[n] = NodeState {
-                orth,
+                key,
                 diag,
-                parent: self.parent,
                 stamp: self.open,
             };
             if fresh {
@@ -178,6 +194,14 @@ struct Search {
     width: u32,
     height: u32,
     nodes: Vec<NodeState>,
+    /// Parents of the heap search ([`Search::run`]), by cell.
+    parents: Vec<u32>,
+    /// True if the last search was [`Search::dijkstra`] (parents are found again from the
+    /// keys), false for [`Search::run`] (parents are in `parents`).
+    canonical: bool,
+    /// For [`Search::dijkstra`]: whether the start cell itself is passable (the start is
+    /// always entered, so its stamp does not say).
+    start_passable: bool,
     heap: BinaryHeap<u128>,
     /// The bucket ring of [`Search::dijkstra`] (cell indices).
     buckets: [Vec<u32>; RING],
@@ -248,13 +272,17 @@ impl Search {
         let (open, closed) = (self.open, self.closed());
         let (w, h) = (self.width as i32, self.height as i32);
         self.start = Some(start as u32);
+        self.canonical = false;
+        if self.parents.len() != self.nodes.len() {
+            self.parents.resize(self.nodes.len(), 0);
+        }
         let s = self.cell(start);
         self.nodes[start] = NodeState {
-            orth: 0,
+            key: 0,
             diag: 0,
-            parent: start as u32,
             stamp: open,
         };
+        self.parents[start] = start as u32;
         self.heap
             .push(open_entry(heuristic(s.x, s.y), 0, start as u32));
         while let Some(entry) = self.heap.pop() {
@@ -265,7 +293,7 @@ impl Search {
                 // best cost, so later entries of a closed node are outdated.
                 continue;
             }
-            if cost_of(node.orth, node.diag) > max_cost + COST_EPS {
+            if node.cost() > max_cost + COST_EPS {
                 return None;
             }
             self.nodes[idx].stamp = closed;
@@ -300,19 +328,18 @@ impl Search {
                 if state.stamp == closed {
                     continue;
                 }
-                let (orth, diag) = if diagonal {
-                    (node.orth, node.diag + 1)
+                let (n_g, diag) = if diagonal {
+                    (node.key + DIAG, node.diag + 1)
                 } else {
-                    (node.orth + 1, node.diag)
+                    (node.key + ORTH, node.diag)
                 };
-                let n_g = key_of(orth, diag);
-                if state.stamp != open || n_g < key_of(state.orth, state.diag) {
+                if state.stamp != open || n_g < state.key {
                     *state = NodeState {
-                        orth,
+                        key: n_g,
                         diag,
-                        parent: idx as u32,
                         stamp: open,
                     };
+                    self.parents[n_idx] = idx as u32;
                     self.heap
                         .push(open_entry(n_g + heuristic(nx, ny), n_g, n_idx as u32));
                 }
@@ -322,16 +349,17 @@ impl Search {
     }
 
     /// Dijkstra from `start` with a bucket queue: the same search as [`Search::run`] with a
-    /// zero heuristic (the same costs, the same parents, the same goal, the same cells
-    /// settled by a full or cut-off search), without a binary heap and without sorting.
+    /// zero heuristic (the same costs, the same parents as read by
+    /// [`Search::canonical_parent`], the same goal, the same cells settled by a full or
+    /// cut-off search), without a binary heap and without sorting.
     ///
     /// Why the results are the same: the heap settles nodes in `(key, index)` order. Every
     /// step costs at least one whole cell (`ORTH`), so a node settled from the bucket of
     /// whole-cell cost `k` can only push keys of whole part `k + 1` or more: when the bucket
     /// of `k` comes up, its keys are final, and its nodes cannot change each other's. The
     /// order inside a bucket therefore changes nothing but which of two equally cheap
-    /// parents a node keeps, and [`Relax::step`] breaks that tie by `(key, index)`, the
-    /// heap's choice. A goal search returns the goal with the smallest `(key, index)` of the
+    /// parents a node would keep, and no parent is kept: [`Search::canonical_parent`]
+    /// breaks that tie by `(key, index)`, the heap's choice. A goal search returns the goal with the smallest `(key, index)` of the
     /// first bucket that holds one, the first goal the heap would pop; the cutoff is applied
     /// per node as the heap applies it.
     fn dijkstra(
@@ -362,10 +390,11 @@ impl Search {
         let (open, closed) = (self.open, self.closed());
         let (w, h) = (self.width as usize, self.height as usize);
         self.start = Some(start as u32);
+        self.canonical = true;
+        self.start_passable = passable(start);
         self.nodes[start] = NodeState {
-            orth: 0,
+            key: 0,
             diag: 0,
-            parent: start as u32,
             stamp: open,
         };
         self.buckets[0].push(start as u32);
@@ -390,14 +419,14 @@ impl Search {
                     if node.stamp == closed || !is_goal(idx) {
                         continue;
                     }
-                    let key = (key_of(node.orth, node.diag), idx);
+                    let key = (node.key, idx);
                     if best.is_none_or(|b| key < b) {
                         best = Some(key);
                     }
                 }
                 if let Some((_, idx)) = best {
                     let node = self.nodes[idx];
-                    if cost_of(node.orth, node.diag) > max_cost + COST_EPS {
+                    if node.cost() > max_cost + COST_EPS {
                         // Cheaper cells beyond the cutoff come first in the heap's order.
                         return None;
                     }
@@ -412,7 +441,7 @@ impl Search {
                 if node.stamp == closed {
                     continue;
                 }
-                if !below_cutoff && cost_of(node.orth, node.diag) > max_cost + COST_EPS {
+                if !below_cutoff && node.cost() > max_cost + COST_EPS {
                     beyond_cutoff = true;
                     continue;
                 }
@@ -421,8 +450,7 @@ impl Search {
                     nodes: &mut self.nodes,
                     buckets: &mut self.buckets,
                     pending: &mut pending,
-                    parent: idx as u32,
-                    orth: node.orth,
+                    key: node.key,
                     diag: node.diag,
                     open,
                     closed,
@@ -504,19 +532,84 @@ impl Search {
             return None;
         }
         let node = self.nodes[goal];
-        let n_steps = (node.orth + node.diag) as usize;
+        let n_steps = (node.orth() + node.diag) as usize;
         let mut cells = Vec::with_capacity(n_steps);
         let mut idx = goal;
         while idx != start {
             cells.push(self.cell(idx));
-            idx = self.nodes[idx].parent as usize;
+            idx = self.parent(idx)?;
         }
         cells.reverse();
         debug_assert_eq!(cells.len(), n_steps);
         Some(Path {
             cells,
-            cost: cost_of(node.orth, node.diag),
+            cost: node.cost(),
         })
+    }
+
+    /// The parent of the reached cell `idx` (not the start) in the last search.
+    fn parent(&self, idx: usize) -> Option<usize> {
+        if self.canonical {
+            self.canonical_parent(idx)
+        } else {
+            self.parents.get(idx).map(|&p| p as usize)
+        }
+    }
+
+    /// True if the last search entered cell `idx` (open or settled).
+    fn seen(&self, idx: usize) -> bool {
+        let stamp = self.nodes[idx].stamp;
+        stamp == self.open || stamp == self.closed()
+    }
+
+    /// The parent the heap search would give the cell `idx` (not the start), settled by
+    /// [`Search::dijkstra`]: of the neighbours one allowed step away whose key plus that step
+    /// is `idx`'s key, the one with the smallest `(key, index)`.
+    ///
+    /// Why these are exactly the heap search's candidates: such a neighbour `m` has a smaller
+    /// key than `idx`, hence a smaller whole-cell bucket, so it was settled and relaxed its
+    /// passable neighbours; an open node whose key is not final lies in a later bucket than
+    /// `idx` and cannot match. The step from `m` is allowed when, for a diagonal, both
+    /// orthogonal cells between them are passable: each of them is a neighbour of the
+    /// settled `m`, so it was entered if and only if it is passable (the start excepted,
+    /// which is always entered: its passability is kept aside).
+    fn canonical_parent(&self, idx: usize) -> Option<usize> {
+        let (w, h) = (self.width as i32, self.height as i32);
+        let c = self.cell(idx);
+        let key = self.nodes[idx].key;
+        let start = self.start.map(|s| s as usize);
+        let passable = |x: i32, y: i32| {
+            let i = y as usize * w as usize + x as usize;
+            if Some(i) == start {
+                self.start_passable
+            } else {
+                self.seen(i)
+            }
+        };
+        let mut best: Option<(u64, usize)> = None;
+        for (k, &(dx, dy)) in N8.iter().enumerate() {
+            let (mx, my) = (c.x - dx, c.y - dy);
+            if mx < 0 || my < 0 || mx >= w || my >= h {
+                continue;
+            }
+            let m = my as usize * w as usize + mx as usize;
+            if !self.seen(m) {
+                continue;
+            }
+            let diagonal = k >= 4;
+            let step = if diagonal { DIAG } else { ORTH };
+            if self.nodes[m].key + step != key {
+                continue;
+            }
+            if diagonal && !(passable(c.x, my) && passable(mx, c.y)) {
+                continue;
+            }
+            let candidate = (self.nodes[m].key, m);
+            if best.is_none_or(|b| candidate < b) {
+                best = Some(candidate);
+            }
+        }
+        best.map(|(_, m)| m)
     }
 }
 
@@ -544,14 +637,10 @@ impl Planner {
         goal: Cell,
         traversal: Traversal,
     ) -> Option<Path> {
-        let cells = belief.cells();
-        self.astar_by(
-            belief.width(),
-            belief.height(),
-            |i| traversal.passable(cells[i]),
-            start,
-            goal,
-        )
+        let (w, h) = (belief.width(), belief.height());
+        crate::with_passable!(traversal, belief.cells(), |passable| {
+            self.astar_by(w, h, passable, start, goal)
+        })
     }
 
     /// The shortest path on a `width` x `height` grid whose passable cells are those where
@@ -610,16 +699,12 @@ impl Planner {
                 self.goal_mark[belief.index_of(c)] = self.goal_epoch;
             }
         }
-        let cells = belief.cells();
         let (marks, epoch) = (&self.goal_mark, self.goal_epoch);
-        Self::nearest_in(
-            &mut self.search,
-            belief.width(),
-            belief.height(),
-            |i| traversal.passable(cells[i]),
-            start,
-            |i| marks[i] == epoch,
-        )
+        let (w, h) = (belief.width(), belief.height());
+        let search = &mut self.search;
+        crate::with_passable!(traversal, belief.cells(), |passable| {
+            Self::nearest_in(search, w, h, passable, start, |i| marks[i] == epoch)
+        })
     }
 
     /// The cheapest path from `start` to any cell where `is_goal(row-major index)` holds, on
@@ -676,13 +761,10 @@ impl Reachable {
 
     /// Fills from `start` over `belief` cells passable under `traversal`.
     pub fn compute(&mut self, belief: &BeliefGrid, start: Cell, traversal: Traversal) {
-        let cells = belief.cells();
-        self.compute_by(
-            belief.width(),
-            belief.height(),
-            |i| traversal.passable(cells[i]),
-            start,
-        );
+        let (w, h) = (belief.width(), belief.height());
+        crate::with_passable!(traversal, belief.cells(), |passable| {
+            self.compute_by(w, h, passable, start)
+        });
     }
 
     /// Fills from `start` on a `width` x `height` grid with passability `passable`. A start
@@ -794,14 +876,10 @@ impl DistanceField {
 
     /// Computes the costs from `start` over `belief` cells passable under `traversal`.
     pub fn compute(&mut self, belief: &BeliefGrid, start: Cell, traversal: Traversal) {
-        let cells = belief.cells();
-        self.compute_by(
-            belief.width(),
-            belief.height(),
-            |i| traversal.passable(cells[i]),
-            start,
-            f64::INFINITY,
-        );
+        let (w, h) = (belief.width(), belief.height());
+        crate::with_passable!(traversal, belief.cells(), |passable| {
+            self.compute_by(w, h, passable, start, f64::INFINITY)
+        });
     }
 
     /// Computes the costs from `start` on a `width` x `height` grid with passability
@@ -831,10 +909,9 @@ impl DistanceField {
     /// unreachable, or beyond the cutoff.
     pub fn dist(&self, c: Cell) -> Option<f64> {
         let idx = self.search.index(c)?;
-        self.search.settled(idx).then(|| {
-            let node = self.search.nodes[idx];
-            cost_of(node.orth, node.diag)
-        })
+        self.search
+            .settled(idx)
+            .then(|| self.search.nodes[idx].cost())
     }
 
     /// A shortest path from the start to `c` (same cost as [`DistanceField::dist`]).
@@ -853,16 +930,12 @@ impl DistanceField {
             if !self.search.settled(idx) {
                 continue;
             }
-            let node = self.search.nodes[idx];
-            let key = (key_of(node.orth, node.diag), idx);
+            let key = (self.search.nodes[idx].key, idx);
             if best.is_none_or(|b| key < b) {
                 best = Some(key);
             }
         }
-        best.map(|(_, idx)| {
-            let node = self.search.nodes[idx];
-            (self.search.cell(idx), cost_of(node.orth, node.diag))
-        })
+        best.map(|(_, idx)| (self.search.cell(idx), self.search.nodes[idx].cost()))
     }
 
     /// The costs as a grid (`None` where unreachable), for rendering and debugging.
@@ -870,8 +943,7 @@ impl DistanceField {
         let mut grid = Grid::new(self.search.width, self.search.height, None);
         for idx in 0..grid.len() {
             if self.search.settled(idx) {
-                let node = self.search.nodes[idx];
-                grid[idx] = Some(cost_of(node.orth, node.diag));
+                grid[idx] = Some(self.search.nodes[idx].cost());
             }
         }
         grid
@@ -889,6 +961,137 @@ mod tests {
     #[test]
     fn diagonal_cost_constant_is_rounded_sqrt2_in_fixed_point() {
         assert_eq!(DIAG, (SQRT_2 * ORTH as f64).round() as u64);
+    }
+
+    /// Which cells each traversal may enter, and the same answer from the compiled test
+    /// of [`with_passable!`].
+    #[test]
+    fn each_traversal_enters_the_cells_it_names() {
+        let cells = [Belief::Unknown, Belief::Free, Belief::Occupied];
+        let want = [
+            (Traversal::KnownFree, [false, true, false]),
+            (Traversal::Optimistic, [true, true, false]),
+        ];
+        for (traversal, expected) in want {
+            let direct: Vec<bool> = cells.iter().map(|&b| traversal.passable(b)).collect();
+            assert_eq!(direct, expected, "{traversal:?}");
+            let compiled: Vec<bool> =
+                crate::with_passable!(traversal, &cells, |passable| (0..3).map(passable).collect());
+            assert_eq!(compiled, expected, "{traversal:?}");
+        }
+    }
+
+    /// Searches from or to a cell just outside the grid (whose row-major index would land
+    /// inside it) find nothing, and a cutoff equal to a path's cost keeps that path, in the
+    /// heap search and in the bucket search alike.
+    #[test]
+    fn searches_respect_the_grid_edges_and_an_exact_cutoff() {
+        let row = belief_from_ascii(
+            "
+            .........
+            .........
+            ",
+        );
+        let mut planner = Planner::new();
+        let k = Traversal::KnownFree;
+        assert!(
+            planner
+                .astar(&row, Cell::new(0, 0), Cell::new(9, 0), k)
+                .is_none()
+        );
+        assert!(
+            planner
+                .astar(&row, Cell::new(9, 0), Cell::new(0, 1), k)
+                .is_none()
+        );
+        assert!(
+            planner
+                .astar(&row, Cell::new(0, 0), Cell::new(0, 2), k)
+                .is_none()
+        );
+        let far = |i: usize| i == 3;
+        let passable = |_: usize| true;
+        for (cutoff, want) in [(3.0, Some(3)), (3.0 - 1e-6, None)] {
+            let mut heap = Search::default();
+            heap.begin(9, 2);
+            assert_eq!(
+                heap.run(passable, 0, |_, _| 0, far, cutoff),
+                want,
+                "heap, {cutoff}"
+            );
+            let mut bucket = Search::default();
+            bucket.begin(9, 2);
+            assert_eq!(
+                bucket.dijkstra(passable, 0, Some(far), cutoff),
+                want,
+                "bucket, {cutoff}"
+            );
+        }
+    }
+
+    /// The reachable set at the grid's edges: a start just outside it, a cell at the east
+    /// edge whose next index is the following row's first cell, calls before any fill or
+    /// beyond the grid, and a blocked cell beside the set.
+    #[test]
+    fn reachable_sets_stop_at_the_grid_edges() {
+        let (w, h) = (3u32, 2u32);
+        let mut open = [false; 6];
+        open[3] = true; // (0, 1)
+        let mut reach = Reachable::new();
+        reach.grow_by(|i| open[i], 3);
+        assert!(!reach.contains_index(3), "grown before any fill");
+        for start in [Cell::new(3, 0), Cell::new(0, 2)] {
+            reach.compute_by(w, h, |i| open[i], start);
+            assert!((0..6).all(|i| !reach.contains_index(i)), "from {start}");
+        }
+        reach.compute_by(w, h, |i| open[i], Cell::new(0, 1));
+        assert!(reach.contains_index(3));
+        assert!(reach.contains(Cell::new(0, 1)));
+        assert!(
+            !reach.contains(Cell::new(3, 0)),
+            "a cell beyond the east edge"
+        );
+        assert!(!reach.contains(Cell::new(0, 2)), "a cell below the grid");
+        // (2, 0) is at the east edge: index 3 follows it but is not its neighbour.
+        open[2] = true;
+        reach.grow_by(|i| open[i], 2);
+        assert!(!reach.contains_index(2), "joined across the edge");
+        reach.grow_by(|i| open[i], 6);
+        // (0, 0) touches the set but is not passable: it stays out.
+        reach.grow_by(|i| open[i], 0);
+        assert_eq!((0..6).filter(|&i| reach.contains_index(i)).count(), 1);
+    }
+
+    /// `Reachable::compute` over a belief map: known-free cells only, or through unknown
+    /// ones when planning optimistically.
+    #[test]
+    fn the_reachable_set_of_a_belief_follows_the_traversal() {
+        let belief = belief_from_ascii(
+            "
+            ..?..
+            ###.#
+            ",
+        );
+        let mut reach = Reachable::new();
+        let count = |r: &Reachable| (0..belief.len()).filter(|&i| r.contains_index(i)).count();
+        reach.compute(&belief, Cell::new(0, 0), Traversal::KnownFree);
+        assert_eq!(count(&reach), 2);
+        reach.compute(&belief, Cell::new(0, 0), Traversal::Optimistic);
+        assert_eq!(count(&reach), 6);
+        assert!(reach.contains(Cell::new(3, 1)));
+    }
+
+    #[test]
+    fn nearest_by_finds_the_nearest_goal_of_a_predicate() {
+        let cells = [true, true, true, true, false, true];
+        let mut planner = Planner::new();
+        let path = planner
+            .nearest_by(6, 1, |i| cells[i], Cell::new(0, 0), |i| i >= 2)
+            .expect("a goal is reachable");
+        assert_eq!(path.cells, [Cell::new(1, 0), Cell::new(2, 0)]);
+        assert_eq!(path.cost, 2.0);
+        let none = planner.nearest_by(6, 1, |i| cells[i], Cell::new(0, 0), |i| i == 5);
+        assert_eq!(none, None, "behind the wall");
     }
 
     /// Draws `path` on the map: `S` start, `*` path cells, `G` goal.
@@ -944,6 +1147,87 @@ mod tests {
                 cost 10.0000
             "#]],
         );
+    }
+
+    /// In an open room many paths are equally short; which one A* returns follows from its
+    /// heuristic and its tie-breaking (deeper nodes first, then lower indices), and the
+    /// robots walk it, so it is pinned here.
+    #[test]
+    fn astar_picks_one_of_many_equally_short_paths_in_an_open_room() {
+        check_path(
+            "
+            ........
+            ........
+            ........
+            ........
+            ........
+            ",
+            Cell::new(0, 0),
+            Cell::new(7, 3),
+            Traversal::KnownFree,
+            expect![[r#"
+                S****...
+                .....*..
+                ......*.
+                .......G
+                ........
+                cost 8.2426
+            "#]],
+        );
+    }
+
+    /// Among heap entries of equal f, A* expands the deeper one first (`open_entry`): in an
+    /// open room, where the heuristic is exact, it then walks straight down one shortest
+    /// path and settles little more than that path's cells.
+    #[test]
+    fn astar_expands_deeper_nodes_first_among_equal_estimates() {
+        let belief = belief_from_ascii(
+            "
+            ..........
+            ..........
+            ..........
+            ..........
+            ..........
+            ..........
+            ",
+        );
+        let mut planner = Planner::new();
+        let path = planner
+            .astar(
+                &belief,
+                Cell::new(0, 0),
+                Cell::new(9, 4),
+                Traversal::KnownFree,
+            )
+            .expect("open room");
+        let settled = (0..belief.len())
+            .filter(|&i| planner.search.settled(i))
+            .count();
+        assert!(settled <= path.cells.len() + 1, "settled {settled} cells");
+    }
+
+    /// The A* heuristic is the exact path length where nothing is in the way: the keys a
+    /// full search settles on an open grid.
+    #[test]
+    fn the_heuristic_is_the_obstacle_free_path_length() {
+        let (w, h) = (7u32, 5u32);
+        for start in [Cell::new(0, 0), Cell::new(3, 2), Cell::new(6, 1)] {
+            let mut search = Search::default();
+            search.begin(w, h);
+            let start_idx = search.index(start).expect("inside");
+            let no_goal: Option<fn(usize) -> bool> = None;
+            search.dijkstra(|_| true, start_idx, no_goal, f64::INFINITY);
+            for y in 0..h as i32 {
+                for x in 0..w as i32 {
+                    let idx = search.index(Cell::new(x, y)).expect("inside");
+                    assert_eq!(
+                        search.nodes[idx].key,
+                        octile_key(start.x, start.y, x, y),
+                        "from {start} to ({x}, {y})"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
@@ -1064,6 +1348,10 @@ mod tests {
         assert_eq!(field.dist(Cell::new(3, 0)), Some(3.0));
         assert_eq!(field.dist(Cell::new(4, 0)), None);
         assert_eq!(field.start(), Some(Cell::new(0, 0)));
+        field.compute_by(9, 1, |i| cells[i] == Belief::Free, Cell::new(5, 0), 3.0);
+        assert_eq!(field.start(), Some(Cell::new(5, 0)));
+        assert_eq!(field.dist(Cell::new(2, 0)), Some(3.0));
+        assert_eq!(field.dist(Cell::new(1, 0)), None);
         let diagonal = belief_from_ascii(
             "
             ...
@@ -1229,7 +1517,10 @@ mod tests {
                 prop_assert_eq!(heap.settled(idx), bucket.settled(idx), "cell {}", idx);
                 if heap.settled(idx) {
                     let (p, q) = (heap.nodes[idx], bucket.nodes[idx]);
-                    prop_assert_eq!((p.orth, p.diag, p.parent), (q.orth, q.diag, q.parent));
+                    prop_assert_eq!((p.key, p.diag), (q.key, q.diag));
+                    if idx != start_idx {
+                        prop_assert_eq!(heap.parent(idx), bucket.parent(idx), "cell {}", idx);
+                    }
                 }
             }
             heap.begin(w, h);

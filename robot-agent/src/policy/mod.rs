@@ -154,14 +154,12 @@ impl<'a> DecisionCtx<'a> {
         let v = &self.view;
         let (belief, frontiers, traversal) = (v.belief, v.frontiers, v.traversal);
         let pose_idx = belief.contains(v.pose).then(|| belief.index_of(v.pose));
-        let cells = belief.cells();
-        let path = self.scratch.planner.nearest_by(
-            belief.width(),
-            belief.height(),
-            |i| traversal.passable(cells[i]),
-            v.pose,
-            |i| Some(i) != pose_idx && frontiers.contains_index(i),
-        )?;
+        let (w, h, pose) = (belief.width(), belief.height(), v.pose);
+        let is_goal = |i| Some(i) != pose_idx && frontiers.contains_index(i);
+        let planner = &mut *self.scratch.planner;
+        let path = shared::with_passable!(traversal, belief.cells(), |passable| {
+            planner.nearest_by(w, h, passable, pose, is_goal)
+        })?;
         let target = *path.cells.last()?;
         self.found = Some(path);
         Some(target)
@@ -197,14 +195,10 @@ pub fn shortest_path(
         return None;
     }
     let goal_idx = belief.index_of(goal);
-    let cells = belief.cells();
-    planner.nearest_by(
-        belief.width(),
-        belief.height(),
-        |i| traversal.passable(cells[i]),
-        start,
-        |i| i == goal_idx,
-    )
+    let (w, h) = (belief.width(), belief.height());
+    shared::with_passable!(traversal, belief.cells(), |passable| {
+        planner.nearest_by(w, h, passable, start, |i| i == goal_idx)
+    })
 }
 
 /// A policy's decision.
