@@ -34,7 +34,9 @@ use rand_chacha::ChaCha8Rng;
 use shared::config::{Fault, MapEncoding, Novelty, PlanMode, PolicyKind, RunConfig, Schedule};
 use shared::frontier::FrontierSet;
 use shared::grid::{Belief, BeliefGrid, Cell, Grid};
-use shared::mapcodec::{MapDecodeError, decode_delta, decode_full, encode_delta, encode_full};
+use shared::mapcodec::{
+    MapDecodeError, decode_delta, encode_delta, encode_full, fill_unknown_full,
+};
 use shared::msg::{
     EpisodeMode, IntentFlags, IntentHeader, IntentKind, LinkFlags, MapCoding, PeerHeader, PeerKind,
     RobotId, StartInfo, StepEnd, WakeFlags, WakeHeader, WakeKind, WakeView, pack_cell,
@@ -715,25 +717,27 @@ impl Agent {
         if h.width != self.belief.width() || h.height != self.belief.height() {
             return Err(MapDecodeError::WrongSize(m.payload.len(), n));
         }
-        let belief = &mut self.belief;
         let stamp = &mut self.stamp;
         let source = &mut self.source;
         let changed_cells = &mut self.changed;
         let from = source_tag(h.from);
         let mut changed = false;
-        let sink = |idx: usize, b: Belief| {
-            if b.is_known() && belief[idx] == Belief::Unknown {
-                belief[idx] = b;
-                stamp[idx] = seq;
-                source[idx] = from;
-                changed_cells.push(idx as u32);
-                changed = true;
-            }
+        let mut filled = |idx: usize| {
+            stamp[idx] = seq;
+            source[idx] = from;
+            changed_cells.push(idx as u32);
+            changed = true;
         };
         if h.coding == MapCoding::Delta as u32 {
-            decode_delta(&m.payload, n, sink)?;
+            let belief = &mut self.belief;
+            decode_delta(&m.payload, n, |idx, b| {
+                if b.is_known() && belief[idx] == Belief::Unknown {
+                    belief[idx] = b;
+                    filled(idx);
+                }
+            })?;
         } else {
-            decode_full(&m.payload, n, sink)?;
+            fill_unknown_full(&m.payload, self.belief.cells_mut(), |idx, _| filled(idx))?;
         }
         if changed {
             self.dirty = true;

@@ -127,6 +127,52 @@ pub fn decode_full(
     Ok(())
 }
 
+/// Fills the unknown cells of the receiver's `belief` from a full map message, the merge
+/// rule "known beats unknown": every cell unknown in `belief` and known in the message
+/// takes the message's value, and `on_fill(index, value)` is called for it (in index
+/// order). The same cells as [`decode_full`] followed by that rule, without a call per
+/// known cell of the message. A message that is refused changes nothing and calls
+/// `on_fill` for no cell.
+pub fn fill_unknown_full(
+    bytes: &[u8],
+    belief: &mut [Belief],
+    mut on_fill: impl FnMut(usize, Belief),
+) -> Result<(), MapDecodeError> {
+    if bytes.len() != belief.len() {
+        return Err(MapDecodeError::WrongSize(bytes.len(), belief.len()));
+    }
+    // The largest byte is found without an early exit, so the check runs over whole
+    // vectors; only a message that holds a bad code is searched for it.
+    if bytes.iter().fold(0u8, |m, &b| m.max(b)) > 2 {
+        let bad = bytes.iter().copied().find(|&b| b > 2).unwrap_or(3);
+        return Err(MapDecodeError::BadCode(bad));
+    }
+    // Per block of 64 cells, a branch-free test (one that vectorizes) of whether any cell
+    // is to be filled, unknown here and known in the message; only such blocks are
+    // visited cell by cell.
+    const BLOCK: usize = 64;
+    for (k, (mine, theirs)) in belief
+        .chunks_mut(BLOCK)
+        .zip(bytes.chunks(BLOCK))
+        .enumerate()
+    {
+        let fills = mine.iter().zip(theirs).fold(0u8, |acc, (cell, &code)| {
+            acc | (code & u8::from(*cell == Belief::Unknown).wrapping_neg())
+        });
+        if fills == 0 {
+            continue;
+        }
+        for (j, (cell, &code)) in mine.iter_mut().zip(theirs).enumerate() {
+            if *cell == Belief::Unknown && code != 0 {
+                let b = Belief::from_code(code);
+                *cell = b;
+                on_fill(k * BLOCK + j, b);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Calls `sink(index, belief)` for every cell of a delta message. A message that is
 /// refused calls `sink` for no cell.
 pub fn decode_delta(
@@ -177,6 +223,37 @@ mod tests {
     fn grid_from(codes: &[u8], width: u32) -> BeliefGrid {
         let cells = codes.iter().map(|&c| Belief::from_code(c % 3)).collect();
         Grid::from_vec(width, codes.len() as u32 / width, cells).expect("size")
+    }
+
+    /// The block test of [`fill_unknown_full`] on what maps are made of: blocks the
+    /// receiver knows entirely, blocks unknown to both, single fills at a block's last cell
+    /// and at the map's last cell (in a partial final block), and refused messages.
+    #[test]
+    fn filling_skips_nothing_it_should_fill_in_uniform_blocks() {
+        let n = 64 * 3 + 10;
+        let mut mine = vec![Belief::Unknown; n];
+        mine[..64].fill(Belief::Free);
+        let mut message = vec![0u8; n];
+        message[..64].fill(2);
+        message[127] = 2;
+        message[n - 1] = 1;
+        let mut filled = Vec::new();
+        fill_unknown_full(&message, &mut mine, |i, b| filled.push((i, b))).expect("valid");
+        assert_eq!(filled, [(127, Belief::Occupied), (n - 1, Belief::Free)]);
+        assert!(mine[..64].iter().all(|&b| b == Belief::Free));
+        assert_eq!(mine.iter().filter(|b| b.is_known()).count(), 66);
+        let before = mine.clone();
+        for bad in [255u8, 3] {
+            let mut m = message.clone();
+            m[n - 1] = bad;
+            let got = fill_unknown_full(&m, &mut mine, |_, _| panic!("filled"));
+            assert_eq!(got, Err(MapDecodeError::BadCode(bad)));
+        }
+        let mut long = message.clone();
+        long.push(1);
+        let got = fill_unknown_full(&long, &mut mine, |_, _| panic!("filled"));
+        assert_eq!(got, Err(MapDecodeError::WrongSize(n + 1, n)));
+        assert_eq!(mine, before);
     }
 
     #[test]
@@ -301,6 +378,45 @@ mod tests {
     }
 
     proptest! {
+        /// Filling the unknown cells of a belief from a full message equals decoding it and
+        /// applying "known beats unknown" cell by cell; a refused message changes nothing.
+        #[test]
+        fn filling_unknown_cells_equals_decoding_then_merging(
+            mine in proptest::collection::vec(0u8..3, 1..300),
+            theirs in proptest::collection::vec(0u8..4, 300),
+            bad in any::<bool>(),
+        ) {
+            let n = mine.len();
+            let mut message: Vec<u8> = theirs[..n].iter().map(|&c| c % 3).collect();
+            if bad {
+                message[n / 2] = 3;
+            }
+            let before: Vec<Belief> = mine.iter().map(|&c| Belief::from_code(c)).collect();
+            let mut want = before.clone();
+            let mut want_filled = Vec::new();
+            let decoded = decode_full(&message, n, |i, b| {
+                if want[i] == Belief::Unknown {
+                    want[i] = b;
+                    want_filled.push((i, b));
+                }
+            });
+            let mut got = before.clone();
+            let mut filled = Vec::new();
+            let result = fill_unknown_full(&message, &mut got, |i, b| filled.push((i, b)));
+            prop_assert_eq!(&result, &decoded);
+            prop_assert_eq!(result.is_err(), bad);
+            prop_assert_eq!(&filled, &want_filled);
+            prop_assert_eq!(&got, &want);
+            if bad {
+                prop_assert_eq!(&got, &before);
+            }
+            let mut short = before.clone();
+            prop_assert_eq!(
+                fill_unknown_full(&message[1..], &mut short, |_, _| {}),
+                Err(MapDecodeError::WrongSize(n - 1, n))
+            );
+        }
+
         #[test]
         fn delta_round_trips_exactly_the_selected_cells(
             codes in proptest::collection::vec(0u8..3, 1..400),
