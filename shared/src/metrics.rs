@@ -114,6 +114,10 @@ pub struct RobotResult {
     pub start: [i32; 2],
     /// Cells walked (diagonal steps count sqrt(2)).
     pub distance_cells: f64,
+    /// Steps taken, each counting 1 whether orthogonal or diagonal: the reference code's
+    /// distance (`len(path)` summed over its A* paths).
+    #[serde(default)]
+    pub moves: u64,
     /// Decisions taken.
     pub decisions: u64,
     /// Bytes of map messages sent.
@@ -149,6 +153,9 @@ pub struct EpisodeResult {
     pub distance_m: f64,
     /// Per-robot cells walked, by robot index.
     pub per_robot_distance: Vec<f64>,
+    /// Sum over robots of steps taken, diagonal or not (see [`RobotResult::moves`]).
+    #[serde(default)]
+    pub moves: u64,
     /// Bytes of map messages sent (headers included).
     pub bytes_map: u64,
     /// Bytes of position messages sent (headers included).

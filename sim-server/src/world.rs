@@ -189,6 +189,8 @@ struct Robot {
     batch: WakeWriter,
     reasons: WakeReasons,
     distance: f64,
+    /// Steps taken (each counts 1).
+    moves: u64,
     alive: bool,
     failed_at: Option<u64>,
     rejected: u64,
@@ -278,6 +280,7 @@ impl World {
                 batch: WakeWriter::default(),
                 reasons: WakeReasons::NONE,
                 distance: 0.0,
+                moves: 0,
                 alive: true,
                 failed_at: None,
                 rejected: 0,
@@ -424,6 +427,7 @@ impl World {
             if step_allowed(r.pose, next, free) {
                 if next != r.pose {
                     r.distance += r.pose.step_length(next);
+                    r.moves += 1;
                     r.heading = f64::from(-(next.y - r.pose.y)).atan2(f64::from(next.x - r.pose.x));
                     r.pose = next;
                     moved = true;
@@ -727,6 +731,7 @@ impl World {
                 robot: RobotId::from_index(i),
                 start: [r.start.x, r.start.y],
                 distance_cells: r.distance,
+                moves: r.moves,
                 decisions: u64::from(r.last.decisions),
                 bytes_map: r.last.bytes_map,
                 bytes_position: r.last.bytes_position,
@@ -750,6 +755,7 @@ impl World {
             distance_cells,
             distance_m: distance_cells * res,
             per_robot_distance: per_robot.iter().map(|r| r.distance_cells).collect(),
+            moves: per_robot.iter().map(|r| r.moves).sum(),
             bytes_map,
             bytes_position,
             bytes_total: bytes_map + bytes_position,

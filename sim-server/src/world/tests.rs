@@ -175,6 +175,62 @@ fn a_step_into_a_wall_is_rejected_and_counted() {
     assert!(out.trails[0].iter().all(|&c| c == start));
 }
 
+/// A scripted walk of three orthogonal and two diagonal steps: the path length counts a
+/// diagonal as sqrt(2), the moves count every step as one (the reference's measure).
+#[test]
+fn moves_count_steps_and_distance_counts_diagonals_as_sqrt2() {
+    let map = two_rooms();
+    let width = map.truth.width() as i32;
+    let cfg = RunConfig {
+        robots: 1,
+        max_ticks: 30,
+        ..RunConfig::default()
+    };
+    let world = World::new(map, cfg).expect("world");
+    let start = world.starts()[0];
+    // Stay inside the robot's room (x 1..=14 or 16..=28, y 1..=10): four steps along x
+    // and three along y, away from the nearer walls.
+    let room_left = if start.x < 15 { 1 } else { 16 };
+    let dx = if start.x - room_left >= 4 { -1 } else { 1 };
+    let dy = if start.y > 3 { -1 } else { 1 };
+    let steps = [(dx, 0), (dx, 0), (dx, dy), (0, dy), (dx, dy)];
+    let mut cells = Vec::new();
+    let mut at = start;
+    for (sx, sy) in steps {
+        at = Cell::new(at.x + sx, at.y + sy);
+        cells.push((at.y * width + at.x) as u32);
+    }
+    let mut sent = false;
+    let mut t = Scripted {
+        script: move |_, _, _| {
+            if sent {
+                (Vec::new(), true)
+            } else {
+                sent = true;
+                (cells.clone(), false)
+            }
+        },
+        fail: Vec::new(),
+        seen_links: Vec::new(),
+    };
+    let out = world.run(&mut t).expect("runs");
+    assert_eq!(
+        out.result.rejected_intents, 0,
+        "from {start:?}: {:?}",
+        out.trails[0]
+    );
+    let robot = &out.result.per_robot[0];
+    assert_eq!(robot.moves, 5);
+    assert_eq!(out.result.moves, 5);
+    let expected = 3.0 + 2.0 * std::f64::consts::SQRT_2;
+    assert!(
+        (robot.distance_cells - expected).abs() < 1e-9,
+        "{}",
+        robot.distance_cells
+    );
+    assert_eq!(out.trails[0].last(), Some(&at));
+}
+
 /// Whether robots `d` apart have any link (map or position) under `comm`.
 fn want_listed(comm: CommModel, d: f64, d1: f64, d2: f64) -> bool {
     match comm {

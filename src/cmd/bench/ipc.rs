@@ -751,13 +751,9 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
         tick: results.tick,
         peer: results.peer,
     };
-    print_report(&doc, &args.out);
+    print_report(&doc);
     let json = serde_json::to_string_pretty(&doc).context("serialising the report")?;
-    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    std::fs::write(&args.out, json + "\n")
-        .with_context(|| format!("writing {}", args.out.display()))?;
+    super::write_report(&args.out, &json)?;
     if !doc.leftovers.is_empty() {
         bail!(
             "run {run_id} left /dev/shm objects after cleanup: {:?}",
@@ -767,7 +763,7 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
     Ok(())
 }
 
-fn print_report(doc: &BenchDoc, out: &Path) {
+fn print_report(doc: &BenchDoc) {
     println!(
         "dme bench ipc: {} x {}, {}; load average at start: {}",
         doc.machine.nproc, doc.machine.model_name, doc.machine.kernel, doc.machine.load_average
@@ -797,10 +793,8 @@ fn print_report(doc: &BenchDoc, out: &Path) {
         format!("{:?}", doc.leftovers)
     };
     println!(
-        "run {} took {:.1} s; /dev/shm leftovers after cleanup: {leftovers}; report: {}",
-        doc.run_id,
-        doc.elapsed_s,
-        out.display()
+        "run {} took {:.1} s; /dev/shm leftovers after cleanup: {leftovers}",
+        doc.run_id, doc.elapsed_s
     );
 }
 

@@ -1,5 +1,9 @@
 //! `dme bench`: measurements that report ratios against a baseline measured in the same run.
 
+use std::path::Path;
+
+use anyhow::Context;
+
 pub mod ipc;
 pub mod sim;
 pub mod train;
@@ -24,4 +28,16 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Sim(args) => sim::run(&args),
         BenchCommand::Train(args) => train::run(&args),
     }
+}
+
+/// Writes a benchmark's JSON report to `out` (its directory is created if missing) and
+/// says where.
+fn write_report(out: &Path, json: &str) -> anyhow::Result<()> {
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(out, format!("{json}\n"))
+        .with_context(|| format!("writing {}", out.display()))?;
+    println!("wrote {}", out.display());
+    Ok(())
 }

@@ -69,7 +69,7 @@ pub struct BenchSimArgs {
     #[arg(long)]
     pub quick: bool,
     /// JSON output file.
-    #[arg(long, default_value = "bench-sim.json")]
+    #[arg(long, default_value = "runs/bench-sim.json")]
     pub out: PathBuf,
 }
 
@@ -88,6 +88,8 @@ pub struct ReferenceRow {
     pub reached: u32,
     /// Mean total distance, cells.
     pub mean_distance_cells: f64,
+    /// Mean total steps, each counting 1 (the reference's distance measure).
+    pub mean_moves: f64,
     /// The reference's recorded median seconds per episode (greedy, 2 robots).
     pub reference_s: f64,
     /// Batch mode: median of the episodes' shares of the batch's wall time, seconds.
@@ -281,6 +283,8 @@ fn reference_row(
         reached: results.iter().filter(|r| r.reached_95).count() as u32,
         mean_distance_cells: results.iter().map(|r| r.distance_cells).sum::<f64>()
             / results.len().max(1) as f64,
+        mean_moves: results.iter().map(|r| r.moves as f64).sum::<f64>()
+            / results.len().max(1) as f64,
         reference_s,
         batch_median_s,
         batch_episode_median_s: median(&mut walls),
@@ -354,17 +358,18 @@ fn scale_row(
 /// The reference table printed by `dme bench sim`.
 pub fn reference_table(rows: &[ReferenceRow]) -> String {
     let mut s = String::from(
-        "map       policy     eps  ticks  reached  distance  ref s  batch ms  eps/s  x ref  command ms  x ref  inproc ms  x inproc\n",
+        "map       policy     eps  ticks  reached  distance  moves  ref s  batch ms  eps/s  x ref  command ms  x ref  inproc ms  x inproc\n",
     );
     for r in rows {
         s.push_str(&format!(
-            "{:<9} {:<9} {:>4} {:>6} {:>8} {:>9.0} {:>6.2} {:>9.2} {:>6.1} {:>6.0} {:>11.1} {:>6.0} {:>10.2} {:>9.2}\n",
+            "{:<9} {:<9} {:>4} {:>6} {:>8} {:>9.0} {:>6.0} {:>6.2} {:>9.2} {:>6.1} {:>6.0} {:>11.1} {:>6.0} {:>10.2} {:>9.2}\n",
             r.map,
             r.policy,
             r.episodes,
             r.median_ticks,
             r.reached,
             r.mean_distance_cells,
+            r.mean_moves,
             r.reference_s,
             1e3 * r.batch_median_s,
             r.batch_episodes_per_s,
@@ -449,6 +454,7 @@ pub fn run(args: &BenchSimArgs) -> Result<()> {
         command: shell_join(&std::env::args().collect::<Vec<_>>()),
         method: vec![
             format!("reference rows: 2 robots, comm lc, async schedule, seed 1, start configurations 0..{n_episodes} on each HouseExpo map; ref s = the reference Python simulator's recorded median per greedy (nearest-frontier) episode on that map, the same constant for every policy (no recorded timings exist for the others)"),
+            "distance = mean total path length in cells (diagonal steps count sqrt(2)); moves = mean total steps, each counting 1, the reference's own distance measure (the length of its A* paths)".into(),
             "batch ms = median of each episode's share of the wall time of one persistent episode service playing them all (from the previous episode's end, or from the processes' start, to its end); x ref = ref s / batch ms; eps/s = episodes / the batch's whole wall time, start-up and teardown included".into(),
             format!("command ms = median wall time of {n_commands} whole `dme explore` commands (spawn to exit: launcher, map loading, process start, episode, outputs, teardown); x ref = ref s / command ms"),
             "inproc ms = median of the same episodes in one thread without IPC (src/loopback.rs), the lower bound; x inproc = batch ms / inproc ms".into(),
@@ -468,8 +474,5 @@ pub fn run(args: &BenchSimArgs) -> Result<()> {
         "machine: load average at start {}",
         doc.machine.load_average
     );
-    std::fs::write(&args.out, serde_json::to_string_pretty(&doc)?)
-        .with_context(|| format!("writing {}", args.out.display()))?;
-    println!("wrote {}", args.out.display());
-    Ok(())
+    super::write_report(&args.out, &serde_json::to_string_pretty(&doc)?)
 }

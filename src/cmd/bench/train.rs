@@ -333,13 +333,7 @@ pub fn run(args: &BenchTrainArgs) -> Result<()> {
         ],
         rows,
     };
-    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    std::fs::write(&args.out, serde_json::to_string_pretty(&doc)?)
-        .with_context(|| format!("writing {}", args.out.display()))?;
-    println!("wrote {}", args.out.display());
-    Ok(())
+    super::write_report(&args.out, &serde_json::to_string_pretty(&doc)?)
 }
 
 fn print_table(rows: &[TrainRow]) {
