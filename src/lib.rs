@@ -11,7 +11,7 @@ pub mod loopback;
 pub mod plot;
 pub mod stats;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// Decentralized multi-robot exploration with deep reinforcement learning (DME-DRL), one
 /// OS process per robot over iceoryx2 shared memory.
@@ -57,6 +57,29 @@ pub enum Command {
     BenchPeer(cmd::bench::ipc::BenchPeerArgs),
 }
 
+/// Parses the process's command line (exits with clap's message on an error or for help).
+pub fn parse() -> Cli {
+    parse_from(std::env::args_os()).unwrap_or_else(|e| e.exit())
+}
+
+/// Parses `args` (the program name first). The plans that `dme eval --help` lists after
+/// its flags are generated (by building every suite's plan) only when help is asked for:
+/// every role process parses a command line too, and generating them took about as long
+/// as starting the process.
+pub fn parse_from(
+    args: impl IntoIterator<Item = impl Into<std::ffi::OsString>>,
+) -> Result<Cli, clap::Error> {
+    let args: Vec<std::ffi::OsString> = args.into_iter().map(Into::into).collect();
+    let wants_help = args.iter().skip(1).any(|a| a == "--help" || a == "help");
+    let mut command = Cli::command();
+    if wants_help {
+        command =
+            command.mut_subcommand("eval", |eval| eval.after_long_help(cmd::eval::plan_help()));
+    }
+    let matches = command.try_get_matches_from(args)?;
+    Cli::from_arg_matches(&matches)
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     // iceoryx2 warns on stderr when it cleans up a node that died before writing its
@@ -81,5 +104,22 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             launch::die_with_parent();
             robot_agent::run(&args)
         }
+    }
+}
+
+#[cfg(test)]
+mod parse_tests {
+    use super::parse_from;
+
+    #[test]
+    fn eval_help_lists_the_suites_plans_and_other_commands_parse_without_them() {
+        let help = parse_from(["dme", "eval", "--help"]).expect_err("help is shown");
+        assert_eq!(help.kind(), clap::error::ErrorKind::DisplayHelp);
+        let text = help.render().to_string();
+        for suite in ["--suite paper:", "--suite real:", "--suite validation:"] {
+            assert!(text.contains(suite), "{suite} missing from:\n{text}");
+        }
+        let cli = parse_from(["dme", "explore", "--robots", "3"]).expect("parses");
+        assert!(matches!(cli.command, super::Command::Explore(_)));
     }
 }

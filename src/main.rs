@@ -1,9 +1,7 @@
 //! Thin binary: parse the command line, run it, map an error to a non-zero exit code.
 
-use clap::Parser;
-
 fn main() -> std::process::ExitCode {
-    let cli = dme::Cli::parse();
+    let cli = dme::parse();
     match dme::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

@@ -24,7 +24,6 @@ const DEFAULT_ROBOTS: u32 = 3;
 
 /// Arguments of `dme eval`.
 #[derive(Debug, Clone, clap::Args)]
-#[command(after_long_help = plan_help())]
 pub struct EvalArgs {
     /// The experiment suite (its plans are below).
     #[arg(long, value_enum, default_value_t = Suite::Paper)]

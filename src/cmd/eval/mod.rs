@@ -20,7 +20,7 @@ mod suite;
 #[cfg(test)]
 mod tests;
 
-pub use args::EvalArgs;
+pub use args::{EvalArgs, plan_help};
 pub use suite::Suite;
 
 use crate::launch;
