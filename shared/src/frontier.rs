@@ -469,6 +469,54 @@ mod tests {
     }
 
     #[test]
+    fn a_set_is_empty_until_a_free_cell_touches_unknown() {
+        let known = belief_from_ascii(
+            "
+            ....
+            .#..
+            ",
+        );
+        assert!(FrontierSet::new(4, 2).is_empty());
+        assert!(FrontierSet::from_belief(&known).is_empty());
+        let open = belief_from_ascii(
+            "
+            ...?
+            .#..
+            ",
+        );
+        let set = FrontierSet::from_belief(&open);
+        assert!(!set.is_empty());
+        assert_eq!(set.len(), 2);
+    }
+
+    #[test]
+    fn cells_outside_the_grid_are_never_frontier_cells() {
+        // Frontier cells at (0, 1), (0, 2) and (3, 0): where a cell just outside the grid
+        // would land if its coordinates were folded into a row-major index.
+        let set = FrontierSet::from_belief(&belief_from_ascii(
+            "
+            ....
+            .???
+            .??.
+            ....
+            ",
+        ));
+        for c in [Cell::new(0, 1), Cell::new(0, 2), Cell::new(3, 0)] {
+            assert!(set.contains(c), "{c}");
+        }
+        for c in [
+            Cell::new(4, 0),
+            Cell::new(4, 1),
+            Cell::new(-1, 1),
+            Cell::new(1, -1),
+            Cell::new(0, 4),
+            Cell::new(-1, -1),
+        ] {
+            assert!(!set.contains(c), "{c}");
+        }
+    }
+
+    #[test]
     fn diagonal_unknown_and_grid_border_do_not_make_frontiers() {
         check_frontiers(
             "
@@ -540,6 +588,21 @@ mod tests {
         assert_eq!(out, cluster_frontiers(&belief, &cells));
         assert_eq!(out.len(), 1);
         assert_eq!(out[0].representative(), Some(Cell::new(2, 1)));
+    }
+
+    #[test]
+    fn the_representative_is_the_member_nearest_the_centroid_first_in_row_major_order() {
+        let row = |xs: &[i32], y: i32| Frontier {
+            cells: xs.iter().map(|&x| Cell::new(x, y)).collect(),
+            centroid: (
+                f64::from(xs.iter().sum::<i32>()) / xs.len() as f64,
+                f64::from(y),
+            ),
+        };
+        // (0, 3) and (2, 3) are equally near the centroid (1, 3): the first one wins.
+        assert_eq!(row(&[0, 2], 3).representative(), Some(Cell::new(0, 3)));
+        assert_eq!(row(&[0, 2, 7], 3).representative(), Some(Cell::new(2, 3)));
+        assert_eq!(Frontier::default().representative(), None);
     }
 
     /// Draws the sector digit of every cell of a `size` x `size` patch around its centre `R`.
@@ -672,6 +735,7 @@ mod tests {
                 prop_assert_eq!(&scratch, &expected);
                 prop_assert_eq!(&set.iter().collect::<Vec<_>>(), &expected);
                 prop_assert_eq!(set.len(), expected.len());
+                prop_assert_eq!(set.is_empty(), expected.is_empty());
                 for (c, _) in belief.iter() {
                     prop_assert_eq!(set.contains(c), is_frontier(&belief, c));
                 }

@@ -173,9 +173,11 @@ impl ReplaySpec {
         }
     }
 
-    /// Heap bytes one stored round of the whole team takes.
+    /// Heap bytes one stored round of the whole team takes: per robot its frame, its
+    /// vector (`f32`), its mask and action (one byte each), its reward (`f32`) and its
+    /// ticks (`u32`).
     pub fn bytes_per_round(&self) -> usize {
-        self.n_robots * (self.frame_len() + 4 * self.vector_len + 1 + 1 + 4)
+        self.n_robots * (self.frame_len() + 4 * self.vector_len + 1 + 1 + 4 + 4)
     }
 }
 

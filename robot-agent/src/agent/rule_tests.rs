@@ -2,10 +2,11 @@
 //! the trajectory records, each driven by hand-made wake-ups (written against the mutants
 //! the robot-agent library's tests used to miss: docs/RESULTS.md, "Mutation testing").
 
+use super::tests::StartWake;
 use super::*;
 use crate::actor::{ActorRuntime, LearnedKind, NetConfig};
 use crate::policy::LearnedPolicy;
-use shared::config::FaultSpec;
+use shared::config::{FaultSpec, PlanMode};
 use shared::grid::Grid;
 use shared::mapcodec::encode_full;
 use shared::msg::{Link, LinkFlags, MapCoding, PeerHeader, PeerKind, WakeWriter, pack_cell};
@@ -63,35 +64,14 @@ fn start_walking(
     mode: EpisodeMode,
     version: u32,
 ) -> Wake {
-    let mut w = WakeWriter::default();
-    StartInfo {
-        width: W,
-        height: H,
-        resolution: 0.05,
+    let start = StartWake {
+        size: (W, H),
         n_robots: 2,
         episode,
         mode,
         weights_version: version,
-        epsilon: 0.0,
-    }
-    .write(&mut w.words);
-    for (k, &p) in poses.iter().enumerate() {
-        let sensed = if k + 1 == poses.len() {
-            free(known)
-        } else {
-            Vec::new()
-        };
-        w.push_record(0, p, 0, &sensed);
-    }
-    let header = WakeHeader {
-        seq: 0,
-        tick: 0,
-        kind: WakeKind::Start as u32,
-        flags: WakeFlags::NONE,
-        n_records: w.n_records,
-        n_links: w.n_links,
     };
-    (header, w.words)
+    start.walking(poses, known)
 }
 
 /// A wake-up of `kind` at `tick` whose records put the robot at each pose in turn, the
@@ -830,4 +810,213 @@ fn random_frontier_keeps_a_target_that_stops_being_a_frontier_and_watches_only_i
         &wake(1, WakeKind::Step, WakeFlags::NONE, &[pose], &all),
     );
     assert!(!decided(&c), "rf walks on to its target");
+}
+
+#[test]
+fn an_idle_decision_ends_the_macro_action_in_rounds_only_and_records_no_choice() {
+    let all = block(0, W as i32 - 1, 0, H as i32 - 1);
+    for schedule in [Schedule::Async, Schedule::Rounds] {
+        let mut a = agent_with(0, cfg(schedule), PolicyKind::Nf);
+        let c = handle(
+            &mut a,
+            &start(Cell::new(2, 2), &all, 0, EpisodeMode::Explore, 0),
+        );
+        assert!(c.header.flags.contains(IntentFlags::IDLE));
+        assert_eq!(
+            c.header.flags.contains(IntentFlags::MACRO_DONE),
+            schedule == Schedule::Rounds,
+            "{schedule:?}"
+        );
+        let record = a.last_decision().expect("a decision");
+        assert_eq!(record.choice, None, "{schedule:?}");
+    }
+    // A decision that leads somewhere records its choice.
+    let mut a = agent_with(0, cfg(Schedule::Async), PolicyKind::Nf);
+    let c = handle(
+        &mut a,
+        &start(
+            Cell::new(2, 2),
+            &block(1, 8, 1, 4),
+            0,
+            EpisodeMode::Explore,
+            0,
+        ),
+    );
+    let target = *path_of(&c).last().expect("a path");
+    let record = a.last_decision().expect("a decision");
+    assert_eq!(record.choice.map(|c| c.target), Some(target));
+}
+
+/// A 1-cell corridor along row 2 from `(1, 2)` to `(12, 2)`, everything else unknown.
+fn corridor() -> Vec<Cell> {
+    block(1, 12, 2, 2)
+}
+
+#[test]
+fn optimistic_planning_walks_on_and_replans_through_unknown_cells() {
+    let cfg = RunConfig {
+        plan: PlanMode::Optimistic,
+        ..cfg(Schedule::Async)
+    };
+    // rf commits to a random target: take the first seed whose target is at least three
+    // cells down the corridor.
+    let pose = Cell::new(1, 2);
+    let (mut a, path) = (0..50)
+        .find_map(|seed| {
+            let mut a = agent_with(
+                0,
+                RunConfig {
+                    seed,
+                    ..cfg.clone()
+                },
+                PolicyKind::Rf,
+            );
+            let c = handle(
+                &mut a,
+                &start(pose, &corridor(), 0, EpisodeMode::Explore, 0),
+            );
+            let path = path_of(&c);
+            (path.len() >= 3).then_some((a, path))
+        })
+        .expect("a seed with a target three cells away");
+    let target = *path.last().expect("a path");
+    // Nothing changed: the path (free cells) is not blocked and nobody decides.
+    let c = handle(
+        &mut a,
+        &wake(1, WakeKind::Step, WakeFlags::NONE, &[pose], &[]),
+    );
+    assert!(!decided(&c));
+    assert_eq!(path_of(&c), path);
+    // The next corridor cell is a wall: the detour crosses unknown cells.
+    let wall = path[1];
+    let c = handle(
+        &mut a,
+        &wake(
+            2,
+            WakeKind::Step,
+            WakeFlags::NONE,
+            &[pose],
+            &[pack_cell(idx(wall), Belief::Occupied)],
+        ),
+    );
+    assert!(
+        !decided(&c),
+        "the target stays reachable through unknown cells"
+    );
+    let new = path_of(&c);
+    assert_eq!(new.last(), Some(&target), "{new:?}");
+    assert!(!new.contains(&wall), "{new:?}");
+    assert!(
+        new.iter()
+            .any(|&c| a.belief().get(c) == Some(Belief::Unknown)),
+        "{new:?} crosses no unknown cell"
+    );
+}
+
+#[test]
+fn a_committed_target_keeps_its_path_while_it_is_not_blocked() {
+    // A U of known cells: east along row 1, down column 6, west along row 6; rf's target
+    // at the far end of the U. Then the U's open side turns out free: a shorter way
+    // exists, but the old path is not blocked, so the robot keeps it.
+    let mut u = block(1, 6, 1, 1);
+    u.extend(block(6, 6, 2, 6));
+    u.extend(block(1, 5, 6, 6));
+    let pose = Cell::new(1, 1);
+    let (mut a, path) = (0..100)
+        .find_map(|seed| {
+            let mut a = agent_with(
+                0,
+                RunConfig {
+                    seed,
+                    ..cfg(Schedule::Async)
+                },
+                PolicyKind::Rf,
+            );
+            let c = handle(&mut a, &start(pose, &u, 0, EpisodeMode::Explore, 0));
+            let path = path_of(&c);
+            let end = *path.last()?;
+            (end.y == 6 && end.x <= 2).then_some((a, path))
+        })
+        .expect("a seed whose target is at the far end of the U");
+    let shortcut = free(&block(1, 1, 2, 5));
+    let c = handle(
+        &mut a,
+        &wake(1, WakeKind::Step, WakeFlags::NONE, &[pose], &shortcut),
+    );
+    assert!(!decided(&c));
+    assert_eq!(path_of(&c), path, "the path is kept, not replanned");
+}
+
+#[test]
+fn the_wall_fault_walks_next_to_the_nearest_known_wall_and_steps_into_it() {
+    let cfg = RunConfig {
+        fault: Some(FaultSpec {
+            robot: RobotId::from_index(0),
+            fault: Fault::PathWall,
+        }),
+        ..cfg(Schedule::Async)
+    };
+    let mut a = agent_with(0, cfg, PolicyKind::Nf);
+    let pose = Cell::new(5, 4);
+    let wall = Cell::new(9, 4);
+    let mut room = block(2, 12, 2, 7);
+    room.retain(|&c| c != wall);
+    // No wall is known yet: the commitment stays the policy's own (and the fault pending).
+    let c = handle(&mut a, &start(pose, &room, 0, EpisodeMode::Explore, 0));
+    assert_ne!(path_of(&c).last(), Some(&wall));
+    let c = handle(
+        &mut a,
+        &wake(
+            1,
+            WakeKind::Step,
+            WakeFlags::NONE,
+            &[pose],
+            &[pack_cell(idx(wall), Belief::Occupied)],
+        ),
+    );
+    let path = path_of(&c);
+    assert_eq!(path.last(), Some(&wall), "{path:?}");
+    let before = path[path.len() - 2];
+    assert_eq!(a.belief().get(before), Some(Belief::Free));
+    assert_eq!(before.chebyshev(wall), 1);
+    assert!(
+        wall.neighbors4().contains(&before),
+        "{before} beside {wall}"
+    );
+    assert_eq!(path[0].chebyshev(pose), 1);
+}
+
+#[test]
+fn the_jump_fault_names_the_cell_two_to_the_east() {
+    let cfg = RunConfig {
+        fault: Some(FaultSpec {
+            robot: RobotId::from_index(0),
+            fault: Fault::PathJump,
+        }),
+        ..cfg(Schedule::Async)
+    };
+    let mut a = agent_with(0, cfg, PolicyKind::Nf);
+    let pose = Cell::new(4, 5);
+    let c = handle(
+        &mut a,
+        &start(pose, &block(1, 12, 1, 8), 0, EpisodeMode::Explore, 0),
+    );
+    assert_eq!(path_of(&c)[0], pose.offset(2, 0));
+}
+
+#[test]
+fn a_crash_is_due_at_its_tick_and_only_for_its_robot() {
+    let cfg = RunConfig {
+        fault: Some(FaultSpec {
+            robot: RobotId::from_index(1),
+            fault: Fault::Crash(5),
+        }),
+        ..cfg(Schedule::Async)
+    };
+    let faulty = agent_with(1, cfg.clone(), PolicyKind::Nf);
+    let healthy = agent_with(0, cfg, PolicyKind::Nf);
+    assert!(!faulty.crash_due(4));
+    assert!(faulty.crash_due(5));
+    assert!(faulty.crash_due(6));
+    assert!(!healthy.crash_due(6));
 }

@@ -35,33 +35,61 @@ pub(crate) fn start_wake_on(
     known: &[Cell],
     episode: u32,
 ) -> (WakeHeader, Vec<u32>) {
-    let (width, height) = size;
-    let mut w = WakeWriter::default();
-    StartInfo {
-        width,
-        height,
-        resolution: 0.05,
+    let start = StartWake {
+        size,
         n_robots,
         episode,
         mode: EpisodeMode::Explore,
         weights_version: 0,
-        epsilon: 0.0,
-    }
-    .write(&mut w.words);
-    let cells: Vec<u32> = known
-        .iter()
-        .map(|c| pack_cell((c.y * width as i32 + c.x) as u32, Belief::Free))
-        .collect();
-    w.push_record(0, pose, 0, &cells);
-    let header = WakeHeader {
-        seq: 0,
-        tick: 0,
-        kind: WakeKind::Start as u32,
-        flags: WakeFlags::NONE,
-        n_records: w.n_records,
-        n_links: w.n_links,
     };
-    (header, w.words)
+    start.walking(&[pose], known)
+}
+
+/// What a start wake-up announces.
+pub(crate) struct StartWake {
+    /// Map width and height.
+    pub size: (u32, u32),
+    pub n_robots: u32,
+    pub episode: u32,
+    pub mode: EpisodeMode,
+    pub weights_version: u32,
+}
+
+impl StartWake {
+    /// The wake-up, its records putting the robot at each of `poses` in turn, the last one
+    /// revealing the cells `known` as free.
+    pub(crate) fn walking(&self, poses: &[Cell], known: &[Cell]) -> (WakeHeader, Vec<u32>) {
+        let (width, height) = self.size;
+        let mut w = WakeWriter::default();
+        StartInfo {
+            width,
+            height,
+            resolution: 0.05,
+            n_robots: self.n_robots,
+            episode: self.episode,
+            mode: self.mode,
+            weights_version: self.weights_version,
+            epsilon: 0.0,
+        }
+        .write(&mut w.words);
+        let cells: Vec<u32> = known
+            .iter()
+            .map(|c| pack_cell((c.y * width as i32 + c.x) as u32, Belief::Free))
+            .collect();
+        for (k, &p) in poses.iter().enumerate() {
+            let sensed: &[u32] = if k + 1 == poses.len() { &cells } else { &[] };
+            w.push_record(0, p, 0, sensed);
+        }
+        let header = WakeHeader {
+            seq: 0,
+            tick: 0,
+            kind: WakeKind::Start as u32,
+            flags: WakeFlags::NONE,
+            n_records: w.n_records,
+            n_links: w.n_links,
+        };
+        (header, w.words)
+    }
 }
 
 fn step_wake(seq: u64, tick: u64) -> (WakeHeader, Vec<u32>) {
@@ -245,4 +273,58 @@ fn the_reward_counts_own_or_team_novelty_as_configured() {
         assert_eq!(a.take_reward(), want, "{novelty}");
         assert_eq!(a.take_reward(), 0.0, "{novelty}: the counters reset");
     }
+}
+
+#[test]
+fn bad_messages_are_counted_and_change_nothing() {
+    let mut a = agent(0);
+    let pose = Cell::new(2, 2);
+    handle(&mut a, &start_wake(pose, &[pose], 0), &mut Vec::new());
+    let c = Cell::new(10, 5);
+    let known = [(c, Belief::Occupied)];
+    let mut to_other = map_msg(1, 0, 0, &known);
+    to_other.header.to = RobotId::new(1);
+    let from_self = map_msg(0, 0, 0, &known);
+    // A payload of the right size under a header naming another width (or height).
+    let mut wrong_width = map_msg(1, 0, 0, &known);
+    wrong_width.header.width = W + 1;
+    let mut wrong_height = map_msg(1, 0, 0, &known);
+    wrong_height.header.height = H + 1;
+    let mut inbox = vec![to_other, from_self, wrong_width, wrong_height];
+    handle(&mut a, &step_wake(2, 1), &mut inbox);
+    assert_eq!(a.stats().msgs_bad, 4);
+    assert_eq!(a.belief().get(c), Some(Belief::Unknown));
+}
+
+#[test]
+fn a_peers_announced_target_is_kept_and_minus_one_means_none() {
+    let mut a = agent(0);
+    let pose = Cell::new(2, 2);
+    handle(&mut a, &start_wake(pose, &[pose], 0), &mut Vec::new());
+    let position = |seq: u64, msg_seq: u32, target: (i32, i32)| {
+        let mut m = map_msg(1, seq, 0, &[]);
+        m.header.kind = PeerKind::Position as u32;
+        m.header.msg_seq = msg_seq;
+        m.header.pose_x = 7;
+        m.header.pose_y = 3;
+        (m.header.target_x, m.header.target_y) = target;
+        m.payload.clear();
+        m
+    };
+    // Column 0 is a target like any other.
+    handle(&mut a, &step_wake(2, 1), &mut vec![position(0, 1, (0, 4))]);
+    let mate = a.teammates()[1];
+    assert_eq!(mate.target, Some(Cell::new(0, 4)));
+    assert_eq!(mate.pose, Some(Cell::new(7, 3)));
+    handle(
+        &mut a,
+        &step_wake(4, 2),
+        &mut vec![position(2, 2, (-1, -1))],
+    );
+    assert_eq!(a.teammates()[1].target, None);
+    assert_eq!(a.stats().msgs_lost, 0);
+    // Counters 3 and 4 never arrived.
+    handle(&mut a, &step_wake(6, 3), &mut vec![position(4, 5, (1, 1))]);
+    assert_eq!(a.stats().msgs_lost, 2);
+    assert_eq!(a.stats().msgs_bad, 0);
 }

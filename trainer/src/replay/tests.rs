@@ -189,6 +189,9 @@ proptest! {
             .expect("sample");
         prop_assert_eq!(refs.len(), batch_size);
         let batch = replay.batch(&refs).expect("batch");
+        prop_assert_eq!(batch.size().expect("size"), batch_size);
+        prop_assert_eq!(batch.n_robots().expect("robots"), n_robots);
+        prop_assert_eq!(replay.capacity(), capacity);
         check_batch(&replay, &refs, &batch, &done);
         // Same seed, same batch.
         let again = replay.sample(batch_size, &mut ChaCha8Rng::seed_from_u64(seed)).expect("s");
@@ -238,6 +241,9 @@ fn an_episode_longer_than_the_capacity_keeps_its_last_transitions_and_their_hist
     assert!(refs.iter().all(|r| (6..10).contains(&r.t)));
     let batch = replay.batch(&refs).expect("batch");
     check_batch(&replay, &refs, &batch, &[true]);
+    // Rounds 4..=10 are stored: the history of round 6 reaches back to round 4.
+    let arrays: usize = replay.episodes.iter().map(StoredEpisode::heap_bytes).sum();
+    assert_eq!(arrays, 7 * spec.bytes_per_round());
 }
 
 #[test]
@@ -285,6 +291,14 @@ fn memory_per_transition_is_the_stored_rounds_plus_little_overhead() {
             .push_episode(labelled_episode(&spec, e, 50, false))
             .expect("push");
     }
+    // The arrays hold exactly the stored rounds (51 per episode of 50 transitions).
+    let arrays: usize = replay.episodes.iter().map(StoredEpisode::heap_bytes).sum();
+    assert_eq!(arrays, 10 * 51 * spec.bytes_per_round());
+    // The rest is the episode table: whole slots, at least one per stored episode.
+    let slot = std::mem::size_of::<StoredEpisode>();
+    let table = replay.bytes() - arrays;
+    assert_eq!(table % slot, 0, "{table} bytes of table, slots of {slot}");
+    assert!(table >= replay.episodes() * slot, "{table} bytes of table");
     let per_round = spec.bytes_per_round() as f64;
     let bpt = replay.bytes_per_transition();
     // 51 stored rounds per 50 transitions, plus the episode table.
@@ -329,19 +343,116 @@ fn a_snapshot_claiming_more_than_its_file_can_hold_is_an_error_not_an_allocation
     let dir = ScratchDir::new("replay-huge");
     let spec = spec_for(true, 2, 3);
     let cfg = bincode::config::standard();
-    let mut bytes = bincode::encode_to_vec((*b"DMEREPLY", 1u32), cfg).expect("header");
-    bytes.extend(bincode::encode_to_vec((&spec, 30u64), cfg).expect("spec"));
-    // The episode count as a bincode varint: 0xfd then a u64, here 2^40 episodes.
-    bytes.push(0xfd);
-    bytes.extend((1u64 << 40).to_le_bytes());
+    // Episode counts beyond any limit (2^40) and beyond only the limit that the file's
+    // size sets (2^20 episodes of a few hundred bytes each, from a file of 60 bytes).
+    for claimed in [1u64 << 40, 1 << 20] {
+        let mut bytes = bincode::encode_to_vec((*b"DMEREPLY", 1u32), cfg).expect("header");
+        bytes.extend(bincode::encode_to_vec((&spec, 30u64), cfg).expect("spec"));
+        // The episode count as a bincode varint: 0xfd then a u64.
+        bytes.push(0xfd);
+        bytes.extend(claimed.to_le_bytes());
+        let path = dir.path().join("replay.bin");
+        std::fs::write(&path, &bytes).expect("write");
+        let err = ReplayBuffer::load(&path).expect_err("refused");
+        assert!(
+            matches!(
+                err,
+                ReplayError::Decode(bincode::error::DecodeError::LimitExceeded)
+            ),
+            "{claimed} episodes: {err:?}"
+        );
+    }
+}
+
+#[test]
+fn a_snapshot_of_an_episode_longer_than_the_buffer_round_trips() {
+    let dir = ScratchDir::new("replay-snapshot-trimmed");
+    let spec = spec_for(true, 2, 3);
+    let mut replay = ReplayBuffer::new(spec, 10);
+    replay
+        .push_episode(labelled_episode(&spec, 0, 30, true))
+        .expect("push");
+    // Only the last 10 transitions are kept, with the 2 rounds of history before them.
+    let ep = &replay.episodes[0];
+    assert_eq!((ep.first_t, ep.round_offset, ep.last_round), (20, 18, 30));
+    assert_eq!(replay.len(), 10);
     let path = dir.path().join("replay.bin");
-    std::fs::write(&path, &bytes).expect("write");
-    let err = ReplayBuffer::load(&path).expect_err("refused");
-    assert!(
-        matches!(
-            err,
-            ReplayError::Decode(bincode::error::DecodeError::LimitExceeded)
-        ),
-        "{err:?}"
-    );
+    replay.save(&path).expect("save");
+    let back = ReplayBuffer::load(&path).expect("load");
+    assert_eq!(back.episodes, replay.episodes);
+    assert_eq!(back.len(), 10);
+}
+
+#[test]
+fn a_buffer_asked_for_no_room_still_holds_one_transition() {
+    let spec = spec_for(false, 2, 1);
+    let mut replay = ReplayBuffer::new(spec, 0);
+    assert_eq!(replay.capacity(), 1);
+    replay
+        .push_episode(labelled_episode(&spec, 0, 3, true))
+        .expect("push");
+    assert_eq!(replay.len(), 1);
+    assert_eq!(replay.episodes(), 1);
+}
+
+#[test]
+fn references_to_transitions_that_are_not_stored_are_refused() {
+    let spec = spec_for(false, 2, 2);
+    let mut replay = ReplayBuffer::new(spec, 4);
+    replay
+        .push_episode(labelled_episode(&spec, 0, 10, true))
+        .expect("push");
+    // Transitions 6..10 of episode 0 are stored, in slot 0.
+    let stale = |slot, episode, t| {
+        let refs = [TransitionRef { slot, episode, t }];
+        matches!(replay.batch(&refs), Err(ReplayError::StaleReference(_)))
+    };
+    for t in [6, 9] {
+        let refs = [TransitionRef {
+            slot: 0,
+            episode: 0,
+            t,
+        }];
+        replay.batch(&refs).expect("a stored transition");
+    }
+    assert!(stale(0, 0, 5), "before the first stored transition");
+    assert!(stale(0, 0, 10), "the last round has no transition");
+    assert!(stale(0, 1, 7), "another episode's number");
+    assert!(stale(1, 0, 7), "a slot that holds nothing");
+}
+
+#[test]
+fn a_snapshot_whose_episodes_do_not_match_its_layout_is_refused() {
+    let dir = ScratchDir::new("replay-layout");
+    let spec = spec_for(true, 2, 3);
+    let mut replay = ReplayBuffer::new(spec, 4);
+    replay
+        .push_episode(labelled_episode(&spec, 0, 9, true))
+        .expect("push");
+    let path = dir.path().join("replay.bin");
+    replay.save(&path).expect("save");
+    ReplayBuffer::load(&path).expect("the untouched snapshot loads");
+    // Each way an episode can disagree with its rounds or the spec's shapes.
+    type Break = fn(&mut StoredEpisode);
+    let breaks: [(&str, Break); 8] = [
+        ("history before the offset", |e| {
+            e.first_t = e.round_offset - 1
+        }),
+        ("no transition", |e| e.first_t = e.last_round),
+        ("frames", |e| e.frames.truncate(e.frames.len() - 1)),
+        ("vectors", |e| e.vectors.truncate(e.vectors.len() - 1)),
+        ("masks", |e| e.masks.truncate(e.masks.len() - 1)),
+        ("actions", |e| e.actions.truncate(e.actions.len() - 1)),
+        ("rewards", |e| e.rewards.truncate(e.rewards.len() - 1)),
+        ("ticks", |e| e.ticks.truncate(e.ticks.len() - 1)),
+    ];
+    for (what, break_it) in breaks {
+        let mut bad = replay.clone();
+        break_it(&mut bad.episodes[0]);
+        bad.save(&path).expect("save");
+        assert!(
+            matches!(ReplayBuffer::load(&path), Err(ReplayError::Snapshot(_))),
+            "{what}: loaded"
+        );
+    }
 }
