@@ -208,15 +208,22 @@ impl FrontierSet {
     /// The frontier cells in row-major order.
     pub fn iter(&self) -> impl Iterator<Item = Cell> + '_ {
         let w = self.width as usize;
-        self.bits.iter().enumerate().flat_map(move |(k, &word)| {
-            let mut rest = word;
-            std::iter::from_fn(move || {
-                (rest != 0).then(|| {
-                    let idx = k * 64 + rest.trailing_zeros() as usize;
-                    rest &= rest - 1;
-                    Cell::new((idx % w) as i32, (idx / w) as i32)
-                })
-            })
+        self.indices()
+            .map(move |idx| Cell::new((idx % w) as i32, (idx / w) as i32))
+    }
+
+    /// The frontier cells' row-major indices, in increasing order.
+    pub fn indices(&self) -> impl Iterator<Item = usize> + '_ {
+        let mut words = self.bits.iter().enumerate();
+        let (mut base, mut rest) = (0usize, 0u64);
+        std::iter::from_fn(move || {
+            while rest == 0 {
+                let (k, &word) = words.next()?;
+                (base, rest) = (k * 64, word);
+            }
+            let idx = base + rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            Some(idx)
         })
     }
 

@@ -1,4 +1,5 @@
-//! Grid path planning: A* between two cells, nearest-goal search, and Dijkstra distance fields.
+//! Grid path planning: A* between two cells, nearest-goal search (A* toward a goal set, with
+//! the distance to the set as heuristic, `goals.rs`), and Dijkstra distance fields.
 //!
 //! All searches share one model:
 //! - 8-connected moves, orthogonal steps cost 1 and diagonal steps sqrt(2);
@@ -27,7 +28,10 @@
 //! the returned path.
 
 use crate::grid::{Belief, BeliefGrid, Cell, Grid, N8};
+use goals::GoalDistance;
 use std::collections::BinaryHeap;
+
+mod goals;
 use std::f64::consts::SQRT_2;
 
 /// Fixed-point cost of an orthogonal step (`2^32`).
@@ -137,6 +141,11 @@ fn open_entry(f: u64, g: u64, idx: u32) -> u128 {
 /// The cell index of a heap entry made by [`open_entry`].
 fn entry_index(entry: u128) -> usize {
     (!entry) as u32 as usize
+}
+
+/// The `f` of a heap entry made by [`open_entry`].
+fn entry_f(entry: u128) -> u64 {
+    ((!entry) >> 64) as u64
 }
 
 /// Buckets in the ring of [`Search::dijkstra`]. While the bucket of whole-cell cost `k` is
@@ -261,13 +270,20 @@ impl Search {
     /// first settled cell that satisfies `is_goal`, or `None` once the frontier is exhausted
     /// or the next cell would cost more than `max_cost`. `heuristic` must be consistent in
     /// the fixed-point metric (0 gives Dijkstra).
+    ///
+    /// With `all_ties`, the search goes on after the first goal until every node whose `f`
+    /// is at most that goal's cost is settled, and returns the goal with the smallest `(key,
+    /// index)`: every goal as cheap as the first (its `f` is its cost), and every node of
+    /// every shortest path to them (its `f` is at most their cost), is then settled, so
+    /// [`Search::canonical_parent`] reads the same paths as after [`Search::dijkstra`].
     fn run(
         &mut self,
         passable: impl Fn(usize) -> bool,
         start: usize,
-        heuristic: impl Fn(i32, i32) -> u64,
+        mut heuristic: impl FnMut(i32, i32) -> u64,
         is_goal: impl Fn(usize) -> bool,
         max_cost: f64,
+        all_ties: bool,
     ) -> Option<usize> {
         let (open, closed) = (self.open, self.closed());
         let (w, h) = (self.width as i32, self.height as i32);
@@ -285,6 +301,8 @@ impl Search {
         self.parents[start] = start as u32;
         self.heap
             .push(open_entry(heuristic(s.x, s.y), 0, start as u32));
+        // With `all_ties`: the cheapest goal so far, as `(key, index)`.
+        let mut best: Option<(u64, usize)> = None;
         while let Some(entry) = self.heap.pop() {
             let idx = entry_index(entry);
             let node = self.nodes[idx];
@@ -293,12 +311,21 @@ impl Search {
                 // best cost, so later entries of a closed node are outdated.
                 continue;
             }
+            if best.is_some_and(|(key, _)| entry_f(entry) > key) {
+                break;
+            }
             if node.cost() > max_cost + COST_EPS {
-                return None;
+                // (After a goal this cannot happen: a node's cost is at most its `f`.)
+                break;
             }
             self.nodes[idx].stamp = closed;
             if is_goal(idx) {
-                return Some(idx);
+                if !all_ties {
+                    return Some(idx);
+                }
+                if best.is_none_or(|b| (node.key, idx) < b) {
+                    best = Some((node.key, idx));
+                }
             }
             let (x, y) = ((idx % w as usize) as i32, (idx / w as usize) as i32);
             // Orthogonal neighbours first (N8 order); their passability gates the diagonals.
@@ -345,7 +372,30 @@ impl Search {
                 }
             }
         }
-        None
+        best.map(|(_, idx)| idx)
+    }
+
+    /// A* from `start` to the nearest of `goals` (whose cells are those where `is_goal`
+    /// holds), with the distance to the goal set as heuristic: the same goal, costs and
+    /// paths as [`Search::dijkstra`] (see `all_ties` in [`Search::run`]), with far fewer
+    /// cells settled.
+    fn nearest_astar(
+        &mut self,
+        passable: impl Fn(usize) -> bool,
+        start: usize,
+        goals: &mut GoalDistance,
+        is_goal: impl Fn(usize) -> bool,
+    ) -> Option<usize> {
+        self.start_passable = passable(start);
+        let found = if goals.is_empty() {
+            self.start = Some(start as u32);
+            None
+        } else {
+            let heuristic = |x, y| goals.distance(x, y);
+            self.run(passable, start, heuristic, is_goal, f64::INFINITY, true)
+        };
+        self.canonical = true;
+        found
     }
 
     /// Dijkstra from `start` with a bucket queue: the same search as [`Search::run`] with a
@@ -617,9 +667,12 @@ impl Search {
 #[derive(Debug, Clone, Default)]
 pub struct Planner {
     search: Search,
-    /// Goal marks for [`Planner::nearest`]: a cell is a goal when its mark equals `goal_epoch`.
+    /// Goal marks for [`Planner::nearest_among_by`]: a cell is a goal when its mark equals
+    /// `goal_epoch`.
     goal_mark: Vec<u32>,
     goal_epoch: u32,
+    /// The heuristic of [`Planner::nearest_among_by`].
+    goals: GoalDistance,
 }
 
 impl Planner {
@@ -670,6 +723,7 @@ impl Planner {
             |x, y| octile_key(x, y, gx, gy),
             |i| i == goal_idx,
             f64::INFINITY,
+            false,
         )?;
         self.search.path_to(reached)
     }
@@ -685,8 +739,34 @@ impl Planner {
         traversal: Traversal,
         candidates: &[Cell],
     ) -> Option<Path> {
-        let n_cells = belief.len();
+        let (w, h) = (belief.width(), belief.height());
+        let goals = candidates
+            .iter()
+            .filter(|&&c| belief.contains(c))
+            .map(|&c| belief.index_of(c));
+        crate::with_passable!(traversal, belief.cells(), |passable| {
+            self.nearest_among_by(w, h, passable, start, goals)
+        })
+    }
+
+    /// The cheapest path from `start` to any of the cells `goals` (row-major indices) on a
+    /// `width` x `height` grid with passability `passable`: the same path as
+    /// [`Planner::nearest_by`] with the predicate "is one of `goals`" (ties go to the smallest
+    /// row-major index; goals other than `start` must be passable to be reached; indices
+    /// beyond the grid are ignored), found
+    /// by A* with the obstacle-free distance to the nearest goal as heuristic, which settles
+    /// only the cells around the way to the nearest goal instead of every cell nearer than it.
+    pub fn nearest_among_by(
+        &mut self,
+        width: u32,
+        height: u32,
+        passable: impl Fn(usize) -> bool,
+        start: Cell,
+        goals: impl IntoIterator<Item = usize>,
+    ) -> Option<Path> {
+        let n_cells = width as usize * height as usize;
         if self.goal_mark.len() != n_cells {
+            self.goal_mark.clear();
             self.goal_mark.resize(n_cells, 0);
         }
         self.goal_epoch = self.goal_epoch.wrapping_add(1);
@@ -694,17 +774,24 @@ impl Planner {
             self.goal_mark.fill(0);
             self.goal_epoch = 1;
         }
-        for &c in candidates {
-            if belief.contains(c) {
-                self.goal_mark[belief.index_of(c)] = self.goal_epoch;
+        self.search.begin(width, height);
+        self.goals.begin(width, height);
+        // `idx / width` without a divide instruction (exact for 32-bit indices).
+        let magic = (1u128 << 64) / u128::from(width.max(1)) + 1;
+        for idx in goals {
+            if idx < n_cells && self.goal_mark[idx] != self.goal_epoch {
+                self.goal_mark[idx] = self.goal_epoch;
+                let y = ((magic * idx as u128) >> 64) as usize;
+                let x = idx - y * width as usize;
+                self.goals.push(x as i32, y as i32);
             }
         }
+        let start_idx = self.search.index(start)?;
         let (marks, epoch) = (&self.goal_mark, self.goal_epoch);
-        let (w, h) = (belief.width(), belief.height());
-        let search = &mut self.search;
-        crate::with_passable!(traversal, belief.cells(), |passable| {
-            Self::nearest_in(search, w, h, passable, start, |i| marks[i] == epoch)
-        })
+        let reached = self
+            .search
+            .nearest_astar(passable, start_idx, &mut self.goals, |i| marks[i] == epoch)?;
+        self.search.path_to(reached)
     }
 
     /// The cheapest path from `start` to any cell where `is_goal(row-major index)` holds, on
@@ -1015,7 +1102,7 @@ mod tests {
             let mut heap = Search::default();
             heap.begin(9, 2);
             assert_eq!(
-                heap.run(passable, 0, |_, _| 0, far, cutoff),
+                heap.run(passable, 0, |_, _| 0, far, cutoff, false),
                 want,
                 "heap, {cutoff}"
             );
@@ -1313,6 +1400,46 @@ mod tests {
         );
     }
 
+    /// On an open grid many shortest paths tie and several goals are equally near: A*
+    /// toward the goals returns the goal with the smallest index, by the path Dijkstra
+    /// returns, and settles far fewer cells.
+    #[test]
+    fn astar_toward_goals_breaks_ties_as_dijkstra_does_and_settles_less() {
+        let (w, h) = (40u32, 40u32);
+        let passable = |_: usize| true;
+        let start = Cell::new(20, 20);
+        // Four goals 9 steps away (two diagonal-rich, two straight), and a far one.
+        let goals = [
+            Cell::new(29, 23),
+            Cell::new(11, 17),
+            Cell::new(23, 11),
+            Cell::new(17, 29),
+            Cell::new(0, 0),
+        ];
+        let idx: Vec<usize> = goals
+            .iter()
+            .map(|c| (c.y as u32 * w + c.x as u32) as usize)
+            .collect();
+        let mut astar = Planner::new();
+        let a = astar.nearest_among_by(w, h, passable, start, idx.iter().copied());
+        let mut dijkstra = Planner::new();
+        let b = dijkstra.nearest_by(w, h, passable, start, |i| idx.contains(&i));
+        assert_eq!(a, b);
+        let path = a.expect("reachable");
+        assert_eq!(
+            path.cells.last(),
+            Some(&Cell::new(23, 11)),
+            "the smallest index of the tie"
+        );
+        let settled = |p: &Planner| {
+            (0..(w * h) as usize)
+                .filter(|&i| p.search.settled(i))
+                .count()
+        };
+        let (sa, sb) = (settled(&astar), settled(&dijkstra));
+        assert!(sa * 2 < sb, "A* settled {sa} cells, Dijkstra {sb}");
+    }
+
     #[test]
     fn nearest_prefers_lower_cost_then_lower_row_major_index() {
         let belief = belief_from_ascii(
@@ -1491,6 +1618,35 @@ mod tests {
             );
         }
 
+        /// A* toward the goal set finds what Dijkstra finds, the same goal by the same path
+        /// (cells and cost), on open and cluttered grids, with goals that are blocked,
+        /// repeated, outside the grid, the start itself or none at all, and with scratch
+        /// left over from an earlier search.
+        #[test]
+        fn astar_toward_the_goals_finds_the_path_dijkstra_finds(
+            (grid, start, _goal) in arb_grid(40),
+            picks in proptest::collection::vec(any::<proptest::sample::Index>(), 0..40),
+            earlier in proptest::collection::vec(any::<proptest::sample::Index>(), 0..5),
+            outside in any::<bool>(),
+        ) {
+            let cells = grid.cells();
+            let passable = |i: usize| cells[i];
+            let (w, h) = (grid.width(), grid.height());
+            let mut goals: Vec<Cell> = picks.iter().map(|p| grid.cell_of(p.index(grid.len()))).collect();
+            if outside {
+                goals.push(Cell::new(w as i32, 0));
+                goals.push(Cell::new(-1, -1));
+            }
+            let goal_idx: Vec<usize> = goals.iter().filter(|&&c| grid.contains(c)).map(|&c| grid.index_of(c)).collect();
+            let mut planner = Planner::new();
+            let old = earlier.iter().map(|p| p.index(grid.len()));
+            planner.nearest_among_by(w, h, passable, start, old);
+            let beyond = outside.then_some(grid.len() + 3);
+            let a = planner.nearest_among_by(w, h, passable, start, goal_idx.iter().copied().chain(beyond));
+            let b = Planner::new().nearest_by(w, h, passable, start, |i| goal_idx.contains(&i));
+            prop_assert_eq!(&a, &b);
+        }
+
         #[test]
         fn bucket_dijkstra_settles_like_the_heap_search(
             (grid, start, _goal) in arb_grid(40),
@@ -1510,7 +1666,7 @@ mod tests {
             let mut bucket = Search::default();
             heap.begin(w, h);
             bucket.begin(w, h);
-            let a = heap.run(passable, start_idx, |_, _| 0, |_| false, cutoff);
+            let a = heap.run(passable, start_idx, |_, _| 0, |_| false, cutoff, false);
             let b = bucket.dijkstra(passable, start_idx, None::<fn(usize) -> bool>, cutoff);
             prop_assert_eq!(a, b);
             for idx in 0..grid.len() {
@@ -1525,7 +1681,7 @@ mod tests {
             }
             heap.begin(w, h);
             bucket.begin(w, h);
-            let a = heap.run(passable, start_idx, |_, _| 0, is_goal, cutoff);
+            let a = heap.run(passable, start_idx, |_, _| 0, is_goal, cutoff, false);
             let b = bucket.dijkstra(passable, start_idx, Some(is_goal), cutoff);
             prop_assert_eq!(a, b);
             if let Some(goal) = a {

@@ -148,17 +148,18 @@ impl<'a> DecisionCtx<'a> {
         self.scratch.reachable
     }
 
-    /// The frontier cell with the smallest path cost (ties: smallest row-major index),
-    /// found by a search that stops there.
+    /// The frontier cell other than the robot's own with the smallest path cost (ties:
+    /// smallest row-major index), found by an A* search toward the frontier set that stops
+    /// there.
     pub fn nearest(&mut self) -> Option<Cell> {
         let v = &self.view;
         let (belief, frontiers, traversal) = (v.belief, v.frontiers, v.traversal);
-        let pose_idx = belief.contains(v.pose).then(|| belief.index_of(v.pose));
         let (w, h, pose) = (belief.width(), belief.height(), v.pose);
-        let is_goal = |i| Some(i) != pose_idx && frontiers.contains_index(i);
+        let pose_idx = belief.contains(pose).then(|| belief.index_of(pose));
+        let goals = frontiers.indices().filter(|&i| Some(i) != pose_idx);
         let planner = &mut *self.scratch.planner;
         let path = shared::with_passable!(traversal, belief.cells(), |passable| {
-            planner.nearest_by(w, h, passable, pose, is_goal)
+            planner.nearest_among_by(w, h, passable, pose, goals)
         })?;
         let target = *path.cells.last()?;
         self.found = Some(path);
@@ -166,8 +167,7 @@ impl<'a> DecisionCtx<'a> {
     }
 
     /// The path to `target`: from the search that found it, else from the field, else from a
-    /// search stopped at `target` (the same path the field would give: it settles the same
-    /// cells in the same order up to there).
+    /// search toward `target` (the same path the field would give, see [`shortest_path`]).
     pub fn path_to(&mut self, target: Cell) -> Option<Path> {
         if let Some(p) = self.found.take()
             && p.cells.last() == Some(&target)
@@ -194,6 +194,8 @@ pub fn shortest_path(
     if !belief.contains(goal) {
         return None;
     }
+    // A bucket Dijkstra stopped at the goal: with one goal, A*'s narrower search does not
+    // pay for its heap and its ties here (measured on the `rf` episodes of `dme bench sim`).
     let goal_idx = belief.index_of(goal);
     let (w, h) = (belief.width(), belief.height());
     shared::with_passable!(traversal, belief.cells(), |passable| {
