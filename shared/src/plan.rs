@@ -1641,7 +1641,7 @@ mod tests {
             let mut planner = Planner::new();
             let old = earlier.iter().map(|p| p.index(grid.len()));
             planner.nearest_among_by(w, h, passable, start, old);
-            let beyond = outside.then_some(grid.len() + 3);
+            let beyond = outside.then_some([grid.len(), grid.len() + 3]).into_iter().flatten();
             let a = planner.nearest_among_by(w, h, passable, start, goal_idx.iter().copied().chain(beyond));
             let b = Planner::new().nearest_by(w, h, passable, start, |i| goal_idx.contains(&i));
             prop_assert_eq!(&a, &b);

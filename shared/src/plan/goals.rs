@@ -316,6 +316,30 @@ mod tests {
         assert_eq!(d.distance(5, 0), 6 * ORTH + 5 * DIAG);
     }
 
+    /// One `GoalDistance` reused on grids of other sizes (as one planner is): the same
+    /// number of cells with more blocks, the same number of blocks with more cells.
+    #[test]
+    fn reuse_on_grids_of_other_sizes_gives_the_scanned_distances() {
+        let mut d = GoalDistance::default();
+        for (w, h) in [(7u32, 7u32), (8, 8), (24, 8), (16, 12), (3, 40)] {
+            d.begin(w, h);
+            let (right, bottom) = (w as i32 - 1, h as i32 - 1);
+            let goals = [(0, 0), (right, bottom), (right / 2, 0)];
+            for &(x, y) in &goals {
+                d.push(x, y);
+            }
+            for y in 0..=bottom {
+                for x in 0..=right {
+                    assert_eq!(
+                        d.distance(x, y),
+                        brute(&goals, x, y),
+                        "{w} x {h}: ({x}, {y})"
+                    );
+                }
+            }
+        }
+    }
+
     proptest! {
 
         /// Every cell's distance equals a scan over all goals, on grids whose sides are and
