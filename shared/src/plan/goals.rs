@@ -342,6 +342,62 @@ mod tests {
 
     proptest! {
 
+        /// Each block's candidate list is exactly the goals within `U` of the block (`U` the
+        /// smallest, over the goals, of the farthest distance from a cell of the block),
+        /// sorted by their distance to the block's centre: the list the module header
+        /// describes, no longer (which would only cost time) and in the order the early stop
+        /// relies on.
+        #[test]
+        fn candidate_lists_hold_exactly_the_goals_that_can_be_nearest(
+            width in 1u32..30,
+            height in 1u32..30,
+            picks in prop::collection::vec((0u32..900, 0u32..900), 1..25),
+        ) {
+            let goals: Vec<(i32, i32)> = picks
+                .iter()
+                .map(|&(a, b)| ((a % width) as i32, (b % height) as i32))
+                .collect();
+            let mut d = GoalDistance::default();
+            d.begin(width, height);
+            for &(x, y) in &goals {
+                d.push(x, y);
+            }
+            let (bw, bh) = (width.div_ceil(8) as i32, height.div_ceil(8) as i32);
+            for by in 0..bh {
+                for bx in 0..bw {
+                    let (x0, y0) = (bx * 8, by * 8);
+                    let (x1, y1) = ((x0 + 7).min(width as i32 - 1), (y0 + 7).min(height as i32 - 1));
+                    d.distance(x0, y0);
+                    // Brute force over the block's cells.
+                    let far = |g: (i32, i32)| {
+                        (y0..=y1).flat_map(|y| (x0..=x1).map(move |x| (x, y)))
+                            .map(|(x, y)| octile(g.0.abs_diff(x), g.1.abs_diff(y)))
+                            .max()
+                            .unwrap_or(0)
+                    };
+                    let near = |g: (i32, i32)| {
+                        (y0..=y1).flat_map(|y| (x0..=x1).map(move |x| (x, y)))
+                            .map(|(x, y)| octile(g.0.abs_diff(x), g.1.abs_diff(y)))
+                            .min()
+                            .unwrap_or(0)
+                    };
+                    let u = goals.iter().map(|&g| far(g)).min().unwrap_or(0);
+                    let mut want: Vec<(i32, i32)> = goals.iter().copied().filter(|&g| near(g) <= u).collect();
+                    let (lo, hi) = d.range[(by * bw + bx) as usize];
+                    let list = &d.pool[lo as usize..hi as usize];
+                    let mut got: Vec<(i32, i32)> = list.iter().map(|&(_, g)| g).collect();
+                    let (cx, cy) = (x0 + 4, y0 + 4);
+                    for &(key, (gx, gy)) in list {
+                        prop_assert_eq!(key, octile(gx.abs_diff(cx), gy.abs_diff(cy)));
+                    }
+                    prop_assert!(list.windows(2).all(|p| p[0].0 <= p[1].0), "sorted");
+                    want.sort_unstable();
+                    got.sort_unstable();
+                    prop_assert_eq!(got, want, "block ({}, {})", bx, by);
+                }
+            }
+        }
+
         /// Every cell's distance equals a scan over all goals, on grids whose sides are and
         /// are not multiples of the block side, asked in any order.
         #[test]
