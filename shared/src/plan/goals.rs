@@ -295,6 +295,20 @@ mod tests {
             .unwrap_or(0)
     }
 
+    /// The goals `picks` folded into a `width` x `height` grid, and a `GoalDistance` of them.
+    fn goals_on(width: u32, height: u32, picks: &[(u32, u32)]) -> (Vec<(i32, i32)>, GoalDistance) {
+        let goals: Vec<(i32, i32)> = picks
+            .iter()
+            .map(|&(a, b)| ((a % width) as i32, (b % height) as i32))
+            .collect();
+        let mut d = GoalDistance::default();
+        d.begin(width, height);
+        for &(x, y) in &goals {
+            d.push(x, y);
+        }
+        (goals, d)
+    }
+
     #[test]
     fn the_distance_is_the_octile_length_to_the_nearest_goal() {
         let mut d = GoalDistance::default();
@@ -353,15 +367,7 @@ mod tests {
             height in 1u32..30,
             picks in prop::collection::vec((0u32..900, 0u32..900), 1..25),
         ) {
-            let goals: Vec<(i32, i32)> = picks
-                .iter()
-                .map(|&(a, b)| ((a % width) as i32, (b % height) as i32))
-                .collect();
-            let mut d = GoalDistance::default();
-            d.begin(width, height);
-            for &(x, y) in &goals {
-                d.push(x, y);
-            }
+            let (goals, mut d) = goals_on(width, height, &picks);
             let (bw, bh) = (width.div_ceil(8) as i32, height.div_ceil(8) as i32);
             for by in 0..bh {
                 for bx in 0..bw {
@@ -407,15 +413,7 @@ mod tests {
             picks in prop::collection::vec((0u32..1600, 0u32..1600), 1..30),
             order in any::<u64>(),
         ) {
-            let goals: Vec<(i32, i32)> = picks
-                .iter()
-                .map(|&(a, b)| ((a % width) as i32, (b % height) as i32))
-                .collect();
-            let mut d = GoalDistance::default();
-            d.begin(width, height);
-            for &(x, y) in &goals {
-                d.push(x, y);
-            }
+            let (goals, mut d) = goals_on(width, height, &picks);
             // Visit every cell once, in an order that jumps between blocks.
             let mut cells: Vec<u32> = (0..width * height).collect();
             cells.sort_by_key(|&i| (u64::from(i) ^ order).wrapping_mul(0x9E37_79B9_7F4A_7C15));
