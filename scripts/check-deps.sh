@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Dependency-direction rules (ARCHITECTURE.md): shared depends on no workspace crate and
-# not on candle; sim-server and robot-agent never depend on each other; the trainer uses
+# not on candle; viz (Rerun logging) only on shared; sim-server and robot-agent never depend on each other; the trainer uses
 # robot-agent for the actor and observation encoding; the launcher's subcommand modules
 # (src/cmd/*) import nothing from each other (what they share lives in src/*.rs).
 set -euo pipefail
@@ -10,6 +10,10 @@ tree() { cargo tree -e normal --prefix none -p "$1" 2>/dev/null | awk '{print $1
 shared_deps=$(tree shared)
 for bad in sim-server robot-agent trainer candle-core candle-nn; do
   if grep -qx "$bad" <<<"$shared_deps"; then echo "shared must not depend on $bad"; fail=1; fi
+done
+viz_deps=$(tree viz)
+for bad in sim-server robot-agent trainer candle-core candle-nn; do
+  if grep -qx "$bad" <<<"$viz_deps"; then echo "viz must not depend on $bad"; fail=1; fi
 done
 grep -qx robot-agent <<<"$(tree sim-server)" && { echo "sim-server must not depend on robot-agent"; fail=1; }
 grep -qx sim-server <<<"$(tree robot-agent)" && { echo "robot-agent must not depend on sim-server"; fail=1; }

@@ -58,12 +58,19 @@ pub fn preflight(cfg: &RunConfig) -> Result<shared::map::WorldMap> {
 
 /// Runs one episode through real processes and returns its result, with pids and the
 /// launcher's wall time filled in. Outputs go to `out_dir`.
-pub fn run_episode(cfg: &RunConfig, out_dir: &Path, run_id: Option<&str>) -> Result<EpisodeResult> {
+pub fn run_episode(
+    cfg: &RunConfig,
+    out_dir: &Path,
+    run_id: Option<&str>,
+    recording: Option<&viz::VizConfig>,
+) -> Result<EpisodeResult> {
     let t0 = Instant::now();
     let mut cfg = cfg.clone();
     cfg.out_dir = Some(out_dir.to_string_lossy().into_owned());
     let mut outcome = None;
-    run_batch(std::slice::from_ref(&cfg), run_id, |_, r| outcome = Some(r))?;
+    run_batch(std::slice::from_ref(&cfg), run_id, recording, |_, r| {
+        outcome = Some(r);
+    })?;
     let mut result = outcome.context("the episode service reported nothing")??;
     // A run of its own: the launcher's wall time is the whole run, start-up and teardown
     // included.
@@ -171,11 +178,13 @@ impl<F: FnMut(usize, Result<EpisodeResult>)> BatchState<'_, F> {
 /// must share one process configuration ([`RunConfig::process_config`]: robots, policy,
 /// checkpoint, ...). A failed episode is reported and the batch goes on: when a robot
 /// failed, or the server stopped, the episodes left are played by freshly started processes.
-/// `run_id` names the first service's run (later ones get fresh ids). Fails only when the
-/// processes cannot be started or the user interrupts.
+/// `run_id` names the first service's run (later ones get fresh ids). With `recording`,
+/// the processes log to Rerun. Fails only when the processes cannot be started or the user
+/// interrupts.
 pub fn run_batch(
     episodes: &[RunConfig],
     run_id: Option<&str>,
+    recording: Option<&viz::VizConfig>,
     on_episode: impl FnMut(usize, Result<EpisodeResult>),
 ) -> Result<BatchStats> {
     let t0 = Instant::now();
@@ -221,8 +230,11 @@ pub fn run_batch(
         let plan = ServicePlan {
             episodes: episodes[state.first..].to_vec(),
         };
-        let mut run = Run::start_with(&run_id, &episodes[state.first], false, |_| {
+        let mut run = Run::start_with(&run_id, &episodes[state.first], false, |dir| {
             plan.write(&ServicePlan::path(&run_id))?;
+            if let Some(v) = recording {
+                v.write_into(dir)?;
+            }
             Ok(())
         })?;
         state.pids = run.pids();

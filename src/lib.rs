@@ -9,6 +9,7 @@ pub mod episode;
 pub mod launch;
 pub mod loopback;
 pub mod plot;
+pub mod recording;
 pub mod stats;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};

@@ -276,6 +276,16 @@ impl Agent {
         self.path.iter()
     }
 
+    /// The frontier cells of the belief map, as of the last wake-up.
+    pub fn frontier_cells(&self) -> impl Iterator<Item = Cell> + '_ {
+        self.frontiers.iter()
+    }
+
+    /// The policy.
+    pub fn policy(&self) -> &dyn Policy {
+        self.policy.as_ref()
+    }
+
     /// Replaces the decision policy.
     pub fn set_policy(&mut self, policy: Box<dyn Policy>) {
         self.policy = policy;

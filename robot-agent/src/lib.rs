@@ -12,6 +12,7 @@ pub mod kernels;
 pub mod link;
 pub mod obs;
 pub mod policy;
+pub mod record;
 
 use agent::{Agent, PeerMsg, classic_policy};
 use anyhow::{Context, Result, bail};
@@ -138,7 +139,8 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     } else {
         None
     };
-    serve(agent, &ports, train.as_ref(), args.server_pid)
+    let recorder = record::AgentRecorder::for_run(&args.run_id, args.robot)?;
+    serve_recorded(agent, &ports, train.as_ref(), args.server_pid, recorder)
 }
 
 /// The robot's loop: says hello, then answers every wake-up (decode, peers in, decide,
@@ -146,10 +148,21 @@ pub fn run(args: &AgentArgs) -> Result<()> {
 /// server's process `server_pid` is gone. With `train`, it loads the weights each
 /// episode asks for and sends a trajectory segment per decision.
 pub fn serve(
+    agent: Agent,
+    link: &impl RobotLink,
+    train: Option<&impl TrainerLink>,
+    server_pid: Option<u32>,
+) -> Result<()> {
+    serve_recorded(agent, link, train, server_pid, None)
+}
+
+/// [`serve`], logging to `recorder` after every wake-up when the run is recorded.
+pub fn serve_recorded(
     mut agent: Agent,
     link: &impl RobotLink,
     train: Option<&impl TrainerLink>,
     server_pid: Option<u32>,
+    mut recorder: Option<record::AgentRecorder>,
 ) -> Result<()> {
     let robot = agent.robot();
     let n = agent.n_robots();
@@ -212,6 +225,9 @@ pub fn serve(
                 train.send_traj(&h, &traj_buf)?;
             }
             link.send_commit(&commit)?;
+            if let Some(recorder) = &mut recorder {
+                recorder.after_wake(&agent, header.tick, &view)?;
+            }
             if view.kind == WakeKind::Shutdown {
                 shutdown = true;
             }

@@ -40,6 +40,25 @@ pub fn mark_running(run_id: &str, pids: &[u32]) -> Result<()> {
     std::fs::write(&path, serde_json::to_string(pids)?).with_context(|| format!("writing {path}"))
 }
 
+/// Announces the next episode's recording to the robots (key `key` within the run's
+/// recordings; `log` false: not logged) and opens the server's share of it when logged.
+pub fn record_episode(
+    run_id: &str,
+    cfg: &viz::VizConfig,
+    key: &str,
+    log: bool,
+) -> Result<Option<viz::Recorder>> {
+    let episode = viz::EpisodeRecording {
+        recording_id: cfg.recording_id(key),
+        log,
+    };
+    episode.write(run_id)?;
+    if !log {
+        return Ok(None);
+    }
+    Ok(Some(viz::Recorder::open(cfg, &episode, viz::Role::Server)?))
+}
+
 /// Runs the world server of run `args.run_id`: a training run, or the episodes of its
 /// service plan (see [`service`]; without a plan file, the configured episode alone).
 pub fn run(args: &ServerArgs) -> Result<()> {

@@ -68,11 +68,19 @@ fn play(
     cfg: &RunConfig,
     maps: &mut MapCache,
     run_id: &str,
+    recording: Option<(&viz::VizConfig, String)>,
 ) -> Played {
     let mut world = match setup(cfg, maps) {
         Ok(world) => world,
         Err(e) => return Played::Skipped(e),
     };
+    if let Some((viz_cfg, key)) = recording {
+        match crate::record_episode(run_id, viz_cfg, &key, true) {
+            Ok(Some(rec)) => world.record_to(rec),
+            Ok(None) => {}
+            Err(e) => return Played::Broken(e),
+        }
+    }
     for (i, &pid) in pids.iter().enumerate() {
         world.set_pid(i, pid);
     }
@@ -117,11 +125,14 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
     let pids = ports.wait_hello()?;
     crate::mark_running(run_id, &pids)?;
     let mut maps = MapCache::default();
+    let recording = viz::VizConfig::read(run_id)?;
     let mut broken = None;
     let mut live: Vec<usize> = (0..n).collect();
     for (index, episode) in plan.episodes.iter().enumerate() {
         let started_unix_ns = unix_ns();
-        let played = play(&mut ports, &pids, episode, &mut maps, run_id);
+        let key = format!("{index:03}-episode-{}", episode.episode);
+        let rec = recording.as_ref().map(|v| (v, key));
+        let played = play(&mut ports, &pids, episode, &mut maps, run_id, rec);
         let (error, last) = match played {
             Played::Done { failed } => {
                 live.retain(|&i| !failed.contains(&RobotId::from_index(i)));

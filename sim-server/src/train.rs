@@ -42,9 +42,13 @@ fn play(
     ports: &mut ServerPorts,
     cfg: RunConfig,
     spec: &str,
+    recorder: Option<viz::Recorder>,
 ) -> Result<shared::metrics::EpisodeResult> {
     let map = shared::map::load(spec).with_context(|| format!("loading map {spec}"))?;
-    let world = World::new(map, cfg)?;
+    let mut world = World::new(map, cfg)?;
+    if let Some(rec) = recorder {
+        world.record_to(rec);
+    }
     let out = world.run(ports)?;
     if !out.result.failed_robots.is_empty() {
         bail!(
@@ -62,6 +66,15 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
     let mut train = TrainServerPorts::create(ports.node(), run_id, n, cfg.max_rounds)?;
     let pids = ports.wait_hello()?;
     crate::mark_running(run_id, &pids)?;
+    let recording = viz::VizConfig::read(run_id)?;
+    // Training episodes are never logged; evaluations every `eval_every`-th time.
+    let announce = |key: &str, log: bool| -> Result<Option<viz::Recorder>> {
+        match &recording {
+            Some(v) => crate::record_episode(run_id, v, key, log && v.eval_every > 0),
+            None => Ok(None),
+        }
+    };
+    let mut evaluations = 0u32;
     for e in plan.start_episode..plan.episodes {
         let version = train.wait_ready(e)?;
         let (spec, map_seed) = plan.train_maps.spec_for(cfg.seed, e);
@@ -73,13 +86,18 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
             epsilon: plan.epsilon(e),
             ..cfg.clone()
         };
-        let r = play(&mut ports, ep_cfg, &spec)?;
+        let rec = announce(&format!("train-{e}"), false)?;
+        let r = play(&mut ports, ep_cfg, &spec, rec)?;
         train.send_summary(summary(e, EpisodeMode::Train, 0, map_seed, &r))?;
         let done = e + 1;
         let eval_due =
             plan.eval_every > 0 && (done % plan.eval_every == 0 || done == plan.episodes);
         if eval_due && plan.eval_episodes() > 0 {
             let version = train.wait_ready(done)?;
+            let logged = recording
+                .as_ref()
+                .is_some_and(|v| v.eval_every > 0 && evaluations.is_multiple_of(v.eval_every));
+            evaluations += 1;
             for j in 0..plan.eval_episodes() {
                 let spec = plan
                     .eval_spec(j)
@@ -97,7 +115,8 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
                     },
                     ..cfg.clone()
                 };
-                let r = play(&mut ports, ev_cfg, spec)?;
+                let rec = announce(&format!("eval-after-{done}-map-{j}"), logged)?;
+                let r = play(&mut ports, ev_cfg, spec, rec)?;
                 train.send_summary(summary(done, EpisodeMode::Eval, j as u32, j as u64, &r))?;
             }
         }

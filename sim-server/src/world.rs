@@ -250,6 +250,8 @@ pub struct World {
     activity: bool,
     /// The episode ended in a terminal state (set before the End phase).
     terminal: bool,
+    /// This process's share of the episode's Rerun recording, if it is logged.
+    recorder: Option<viz::Recorder>,
 }
 
 impl World {
@@ -312,6 +314,7 @@ impl World {
             idle_ticks: 0,
             activity: false,
             terminal: false,
+            recorder: None,
             map,
             cfg,
         })
@@ -331,6 +334,7 @@ impl World {
         self.coverage_log.push(self.coverage.team_fraction());
         self.compute_links();
         self.capture_frame();
+        self.record_start();
         let all: Vec<usize> = (0..self.robots.len()).collect();
         self.phase(transport, &all, 0, WakeKind::Start)?;
         let end = loop {
@@ -349,6 +353,7 @@ impl World {
             self.coverage_log.push(self.coverage.team_fraction());
             self.compute_links();
             self.capture_frame();
+            self.record_tick();
             // The moves of this tick may have finished the episode: end before anyone
             // decides or talks again.
             if let Some(reason) = self.end_reason() {
@@ -383,6 +388,7 @@ impl World {
         // The End phase gets the next tick's first sequence number, above every earlier one.
         self.phase(transport, &live, 2, WakeKind::End)?;
         let wall = started.elapsed().as_secs_f64();
+        self.record_end();
         Ok(self.finish(end, wall))
     }
 
@@ -630,7 +636,11 @@ impl World {
         let answers = std::mem::take(&mut self.answers);
         for (i, answer) in &answers {
             match answer {
-                Answer::Reply(reply) => self.apply(*i, reply),
+                Answer::Reply(reply) => {
+                    let prev = self.robots[*i].last;
+                    self.apply(*i, reply);
+                    self.record_reply(*i, &prev, reply);
+                }
                 Answer::Failed => self.fail(*i),
             }
         }
@@ -866,6 +876,8 @@ pub fn line_of_sight(truth: &Grid<Truth>, a: Cell, b: Cell) -> bool {
         truth.get(c) == Some(Truth::Free)
     })
 }
+
+mod record;
 
 #[cfg(test)]
 mod tests;

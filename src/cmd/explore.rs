@@ -125,6 +125,9 @@ pub struct ExploreArgs {
     /// Also write an animated GIF of the episode (`episode.gif`).
     #[arg(long)]
     pub gif: bool,
+    /// Live view and recording with Rerun.
+    #[command(flatten)]
+    pub rerun: crate::recording::RecordArgs,
 }
 
 fn parse_fault(s: &str) -> Result<FaultSpec, String> {
@@ -207,6 +210,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let map = preflight(&cfg)?;
     // Refuse an unsafe runs root before the output directory is made.
     shared::rundir::ensure_runs_root()?;
+    // Bad Rerun flags are refused before the output directory is made, too.
+    let recording = args
+        .rerun
+        .start(&format!("explore-{}", crate::launch::new_run_id()), 0)?;
     let out = match &args.out {
         Some(out) => out.clone(),
         None => default_out(&cfg)?,
@@ -230,20 +237,31 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         );
     }
     drop(map);
-    if args.episodes > 1 {
-        return run_many(args, &cfg, &out);
-    }
-    let result = run_episode(&cfg, &out, args.episode.run_id.as_deref())?;
-    if args.json {
-        println!("{}", serde_json::to_string(&result)?);
+    let viz_cfg = recording.as_ref().map(|r| &r.cfg);
+    let played = if args.episodes > 1 {
+        run_many(args, &cfg, &out, viz_cfg)
     } else {
-        print_summary(&result, &out, args.gif);
-    }
-    Ok(())
+        run_episode(&cfg, &out, args.episode.run_id.as_deref(), viz_cfg).and_then(|result| {
+            if args.json {
+                println!("{}", serde_json::to_string(&result)?);
+            } else {
+                print_summary(&result, &out, args.gif);
+            }
+            Ok(())
+        })
+    };
+    // The recording is written even when an episode failed: it shows what happened.
+    let recorded = recording.map_or(Ok(()), crate::recording::Recording::finish);
+    played.and(recorded)
 }
 
 /// `dme explore --episodes N`: the start configurations in a row on one set of processes.
-fn run_many(args: &ExploreArgs, cfg: &RunConfig, out: &Path) -> Result<()> {
+fn run_many(
+    args: &ExploreArgs,
+    cfg: &RunConfig,
+    out: &Path,
+    recording: Option<&viz::VizConfig>,
+) -> Result<()> {
     let first = cfg.episode;
     let episodes: Vec<RunConfig> = (0..args.episodes)
         .map(|k| {
@@ -262,42 +280,47 @@ fn run_many(args: &ExploreArgs, cfg: &RunConfig, out: &Path) -> Result<()> {
     let mut episode_s = Vec::new();
     let mut distances = Vec::new();
     let mut failures = 0;
-    let stats = run_batch(&episodes, args.episode.run_id.as_deref(), |k, result| {
-        let episode = first + k as u32;
-        match result {
-            Ok(r) => {
-                episode_s.push(r.timing.wall_time_s);
-                distances.push(r.distance_cells);
-                if args.json {
-                    match serde_json::to_string(&r) {
-                        Ok(line) => println!("{line}"),
-                        Err(e) => eprintln!("episode {episode}: {e}"),
+    let stats = run_batch(
+        &episodes,
+        args.episode.run_id.as_deref(),
+        recording,
+        |k, result| {
+            let episode = first + k as u32;
+            match result {
+                Ok(r) => {
+                    episode_s.push(r.timing.wall_time_s);
+                    distances.push(r.distance_cells);
+                    if args.json {
+                        match serde_json::to_string(&r) {
+                            Ok(line) => println!("{line}"),
+                            Err(e) => eprintln!("episode {episode}: {e}"),
+                        }
+                    } else {
+                        println!(
+                            "episode {episode}: coverage {:.1} % after {} ticks, distance {:.1} cells ({:.2} m), episode {:.1} ms, batch share {:.1} ms",
+                            100.0 * r.explored_fraction,
+                            r.ticks,
+                            r.distance_cells,
+                            r.distance_m,
+                            1e3 * r.timing.wall_time_s,
+                            1e3 * r.timing.launcher_wall_time_s
+                        );
                     }
-                } else {
-                    println!(
-                        "episode {episode}: coverage {:.1} % after {} ticks, distance {:.1} cells ({:.2} m), episode {:.1} ms, batch share {:.1} ms",
-                        100.0 * r.explored_fraction,
-                        r.ticks,
-                        r.distance_cells,
-                        r.distance_m,
-                        1e3 * r.timing.wall_time_s,
-                        1e3 * r.timing.launcher_wall_time_s
-                    );
+                }
+                Err(e) => {
+                    failures += 1;
+                    if args.json {
+                        println!(
+                            "{}",
+                            serde_json::json!({ "episode": episode, "error": format!("{e:#}") })
+                        );
+                    } else {
+                        eprintln!("episode {episode} failed: {e:#}");
+                    }
                 }
             }
-            Err(e) => {
-                failures += 1;
-                if args.json {
-                    println!(
-                        "{}",
-                        serde_json::json!({ "episode": episode, "error": format!("{e:#}") })
-                    );
-                } else {
-                    eprintln!("episode {episode} failed: {e:#}");
-                }
-            }
-        }
-    })?;
+        },
+    )?;
     if !args.json {
         episode_s.sort_by(f64::total_cmp);
         let median = episode_s.get(episode_s.len() / 2).copied().unwrap_or(0.0);

@@ -6,6 +6,8 @@
 mod comm;
 mod explore;
 mod faults;
+#[cfg(feature = "rerun")]
+mod rerun;
 mod smoke;
 mod train;
 mod util;

@@ -39,6 +39,8 @@ pub struct LearnedPolicy {
     rng: ChaCha8Rng,
     record: Option<StepOut>,
     scratch: FeatureScratch,
+    /// The sector probabilities of the last decision.
+    probs: Option<[f32; N_SECTORS]>,
 }
 
 impl LearnedPolicy {
@@ -54,6 +56,7 @@ impl LearnedPolicy {
             rng: rng_for(0, Stream::Exploration, 0),
             record: None,
             scratch: FeatureScratch::default(),
+            probs: None,
         }
     }
 
@@ -153,10 +156,33 @@ impl LearnedPolicy {
     }
 }
 
+/// The softmax of `logits` over the sectors of `mask` (0 elsewhere; all 0 if none is set).
+fn masked_softmax(logits: &[f32], mask: &[bool; N_SECTORS]) -> [f32; N_SECTORS] {
+    let mut out = [0.0f32; N_SECTORS];
+    let max = (0..N_SECTORS)
+        .filter(|&k| mask[k])
+        .map(|k| f64::from(logits.get(k).copied().unwrap_or(f32::NEG_INFINITY)))
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() {
+        return out;
+    }
+    let mut sum = 0.0;
+    let mut e = [0.0f64; N_SECTORS];
+    for k in (0..N_SECTORS).filter(|&k| mask[k]) {
+        e[k] = (f64::from(logits[k]) - max).exp();
+        sum += e[k];
+    }
+    for k in 0..N_SECTORS {
+        out[k] = (e[k] / sum) as f32;
+    }
+    out
+}
+
 impl Policy for LearnedPolicy {
     fn start_episode(&mut self, start: &EpisodeStart) {
         self.history.clear();
         self.record = None;
+        self.probs = None;
         self.mode = start.mode;
         self.epsilon = start.epsilon;
         self.rng = rng_for(
@@ -173,7 +199,10 @@ impl Policy for LearnedPolicy {
             sectors,
         } = self.observe(ctx);
         let action = match self.actor.logits(&frames, &vector, &sectors.mask) {
-            Ok(logits) => self.pick(&logits, &sectors.mask),
+            Ok(logits) => {
+                self.probs = Some(masked_softmax(&logits, &sectors.mask));
+                self.pick(&logits, &sectors.mask)
+            }
             // An actor that cannot run (it should not happen with a validated checkpoint)
             // falls back to the nearest sector, so the robot keeps exploring.
             Err(_) => (0..N_SECTORS)
@@ -219,6 +248,10 @@ impl Policy for LearnedPolicy {
         self.record.take()
     }
 
+    fn sector_probabilities(&self) -> Option<[f32; N_SECTORS]> {
+        self.probs
+    }
+
     fn load_weights(&mut self, layout_hash: u64, weights: &[f32]) -> Result<(), WeightsError> {
         if layout_hash != self.actor.layout_hash() {
             return Err(WeightsError::Layout {
@@ -239,6 +272,24 @@ impl Policy for LearnedPolicy {
 mod tests {
     use super::*;
     use crate::actor::{LearnedKind, NetConfig};
+
+    #[test]
+    fn sector_probabilities_are_a_softmax_over_the_valid_sectors() {
+        let mut mask = [false; N_SECTORS];
+        mask[1] = true;
+        mask[4] = true;
+        let mut logits = [9.0f32; N_SECTORS];
+        logits[1] = 0.0;
+        logits[4] = 2.0_f32.ln();
+        let p = masked_softmax(&logits, &mask);
+        assert!((p[1] - 1.0 / 3.0).abs() < 1e-6, "{p:?}");
+        assert!((p[4] - 2.0 / 3.0).abs() < 1e-6, "{p:?}");
+        assert!(p.iter().enumerate().all(|(k, &v)| mask[k] || v == 0.0));
+        assert_eq!(
+            masked_softmax(&logits, &[false; N_SECTORS]),
+            [0.0; N_SECTORS]
+        );
+    }
 
     fn policy(mode: EpisodeMode, epsilon: f64) -> LearnedPolicy {
         let actor = ActorRuntime::new(&NetConfig::new(LearnedKind::Maddpg), 1).expect("actor");

@@ -16,7 +16,7 @@ pub use learned::LearnedPolicy;
 pub use utility::CostUtility;
 
 use rand_chacha::ChaCha8Rng;
-use shared::frontier::FrontierSet;
+use shared::frontier::{FrontierSet, N_SECTORS};
 use shared::grid::{BeliefGrid, Cell};
 use shared::plan::{DistanceField, Path, Planner, Reachable, Traversal};
 
@@ -262,6 +262,13 @@ pub trait Policy {
 
     /// What the last [`Policy::choose`] saw and did (learned policies only).
     fn take_record(&mut self) -> Option<StepOut> {
+        None
+    }
+
+    /// The probability of each sector at the last [`Policy::choose`] (the softmax of a
+    /// learned actor's logits over the sectors that held a reachable frontier, 0 for the
+    /// others); `None` for policies without an actor, or before the first decision.
+    fn sector_probabilities(&self) -> Option<[f32; N_SECTORS]> {
         None
     }
 

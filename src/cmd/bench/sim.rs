@@ -176,7 +176,7 @@ fn check_interrupt() -> Result<()> {
 fn batch(episodes: &[RunConfig]) -> Result<(Vec<EpisodeResult>, f64)> {
     let mut results: Vec<Option<EpisodeResult>> = vec![None; episodes.len()];
     let mut first_error = None;
-    let stats = run_batch(episodes, None, |k, r| match r {
+    let stats = run_batch(episodes, None, None, |k, r| match r {
         Ok(r) => results[k] = Some(r),
         Err(e) => {
             if first_error.is_none() {

@@ -167,7 +167,7 @@ pub fn run_jobs(jobs: &[Job], opts: &RunnerOptions, writer: &mut CsvWriter) -> R
                         })
                         .collect();
                     let mut reported = vec![false; batch.len()];
-                    let ran = run_batch(&episodes, None, |k, result| {
+                    let ran = run_batch(&episodes, None, None, |k, result| {
                         reported[k] = true;
                         let _ = tx.send((batch[k], result));
                     });

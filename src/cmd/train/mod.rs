@@ -222,6 +222,15 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Live view and recording of evaluation episodes with Rerun (training episodes are
+    /// not logged).
+    #[command(flatten)]
+    pub rerun: crate::recording::RecordArgs,
+    /// With a Rerun flag: log every this many-th evaluation (each of its validation
+    /// episodes is one recording).
+    #[arg(long, value_name = "N", default_value_t = 1,
+          value_parser = clap::value_parser!(u32).range(1..))]
+    pub rerun_evals: u32,
     /// Only redraw `curve.png` of the finished run in this directory.
     #[arg(long, hide = true)]
     pub replot: Option<PathBuf>,
@@ -450,7 +459,12 @@ fn read_progress(out: &Path) -> Option<(u32, u32)> {
 
 /// Starts the processes of a training run described by `setup` and supervises them with a
 /// progress bar.
-pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Result<()> {
+pub fn run_training(
+    setup: &TrainSetup,
+    run_id: Option<&str>,
+    quiet: bool,
+    recording: Option<&viz::VizConfig>,
+) -> Result<()> {
     let out = PathBuf::from(&setup.plan.out_dir);
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let run_id = match run_id {
@@ -473,6 +487,9 @@ pub fn run_training(setup: &TrainSetup, run_id: Option<&str>, quiet: bool) -> Re
             serde_json::to_string(&setup.train)?,
         )?;
         setup.plan.write(&dir.join("plan.json").to_string_lossy())?;
+        if let Some(v) = recording {
+            v.write_into(dir)?;
+        }
         Ok(())
     };
     let mut run = Run::start_with(&run_id, &setup.run, true, extra_files)?;
@@ -527,6 +544,10 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         println!("wrote {}", path.display());
         return Ok(());
     }
+    let recording = args.rerun.start(
+        &format!("train-{}", crate::launch::new_run_id()),
+        args.rerun_evals,
+    )?;
     let setup = if let Some(dir) = &args.resume {
         resume_setup(dir, args.episodes)?
     } else {
@@ -544,7 +565,14 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         args.setup(&out)?
     };
     let t0 = Instant::now();
-    run_training(&setup, args.run_id.as_deref(), args.quiet)?;
+    let trained = run_training(
+        &setup,
+        args.run_id.as_deref(),
+        args.quiet,
+        recording.as_ref().map(|r| &r.cfg),
+    );
+    let recorded = recording.map_or(Ok(()), crate::recording::Recording::finish);
+    trained.and(recorded)?;
     write_curve(Path::new(&setup.plan.out_dir))?;
     print_summary(&setup, t0.elapsed())
 }
