@@ -3,7 +3,10 @@
 //! A [`Sensor`] is built once from a [`SensorConfig`]. It precomputes, for every beam
 //! direction, the exact list of cells the beam passes through (an Amanatides-Woo grid
 //! traversal from the centre of the robot's cell), so a scan is only table walks: no
-//! trigonometry, no allocation in steady state.
+//! trigonometry, no allocation in steady state. Per beam it also records at which of its cells
+//! it steps one column or row further (so where it leaves the grid is a table lookup, for any
+//! pose and grid) and which of its cells differ from those at the same position on the beam
+//! before it (see [`Sensor::scan_changes`]).
 //!
 //! Conventions:
 //! - Angles are in the mathematical convention: 0 points to `+x` (increasing column, right on
@@ -132,8 +135,68 @@ pub struct Sensor {
     epoch: u32,
     /// A scan buffer for [`Sensor::scan_changes`] with noise.
     scratch: Vec<(u32, Belief)>,
-    /// Per template, how many leading cells it shares with the template before it.
-    shared_prefix: Vec<u32>,
+    /// Per template, what the scans need to know about it beyond its cells.
+    rays: Vec<Ray>,
+    /// The fresh cells of all templates (see [`Ray`]): their positions in their template.
+    fresh_pos: Vec<u32>,
+    /// The fresh cells' indices in the per-cell arrays.
+    fresh_cell: Vec<u32>,
+    /// The fresh cells' entries of `lin`, for a grid `lin_width` columns wide.
+    fresh_lin: Vec<isize>,
+    /// Grid-exit positions of all templates (see [`Ray`]).
+    exit: Vec<u32>,
+}
+
+/// What the scans use about one template beyond its cells.
+///
+/// Its *fresh* cells are those whose cell differs from the cell at the same position of the
+/// template before it (`k - 1` modulo the number of templates), or that the template before
+/// it does not reach. Its *exits* are, for `m = 0, 1, ...`, the position of its first cell
+/// with `|dx| = m + 1` (the x exits), and the same with `|dy|` (the y exits): a pose `m`
+/// cells from the grid's edge in the template's direction leaves the grid there.
+#[derive(Debug, Clone, Copy, Default)]
+struct Ray {
+    /// Number of cells.
+    len: u32,
+    /// How many leading cells it shares with the template before it.
+    shared: u32,
+    /// Its fresh cells are entries `fresh_start..fresh_end` of the fresh arrays.
+    fresh_start: u32,
+    /// See `fresh_start`.
+    fresh_end: u32,
+    /// Its x exits are `exit[exit_start..exit_start + x_exits]`, its y exits follow.
+    exit_start: u32,
+    /// Number of x exits: the largest `|dx|` of its cells.
+    x_exits: u32,
+    /// Number of y exits: the largest `|dy|` of its cells.
+    y_exits: u32,
+    /// Whether it moves towards smaller columns (`dx < 0`).
+    x_neg: bool,
+    /// Whether it moves towards smaller rows (`dy < 0`).
+    y_neg: bool,
+}
+
+/// How many cells a pose has between itself and each edge of the grid.
+#[derive(Debug, Clone, Copy)]
+struct Margins {
+    left: usize,
+    right: usize,
+    up: usize,
+    down: usize,
+}
+
+impl Margins {
+    /// The margins of `pose`, which must lie inside `truth`.
+    fn of(truth: &TruthGrid, pose: Cell) -> Self {
+        // A pose inside the grid has non-negative coordinates below the grid's size.
+        let (x, y) = (pose.x as usize, pose.y as usize);
+        Self {
+            left: x,
+            right: (truth.width() as usize).saturating_sub(x + 1),
+            up: y,
+            down: (truth.height() as usize).saturating_sub(y + 1),
+        }
+    }
 }
 
 impl Sensor {
@@ -178,7 +241,11 @@ impl Sensor {
             slot: Vec::new(),
             epoch: 0,
             scratch: Vec::new(),
-            shared_prefix: Vec::new(),
+            rays: Vec::with_capacity(n_full),
+            fresh_pos: Vec::new(),
+            fresh_cell: Vec::new(),
+            fresh_lin: Vec::new(),
+            exit: Vec::new(),
         };
         sensor.ray_start.push(0);
         for k in 0..n_full {
@@ -193,19 +260,55 @@ impl Sensor {
             .map(|d| i32::from(*d).abs())
             .max()
             .unwrap_or(0);
-        sensor.shared_prefix = (0..n_full)
-            .map(|k| {
-                let before = (k + n_full - 1) % n_full;
-                let a = sensor.ray_start[before] as usize..sensor.ray_start[before + 1] as usize;
-                let b = sensor.ray_start[k] as usize..sensor.ray_start[k + 1] as usize;
-                a.zip(b)
-                    .take_while(|&(i, j)| {
-                        (sensor.dx[i], sensor.dy[i]) == (sensor.dx[j], sensor.dy[j])
-                    })
-                    .count() as u32
-            })
-            .collect();
+        sensor.index_templates();
         sensor
+    }
+
+    /// Fills `rays` and the fresh and exit arrays from the traced cells.
+    fn index_templates(&mut self) {
+        let n_full = self.n_templates();
+        let span = |k: usize| self.ray_start[k] as usize..self.ray_start[k + 1] as usize;
+        for k in 0..n_full {
+            let cells = span(k);
+            let before = span((k + n_full - 1) % n_full);
+            let mut ray = Ray {
+                len: cells.len() as u32,
+                fresh_start: self.fresh_pos.len() as u32,
+                exit_start: self.exit.len() as u32,
+                ..Ray::default()
+            };
+            let mut y_exits = Vec::new();
+            for (pos, i) in cells.clone().enumerate() {
+                let j = before.start + pos;
+                let same = j < before.end && (self.dx[i], self.dy[i]) == (self.dx[j], self.dy[j]);
+                if !same {
+                    self.fresh_pos.push(pos as u32);
+                    self.fresh_cell.push(i as u32);
+                } else if self.fresh_pos.len() as u32 == ray.fresh_start {
+                    ray.shared += 1;
+                }
+                // Each cell is one step from the one before it (the origin for the first), so
+                // `|dx|` and `|dy|` grow by one exactly at the cells listed.
+                let (px, py) = if pos == 0 {
+                    (0, 0)
+                } else {
+                    (self.dx[i - 1], self.dy[i - 1])
+                };
+                if self.dx[i] != px {
+                    self.exit.push(pos as u32);
+                    ray.x_exits += 1;
+                    ray.x_neg = self.dx[i] < 0;
+                }
+                if self.dy[i] != py {
+                    y_exits.push(pos as u32);
+                    ray.y_exits += 1;
+                    ray.y_neg = self.dy[i] < 0;
+                }
+            }
+            self.exit.extend(y_exits);
+            ray.fresh_end = self.fresh_pos.len() as u32;
+            self.rays.push(ray);
+        }
     }
 
     /// Appends the template of the ray at angle `theta` (Amanatides-Woo traversal from the
@@ -300,6 +403,9 @@ impl Sensor {
                     .zip(&self.dy)
                     .map(|(&dx, &dy)| isize::from(dy) * width + isize::from(dx)),
             );
+            self.fresh_lin.clear();
+            self.fresh_lin
+                .extend(self.fresh_cell.iter().map(|&i| self.lin[i as usize]));
             self.lin_width = Some(truth.width());
         }
         if self.stamp.len() != truth.len() {
@@ -357,6 +463,7 @@ impl Sensor {
             && pose.y >= reach
             && i64::from(pose.x) + i64::from(reach) < i64::from(truth.width())
             && i64::from(pose.y) + i64::from(reach) < i64::from(truth.height());
+        let margins = Margins::of(truth, pose);
         let n_full = self.n_templates();
         let (first, count) = self.beam_window(heading_rad);
         for j in 0..count {
@@ -364,7 +471,7 @@ impl Sensor {
             let start = self.ray_start[ray] as usize;
             let mut end = self.ray_start[ray + 1] as usize;
             if !inside {
-                end = start + self.in_grid_prefix(truth, pose, start, end);
+                end = start + self.in_grid_len(&self.rays[ray], &margins);
             }
             if noisy {
                 self.cast_noisy(truth, pose_idx, start..end, rng, out);
@@ -374,23 +481,32 @@ impl Sensor {
         }
     }
 
-    /// Number of cells of the template slice `start..end` that lie inside the grid. A ray
-    /// moves monotonically in `x` and in `y`, so they form a prefix, found by bisection.
-    fn in_grid_prefix(&self, truth: &TruthGrid, pose: Cell, start: usize, end: usize) -> usize {
-        let (dx, dy) = (&self.dx[start..end], &self.dy[start..end]);
-        let mut lo = 0;
-        let mut hi = end - start;
-        // Invariant: cells before `lo` are inside, cells from `hi` on are outside.
-        while lo < hi {
-            let mid = lo + (hi - lo) / 2;
-            let c = pose.offset(i32::from(dx[mid]), i32::from(dy[mid]));
-            if truth.contains(c) {
-                lo = mid + 1;
-            } else {
-                hi = mid;
-            }
-        }
-        lo
+    /// How many leading cells of template `ray` lie inside the grid, for a pose with these
+    /// margins. A ray moves monotonically in `x` and in `y`, so they form a prefix, which
+    /// ends at the first cell that steps one further than the margin on either axis.
+    fn in_grid_len(&self, ray: &Ray, margins: &Margins) -> usize {
+        let len = ray.len as usize;
+        let start = ray.exit_start as usize;
+        let x_margin = if ray.x_neg {
+            margins.left
+        } else {
+            margins.right
+        };
+        let y_margin = if ray.y_neg { margins.up } else { margins.down };
+        let x_end = if x_margin < ray.x_exits as usize {
+            self.exit.get(start + x_margin).map_or(len, |&p| p as usize)
+        } else {
+            len
+        };
+        let y_end = if y_margin < ray.y_exits as usize {
+            let y_start = start + ray.x_exits as usize;
+            self.exit
+                .get(y_start + y_margin)
+                .map_or(len, |&p| p as usize)
+        } else {
+            len
+        };
+        x_end.min(y_end)
     }
 
     /// Scans `truth` from `pose` like [`Sensor::scan`] and keeps only what is news to
@@ -399,9 +515,14 @@ impl Sensor {
     /// the order [`Sensor::scan`] would report it. With noise this is [`Sensor::scan`]
     /// followed by the comparison. Without noise a report always equals the truth, which
     /// allows two shortcuts: no deduplication (a cell seen again compares equal), and a beam
-    /// skips the cells it shares with the beam before it (once that beam has written them,
-    /// they are known; if that beam stopped at an obstacle or at the grid's edge inside the
-    /// shared cells, this beam stops there too and reveals nothing new).
+    /// skips the cells the beam before it has just walked. The cell at position `p` of a
+    /// template (counting from 0) is always `p + 1` steps from the robot (`|dx| + |dy| =
+    /// p + 1`), so a cell two consecutive templates share sits at the same position in both.
+    /// If the beam before stopped at position `s` (its obstacle, or its first cell outside
+    /// the grid, or its end), its cells before `s` are free and now known; so before `s` this
+    /// beam only visits its cells that differ from the beam before at the same position
+    /// (precomputed per template), and from `s` on it walks every cell. If its first `s + 1`
+    /// cells are the previous beam's, it stops at `s` too, without visiting anything.
     pub fn scan_changes(
         &mut self,
         truth: &TruthGrid,
@@ -445,51 +566,67 @@ impl Sensor {
             && pose.y >= reach
             && i64::from(pose.x) + i64::from(reach) < i64::from(truth.width())
             && i64::from(pose.y) + i64::from(reach) < i64::from(truth.height());
+        let margins = Margins::of(truth, pose);
         let n_full = self.n_templates();
         let (first, count) = self.beam_window(heading_rad);
         let cells = truth.cells();
-        // How far the previous beam got: cells walked, whether an obstacle stopped it, and
-        // its template's length (walking less without an obstacle: the grid's edge).
-        let mut previous: Option<(usize, bool, usize)> = None;
-        for j in 0..count {
-            let ray = (first + j) % n_full;
-            let start = self.ray_start[ray] as usize;
-            let end = self.ray_start[ray + 1] as usize;
-            let mut skip = 0;
-            if let Some((walked, blocked, length)) = previous {
-                let shared = self.shared_prefix[ray] as usize;
-                let at_obstacle = blocked && walked <= shared;
-                let at_edge = !blocked && walked < length && walked < shared;
-                if at_obstacle || at_edge {
-                    // The previous beam stopped at a cell the two share (an obstacle, or the
-                    // first cell outside the grid): so does this one, after the same cells.
-                    previous = Some((walked, blocked, end - start));
-                    continue;
-                }
-                skip = shared;
+        let mut visit = |idx: usize| {
+            let state = cells[idx];
+            let b = Belief::from(state);
+            if known[idx] != b {
+                known[idx] = b;
+                out.push((idx as u32, b));
             }
-            let end = if inside {
-                end
-            } else {
-                start + self.in_grid_prefix(truth, pose, start, end)
+            state == Truth::Occupied
+        };
+        // Where the previous beam stopped: the position of the obstacle that stopped it, or
+        // how many of its cells lie inside the grid. Its cells before that are free and, as
+        // it has just walked them, known.
+        let mut previous: Option<usize> = None;
+        let mut k = first;
+        for _ in 0..count {
+            let ray = &self.rays[k];
+            let stop = match previous {
+                // The previous beam stopped at a cell the two share (an obstacle, or the
+                // first cell outside the grid): so does this one, after the same free cells.
+                Some(stopped) if stopped < ray.shared as usize => stopped,
+                _ => 'walk: {
+                    let lim = if inside {
+                        ray.len as usize
+                    } else {
+                        self.in_grid_len(ray, &margins)
+                    };
+                    // Before where the previous beam stopped, only the fresh cells can be
+                    // news: the others are the previous beam's, free and known.
+                    let bound = previous.unwrap_or(0).min(lim);
+                    let fresh = ray.fresh_start as usize..ray.fresh_end as usize;
+                    for (&pos, &offset) in self.fresh_pos[fresh.clone()]
+                        .iter()
+                        .zip(&self.fresh_lin[fresh])
+                    {
+                        let pos = pos as usize;
+                        if pos >= bound {
+                            break;
+                        }
+                        if visit(pose_idx.wrapping_add_signed(offset)) {
+                            break 'walk pos;
+                        }
+                    }
+                    let start = self.ray_start[k] as usize;
+                    let lin = &self.lin[start..start + lim];
+                    for (pos, &offset) in lin.iter().enumerate().skip(bound) {
+                        if visit(pose_idx.wrapping_add_signed(offset)) {
+                            break 'walk pos;
+                        }
+                    }
+                    lim
+                }
             };
-            let mut walked = end - start;
-            let mut blocked = false;
-            for (k, &offset) in self.lin[start..end].iter().enumerate().skip(skip) {
-                let idx = pose_idx.wrapping_add_signed(offset);
-                let state = cells[idx];
-                let b = Belief::from(state);
-                if known[idx] != b {
-                    known[idx] = b;
-                    out.push((idx as u32, b));
-                }
-                if state == Truth::Occupied {
-                    walked = k + 1;
-                    blocked = true;
-                    break;
-                }
+            previous = Some(stop);
+            k += 1;
+            if k == n_full {
+                k = 0;
             }
-            previous = Some((walked, blocked, self.ray_start[ray + 1] as usize - start));
         }
     }
 
@@ -755,7 +892,7 @@ mod tests {
 
     #[test]
     fn scan_near_border_matches_the_same_scan_in_a_larger_grid() {
-        // The in-grid fast path and the bounds-checked path must agree.
+        // The in-grid fast path and the clipping by the grid-exit tables must agree.
         let mut small = open(50, 50);
         let mut large = open(150, 150);
         for i in 0..50 {
@@ -849,6 +986,67 @@ mod tests {
         })
     }
 
+    /// The model of a noise-free scan read straight off the module docs, cell by cell with
+    /// bounds-checked coordinates: the own cell, then each beam of the window in order up to
+    /// the first occupied cell or the grid's edge. Calls `reveal` on every cell it reaches,
+    /// repeats included.
+    fn reference_walk(
+        sensor: &Sensor,
+        truth: &TruthGrid,
+        pose: Cell,
+        heading: f64,
+        mut reveal: impl FnMut(usize, Belief),
+    ) {
+        reveal(truth.index_of(pose), Belief::Free);
+        let n = sensor.n_templates();
+        let (first, count) = sensor.beam_window(heading);
+        for j in 0..count {
+            for (dx, dy) in sensor.template((first + j) % n) {
+                let c = pose.offset(dx, dy);
+                let Some(t) = truth.get(c) else { break };
+                reveal(truth.index_of(c), Belief::from(t));
+                if t == Truth::Occupied {
+                    break;
+                }
+            }
+        }
+    }
+
+    /// A grid of the given size with occupied cells where `rolls` (cycled) fall below
+    /// `density` percent, and the cells of `poses` (wrapped into the grid) free.
+    fn rolled_grid(w: u32, h: u32, density: u32, rolls: &[u32], poses: &[Cell]) -> TruthGrid {
+        let cells = (0..(w * h) as usize)
+            .map(|i| {
+                if rolls[i % rolls.len()] < density {
+                    Truth::Occupied
+                } else {
+                    Truth::Free
+                }
+            })
+            .collect();
+        let mut truth = Grid::from_vec(w, h, cells).expect("sized to w * h");
+        for &p in poses {
+            truth.set(p, Truth::Free);
+        }
+        truth
+    }
+
+    /// Maps raw numbers to a pose in a `w` x `h` grid, on an edge or in a corner for most
+    /// values of `edge`.
+    fn pose_in(w: u32, h: u32, edge: u8, x: u32, y: u32) -> Cell {
+        let (x, y) = ((x % w) as i32, (y % h) as i32);
+        let (right, bottom) = (w as i32 - 1, h as i32 - 1);
+        match edge % 8 {
+            0 => Cell::new(0, y),
+            1 => Cell::new(right, y),
+            2 => Cell::new(x, 0),
+            3 => Cell::new(x, bottom),
+            4 => Cell::new(right, bottom),
+            5 => Cell::new(0, 0),
+            _ => Cell::new(x, y),
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
 
@@ -909,6 +1107,75 @@ mod tests {
                 sensor.scan_changes(&truth, p, heading, &mut rng_b, &mut known_b, &mut got);
                 prop_assert_eq!(&got, &expected);
                 prop_assert_eq!(&known_a, &known_b);
+            }
+        }
+
+        #[test]
+        fn noise_free_scans_match_the_cell_by_cell_model(
+            range in 0u32..46,
+            beams in prop_oneof![Just(360u32), 1u32..400],
+            fov_deg in prop_oneof![Just(360.0f64), 1.0f64..359.0],
+            grids in proptest::collection::vec(
+                (
+                    // Sizes from below the range to well above it; `same` reuses the size
+                    // of the grid before with other contents.
+                    (1u32..100, 1u32..100, any::<bool>()),
+                    0u32..60,
+                    proptest::collection::vec(0u32..100, 1..200),
+                    proptest::collection::vec(
+                        (any::<u8>(), any::<u32>(), any::<u32>(), 0.0f64..7.0),
+                        1..6,
+                    ),
+                    proptest::collection::vec(0u8..3, 1..50),
+                ),
+                1..5,
+            ),
+        ) {
+            let cfg = SensorConfig { range, beams, fov_deg, ..SensorConfig::default() };
+            // One sensor for every grid, as a robot keeps its sensor across episodes.
+            let mut sensor = Sensor::new(cfg);
+            let mut rng = ChaCha8Rng::seed_from_u64(0);
+            let mut size = (1, 1);
+            for ((w, h, same), density, rolls, poses, known_codes) in grids {
+                if !same {
+                    size = (w, h);
+                }
+                let (w, h) = size;
+                let poses: Vec<(Cell, f64)> = poses
+                    .iter()
+                    .map(|&(edge, x, y, heading)| (pose_in(w, h, edge, x, y), heading))
+                    .collect();
+                let pose_cells: Vec<Cell> = poses.iter().map(|&(c, _)| c).collect();
+                let truth = rolled_grid(w, h, density, &rolls, &pose_cells);
+                // A known map with arbitrary earlier reports, as teammates' merges leave it.
+                let mut known: Vec<Belief> = (0..truth.len())
+                    .map(|i| Belief::from_code(known_codes[i % known_codes.len()]))
+                    .collect();
+                let mut known_ref = known.clone();
+                for (pose, heading) in poses {
+                    let mut expected = Vec::new();
+                    reference_walk(&sensor, &truth, pose, heading, |idx, b| {
+                        if known_ref[idx] != b {
+                            known_ref[idx] = b;
+                            expected.push((idx as u32, b));
+                        }
+                    });
+                    let mut got = Vec::new();
+                    sensor.scan_changes(&truth, pose, heading, &mut rng, &mut known, &mut got);
+                    prop_assert_eq!(&got, &expected, "changes at {} in {}x{}", pose, w, h);
+                    prop_assert_eq!(&known, &known_ref);
+
+                    let mut seen = HashSet::new();
+                    let mut expected_scan = Vec::new();
+                    reference_walk(&sensor, &truth, pose, heading, |idx, b| {
+                        if seen.insert(idx) {
+                            expected_scan.push((idx as u32, b));
+                        }
+                    });
+                    let mut scan = Vec::new();
+                    sensor.scan(&truth, pose, heading, &mut rng, &mut scan);
+                    prop_assert_eq!(&scan, &expected_scan, "scan at {} in {}x{}", pose, w, h);
+                }
             }
         }
 
