@@ -143,6 +143,9 @@ pub struct Sensor {
     fresh_cell: Vec<u32>,
     /// The fresh cells' entries of `lin`, for a grid `lin_width` columns wide.
     fresh_lin: Vec<isize>,
+    /// Per template, for each position `p` from 0 to its length, how many of its fresh
+    /// cells lie before `p` (see [`Ray`]).
+    fresh_below: Vec<u32>,
     /// Grid-exit positions of all templates (see [`Ray`]).
     exit: Vec<u32>,
 }
@@ -156,6 +159,8 @@ pub struct Sensor {
 /// cells from the grid's edge in the template's direction leaves the grid there.
 #[derive(Debug, Clone, Copy, Default)]
 struct Ray {
+    /// Its first cell's index in the per-cell arrays.
+    start: u32,
     /// Number of cells.
     len: u32,
     /// How many leading cells it shares with the template before it.
@@ -164,6 +169,9 @@ struct Ray {
     fresh_start: u32,
     /// See `fresh_start`.
     fresh_end: u32,
+    /// Its counts of fresh cells before each position are
+    /// `fresh_below[below_start..=below_start + len]`.
+    below_start: u32,
     /// Its x exits are `exit[exit_start..exit_start + x_exits]`, its y exits follow.
     exit_start: u32,
     /// Number of x exits: the largest `|dx|` of its cells.
@@ -245,6 +253,7 @@ impl Sensor {
             fresh_pos: Vec::new(),
             fresh_cell: Vec::new(),
             fresh_lin: Vec::new(),
+            fresh_below: Vec::new(),
             exit: Vec::new(),
         };
         sensor.ray_start.push(0);
@@ -272,7 +281,9 @@ impl Sensor {
             let cells = span(k);
             let before = span((k + n_full - 1) % n_full);
             let mut ray = Ray {
+                start: cells.start as u32,
                 len: cells.len() as u32,
+                below_start: self.fresh_below.len() as u32,
                 fresh_start: self.fresh_pos.len() as u32,
                 exit_start: self.exit.len() as u32,
                 ..Ray::default()
@@ -281,6 +292,8 @@ impl Sensor {
             for (pos, i) in cells.clone().enumerate() {
                 let j = before.start + pos;
                 let same = j < before.end && (self.dx[i], self.dy[i]) == (self.dx[j], self.dy[j]);
+                self.fresh_below
+                    .push(self.fresh_pos.len() as u32 - ray.fresh_start);
                 if !same {
                     self.fresh_pos.push(pos as u32);
                     self.fresh_cell.push(i as u32);
@@ -307,6 +320,7 @@ impl Sensor {
             }
             self.exit.extend(y_exits);
             ray.fresh_end = self.fresh_pos.len() as u32;
+            self.fresh_below.push(ray.fresh_end - ray.fresh_start);
             self.rays.push(ray);
         }
     }
@@ -583,9 +597,12 @@ impl Sensor {
         // how many of its cells lie inside the grid. Its cells before that are free and, as
         // it has just walked them, known.
         let mut previous: Option<usize> = None;
+        let (rays, lin) = (&self.rays[..], &self.lin[..]);
+        let (fresh_pos, fresh_lin) = (&self.fresh_pos[..], &self.fresh_lin[..]);
+        let fresh_below = &self.fresh_below[..];
         let mut k = first;
         for _ in 0..count {
-            let ray = &self.rays[k];
+            let ray = &rays[k];
             let stop = match previous {
                 // The previous beam stopped at a cell the two share (an obstacle, or the
                 // first cell outside the grid): so does this one, after the same free cells.
@@ -599,22 +616,16 @@ impl Sensor {
                     // Before where the previous beam stopped, only the fresh cells can be
                     // news: the others are the previous beam's, free and known.
                     let bound = previous.unwrap_or(0).min(lim);
-                    let fresh = ray.fresh_start as usize..ray.fresh_end as usize;
-                    for (&pos, &offset) in self.fresh_pos[fresh.clone()]
-                        .iter()
-                        .zip(&self.fresh_lin[fresh])
-                    {
-                        let pos = pos as usize;
-                        if pos >= bound {
-                            break;
-                        }
+                    let first_fresh = ray.fresh_start as usize;
+                    let n_fresh = fresh_below[ray.below_start as usize + bound] as usize;
+                    let fresh = first_fresh..first_fresh + n_fresh;
+                    for (i, &offset) in fresh_lin[fresh].iter().enumerate() {
                         if visit(pose_idx.wrapping_add_signed(offset)) {
-                            break 'walk pos;
+                            break 'walk fresh_pos[first_fresh + i] as usize;
                         }
                     }
-                    let start = self.ray_start[k] as usize;
-                    let lin = &self.lin[start..start + lim];
-                    for (pos, &offset) in lin.iter().enumerate().skip(bound) {
+                    let start = ray.start as usize;
+                    for (pos, &offset) in lin[start..start + lim].iter().enumerate().skip(bound) {
                         if visit(pose_idx.wrapping_add_signed(offset)) {
                             break 'walk pos;
                         }
