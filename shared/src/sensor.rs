@@ -135,7 +135,8 @@ pub struct Sensor {
     epoch: u32,
     /// A scan buffer for [`Sensor::scan_changes`] with noise.
     scratch: Vec<(u32, Belief)>,
-    /// Per template, what the scans need to know about it beyond its cells.
+    /// Per template, what the scans need to know about it beyond its cells; listed twice
+    /// over, so that any window of beams is one slice.
     rays: Vec<Ray>,
     /// The fresh cells of all templates (see [`Ray`]): their positions in their template.
     fresh_pos: Vec<u32>,
@@ -249,7 +250,7 @@ impl Sensor {
             slot: Vec::new(),
             epoch: 0,
             scratch: Vec::new(),
-            rays: Vec::with_capacity(n_full),
+            rays: Vec::with_capacity(2 * n_full),
             fresh_pos: Vec::new(),
             fresh_cell: Vec::new(),
             fresh_lin: Vec::new(),
@@ -323,6 +324,7 @@ impl Sensor {
             self.fresh_below.push(ray.fresh_end - ray.fresh_start);
             self.rays.push(ray);
         }
+        self.rays.extend_from_within(..);
     }
 
     /// Appends the template of the ray at angle `theta` (Amanatides-Woo traversal from the
@@ -581,7 +583,6 @@ impl Sensor {
             && i64::from(pose.x) + i64::from(reach) < i64::from(truth.width())
             && i64::from(pose.y) + i64::from(reach) < i64::from(truth.height());
         let margins = Margins::of(truth, pose);
-        let n_full = self.n_templates();
         let (first, count) = self.beam_window(heading_rad);
         let cells = truth.cells();
         let mut visit = |idx: usize| {
@@ -600,9 +601,7 @@ impl Sensor {
         let (rays, lin) = (&self.rays[..], &self.lin[..]);
         let (fresh_pos, fresh_lin) = (&self.fresh_pos[..], &self.fresh_lin[..]);
         let fresh_below = &self.fresh_below[..];
-        let mut k = first;
-        for _ in 0..count {
-            let ray = &rays[k];
+        for ray in &rays[first..first + count] {
             let stop = match previous {
                 // The previous beam stopped at a cell the two share (an obstacle, or the
                 // first cell outside the grid): so does this one, after the same free cells.
@@ -634,10 +633,6 @@ impl Sensor {
                 }
             };
             previous = Some(stop);
-            k += 1;
-            if k == n_full {
-                k = 0;
-            }
         }
     }
 
