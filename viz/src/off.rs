@@ -29,7 +29,7 @@ impl Recorder {
     pub fn truth(&self, _: u32, _: u32, _: &[Truth]) {
         match *self {}
     }
-    pub fn pose(&self, _: usize, _: Cell, _: bool) {
+    pub fn pose(&mut self, _: usize, _: Cell, _: bool) {
         match *self {}
     }
     pub fn trail(&self, _: usize, _: &[Cell]) {
@@ -38,13 +38,16 @@ impl Recorder {
     pub fn commitment(&self, _: usize, _: Option<Cell>, _: &[Cell]) {
         match *self {}
     }
-    pub fn links(&self, _: &[Cell], _: &[(usize, usize, LinkFlags)]) {
+    pub fn links(&mut self, _: &[Cell], _: &[(usize, usize, LinkFlags)]) {
         match *self {}
     }
     pub fn message(&self, _: usize, _: &[usize], _: u32, _: u32, _: u64) {
         match *self {}
     }
-    pub fn metrics(&self, _: f64, _: f64, _: u64) {
+    pub fn metrics(&mut self, _: f64, _: f64, _: u64) {
+        match *self {}
+    }
+    pub fn flush_columns_if_due(&mut self) {
         match *self {}
     }
     pub fn belief(

@@ -5,6 +5,7 @@
 
 use crate::{APPLICATION_ID, EpisodeRecording, Role, VizConfig, VizError, entity, paint};
 use rerun::external::re_uri::RedapUri;
+use rerun::log::TimeColumn;
 use rerun::{
     BarChart, Color, Image, LineStrips2D, Points2D, RecordingStream, RecordingStreamBuilder,
     Scalars, TextLog,
@@ -21,6 +22,9 @@ const TARGET_RADIUS: f32 = 1.0;
 const FRONTIER_RADIUS: f32 = 0.5;
 /// Half-width of trails, paths and links, in cells.
 const LINE_RADIUS: f32 = 0.3;
+/// How often the per-tick data (poses, links, metrics) is sent: a chunk per entity per
+/// flush, as Rerun's own batcher does (a chunk per tick would cost more than the episode).
+const COLUMN_FLUSH: std::time::Duration = std::time::Duration::from_millis(200);
 /// The longest an episode's end waits for its data to reach the sinks.
 const FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
@@ -31,6 +35,39 @@ pub struct Recorder {
     last_map: Option<u64>,
     first_error: RefCell<Option<String>>,
     scratch: Vec<u8>,
+    /// The per-tick data (poses, links, metrics) since the last flush, sent as columns:
+    /// one chunk per entity every `map_every` ticks instead of a row per entity and tick.
+    columns: Columns,
+    /// The tick set last.
+    current: std::cell::Cell<i64>,
+    /// When the buffered columns were last sent.
+    flushed: std::time::Instant,
+}
+
+/// One robot's poses waiting to be sent.
+#[derive(Debug, Default)]
+struct PoseColumn {
+    ticks: Vec<i64>,
+    positions: Vec<[f32; 2]>,
+    colours: Vec<Color>,
+}
+
+/// Per-tick data waiting to be sent, one entry per tick for each entity.
+#[derive(Debug, Default)]
+struct Columns {
+    /// Per robot, its poses.
+    poses: Vec<PoseColumn>,
+    /// The ticks of the links rows, and per row how many links it has.
+    link_ticks: Vec<i64>,
+    link_lens: Vec<usize>,
+    link_strips: Vec<Vec<[f32; 2]>>,
+    link_colours: Vec<Color>,
+    link_radii: Vec<f32>,
+    /// The ticks of the metrics rows and the three series.
+    metric_ticks: Vec<i64>,
+    coverage: Vec<f64>,
+    distance: Vec<f64>,
+    bytes: Vec<f64>,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -43,6 +80,10 @@ impl std::fmt::Debug for Recorder {
 
 fn rerun_error(e: impl std::fmt::Display) -> VizError {
     VizError::Rerun(e.to_string())
+}
+
+fn tick_of(tick: u64) -> i64 {
+    i64::try_from(tick).unwrap_or(i64::MAX)
 }
 
 fn colour([r, g, b]: [u8; 3]) -> Color {
@@ -93,6 +134,9 @@ impl Recorder {
             last_map: None,
             first_error: RefCell::new(None),
             scratch: Vec::new(),
+            columns: Columns::default(),
+            current: std::cell::Cell::new(0),
+            flushed: std::time::Instant::now(),
         })
     }
 
@@ -180,8 +224,76 @@ impl Recorder {
 
     /// Sets the tick of everything logged next.
     pub fn tick(&self, tick: u64) {
-        self.rec
-            .set_time_sequence(entity::TIMELINE, i64::try_from(tick).unwrap_or(i64::MAX));
+        self.current.set(tick_of(tick));
+        self.rec.set_time_sequence(entity::TIMELINE, tick_of(tick));
+    }
+
+    /// The tick set last.
+    fn now(&self) -> i64 {
+        self.current.get()
+    }
+
+    /// Sends the per-tick data buffered since the last flush if [`COLUMN_FLUSH`] has passed
+    /// since (a viewer then lags the run by at most that much).
+    pub fn flush_columns_if_due(&mut self) {
+        if self.flushed.elapsed() >= COLUMN_FLUSH {
+            self.flush_columns();
+        }
+    }
+
+    /// Sends the per-tick data buffered since the last flush, one chunk per entity.
+    pub fn flush_columns(&mut self) {
+        self.flushed = std::time::Instant::now();
+        let c = std::mem::take(&mut self.columns);
+        let timeline = |ticks: Vec<i64>| TimeColumn::new_sequence(entity::TIMELINE, ticks);
+        for (
+            i,
+            PoseColumn {
+                ticks,
+                positions,
+                colours,
+            },
+        ) in c.poses.into_iter().enumerate()
+        {
+            if ticks.is_empty() {
+                continue;
+            }
+            let cols = Points2D::update_fields()
+                .with_positions(positions)
+                .with_colors(colours)
+                .columns_of_unit_batches();
+            self.send(entity::pose(i), timeline(ticks), cols);
+        }
+        if !c.link_ticks.is_empty() {
+            let cols = LineStrips2D::update_fields()
+                .with_strips(c.link_strips)
+                .with_colors(c.link_colours)
+                .with_radii(c.link_radii)
+                .columns(c.link_lens);
+            self.send(entity::LINKS, timeline(c.link_ticks), cols);
+        }
+        if !c.metric_ticks.is_empty() {
+            for (path, values) in [
+                (entity::COVERAGE, c.coverage),
+                (entity::DISTANCE, c.distance),
+                (entity::BYTES, c.bytes),
+            ] {
+                let cols = Scalars::new(values).columns_of_unit_batches();
+                self.send(path, timeline(c.metric_ticks.clone()), cols);
+            }
+        }
+    }
+
+    fn send<I: IntoIterator<Item = rerun::SerializedComponentColumn>>(
+        &self,
+        path: impl Into<rerun::EntityPath>,
+        ticks: TimeColumn,
+        cols: Result<I, rerun::SerializationError>,
+    ) {
+        match cols {
+            Ok(cols) => self.keep(self.rec.send_columns(path, [ticks], cols)),
+            Err(e) => self.keep::<(), _>(Err(e)),
+        }
     }
 
     /// True if a belief map is due at `tick` (the first, then every `map_every` ticks);
@@ -202,18 +314,26 @@ impl Recorder {
         self.keep(self.rec.log_static(entity::TRUTH, &img));
     }
 
-    /// Robot `i`'s true pose.
-    pub fn pose(&self, i: usize, pose: Cell, alive: bool) {
+    /// Robot `i`'s true pose at the current tick (buffered: see [`Recorder::flush_columns`]).
+    pub fn pose(&mut self, i: usize, pose: Cell, alive: bool) {
+        if self.columns.poses.len() <= i {
+            self.columns.poses.resize_with(i + 1, Default::default);
+            // Size and name do not change: logged once, for every tick.
+            let style = Points2D::update_fields()
+                .with_radii([POSE_RADIUS])
+                .with_labels([format!("r{i}")]);
+            self.keep(self.rec.log_static(entity::pose(i), &style));
+        }
         let rgb = if alive {
             paint::robot_rgb(i)
         } else {
             [90, 90, 90]
         };
-        let p = Points2D::new([paint::centre(pose)])
-            .with_radii([POSE_RADIUS])
-            .with_colors([colour(rgb)])
-            .with_labels([format!("r{i}")]);
-        self.keep(self.rec.log(entity::pose(i), &p));
+        let now = self.now();
+        let column = &mut self.columns.poses[i];
+        column.ticks.push(now);
+        column.positions.push(paint::centre(pose));
+        column.colours.push(colour(rgb));
     }
 
     /// Robot `i`'s trail so far.
@@ -245,25 +365,24 @@ impl Recorder {
         self.keep(self.rec.log(entity::path(i), &p));
     }
 
-    /// The radio links between every pair of live robots: `(a, b, flags)`, `flags` empty
-    /// when they are out of range or the link is down.
-    pub fn links(&self, poses: &[Cell], links: &[(usize, usize, LinkFlags)]) {
-        let strips = links
-            .iter()
-            .map(|&(a, b, _)| vec![paint::centre(poses[a]), paint::centre(poses[b])]);
-        let colours = links.iter().map(|&(_, _, f)| colour(paint::link_rgb(f)));
-        // A link that carries nothing is drawn thin: it only says who is out of range.
-        let radii = links.iter().map(|&(_, _, f)| {
-            if f.is_empty() {
+    /// The radio links between every pair of live robots at the current tick: `(a, b,
+    /// flags)`, `flags` empty when they are out of range or the link is down (buffered).
+    pub fn links(&mut self, poses: &[Cell], links: &[(usize, usize, LinkFlags)]) {
+        let now = self.now();
+        let c = &mut self.columns;
+        c.link_ticks.push(now);
+        c.link_lens.push(links.len());
+        for &(a, b, f) in links {
+            c.link_strips
+                .push(vec![paint::centre(poses[a]), paint::centre(poses[b])]);
+            c.link_colours.push(colour(paint::link_rgb(f)));
+            // A link that carries nothing is drawn thin: it only says who is out of range.
+            c.link_radii.push(if f.is_empty() {
                 LINE_RADIUS * 0.4
             } else {
                 LINE_RADIUS
-            }
-        });
-        let s = LineStrips2D::new(strips.collect::<Vec<_>>())
-            .with_radii(radii.collect::<Vec<_>>())
-            .with_colors(colours.collect::<Vec<_>>());
-        self.keep(self.rec.log(entity::LINKS, &s));
+            });
+        }
     }
 
     /// Robot `from` sent messages in this phase: `maps` map messages and `positions`
@@ -278,11 +397,15 @@ impl Recorder {
         self.keep(self.rec.log(entity::MESSAGES, &log));
     }
 
-    /// The team's metrics: coverage (fraction), distance walked (cells), bytes sent.
-    pub fn metrics(&self, coverage: f64, distance: f64, bytes: u64) {
-        self.keep(self.rec.log(entity::COVERAGE, &Scalars::single(coverage)));
-        self.keep(self.rec.log(entity::DISTANCE, &Scalars::single(distance)));
-        self.keep(self.rec.log(entity::BYTES, &Scalars::single(bytes as f64)));
+    /// The team's metrics at the current tick: coverage (fraction), distance walked
+    /// (cells), bytes sent (buffered).
+    pub fn metrics(&mut self, coverage: f64, distance: f64, bytes: u64) {
+        let now = self.now();
+        let c = &mut self.columns;
+        c.metric_ticks.push(now);
+        c.coverage.push(coverage);
+        c.distance.push(distance);
+        c.bytes.push(bytes as f64);
     }
 
     /// Robot `i`'s belief map, its pose and its frontier cells, in its own view.
@@ -320,7 +443,8 @@ impl Recorder {
 
     /// Flushes everything to the sinks and closes the recording; the first error of the
     /// episode, if any.
-    pub fn finish(self) -> Result<(), VizError> {
+    pub fn finish(mut self) -> Result<(), VizError> {
+        self.flush_columns();
         // Bounded: a viewer that went away (or never came) must not hold the run.
         let flushed = self.rec.flush_with_timeout(FLUSH_TIMEOUT);
         self.rec.disconnect();

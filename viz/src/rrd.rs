@@ -219,7 +219,7 @@ mod tests {
             recording_id: cfg.recording_id(k),
             log: true,
         };
-        let server = Recorder::open(&cfg, &ep("a"), Role::Server).expect("server");
+        let mut server = Recorder::open(&cfg, &ep("a"), Role::Server).expect("server");
         server.tick(0);
         server.truth(2, 1, &[Truth::Free, Truth::Occupied]);
         for t in 0..4 {
@@ -243,7 +243,7 @@ mod tests {
             }
         }
         robot.finish().expect("robot flush");
-        let other = Recorder::open(&cfg, &ep("b"), Role::Server).expect("other");
+        let mut other = Recorder::open(&cfg, &ep("b"), Role::Server).expect("other");
         other.tick(5);
         other.pose(0, Cell::new(1, 0), false);
         other.finish().expect("other flush");

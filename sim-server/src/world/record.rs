@@ -15,7 +15,9 @@ impl World {
 
     /// The state before the first phase: the ground truth, then tick 0.
     pub(super) fn record_start(&mut self) {
-        let Some(rec) = &self.recorder else { return };
+        let Some(rec) = &mut self.recorder else {
+            return;
+        };
         rec.layout(self.robots.len());
         rec.tick(0);
         let truth = &self.map.truth;
@@ -29,10 +31,12 @@ impl World {
             return;
         };
         rec.tick(self.tick);
-        let trails_due = rec.map_due(self.tick);
+        rec.flush_columns_if_due();
+        // Every `map_every` ticks: the trails.
+        let due = rec.map_due(self.tick);
         for (i, r) in self.robots.iter().enumerate() {
             rec.pose(i, r.pose, r.alive);
-            if trails_due {
+            if due {
                 rec.trail(i, &r.trail);
             }
         }
