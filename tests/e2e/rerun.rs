@@ -305,3 +305,48 @@ fn a_live_stream_reaches_a_listening_rerun_server() {
     let last = s.entities[entity::COVERAGE].last_scalar.expect("coverage");
     assert!((last - r.explored_fraction).abs() < 1e-12);
 }
+
+#[test]
+fn training_records_every_nth_evaluation_and_no_training_episode() {
+    let run = TestRun::new("rrdT");
+    let out = run.out.join("train");
+    let file = run.out.join("evals.rrd");
+    let status = dme()
+        .args(["train", "--quiet", "--run-id", &run.id, "--out"])
+        .arg(&out)
+        .args(["--maps", "office:1-50:size=100x100", "--max-rounds", "8"])
+        .args(["--episodes", "4", "--eval-every", "1", "--eval-maps", "1"])
+        .args(["--eval-starts", "1", "--warmup", "4", "--batch", "4"])
+        .args([
+            "--obs-size",
+            "16",
+            "--frames",
+            "2",
+            "--hidden",
+            "32",
+            "--replay",
+            "200",
+        ])
+        .args(["--rerun-evals", "2", "--rerun-save"])
+        .arg(&file)
+        .status()
+        .expect("dme train runs");
+    assert!(status.success(), "dme train failed");
+    let s = rrd::summary(&file).expect("reads back");
+    // Evaluations after episodes 1, 2, 3 and 4: the first and the third are recorded.
+    let keys: Vec<String> = s
+        .recordings
+        .iter()
+        .map(|id| {
+            id.rsplit_once("-eval-")
+                .map_or(id.clone(), |(_, k)| k.to_string())
+        })
+        .collect();
+    assert_eq!(
+        keys,
+        ["after-1-map-0", "after-3-map-0"],
+        "{:?}",
+        s.recordings
+    );
+    assert!(s.entities.contains_key(&entity::belief(0)));
+}
