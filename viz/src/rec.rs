@@ -475,17 +475,42 @@ pub fn check_connect(addr: &str) -> Result<String, VizError> {
 }
 
 /// Starts a Rerun viewer listening on `port` (the `rerun` executable on `PATH`; a viewer
-/// already listening there is used as it is) and returns its gRPC address.
+/// already listening there is used as it is) and returns its gRPC address. The viewer runs
+/// on its own, in its own process group and without the launcher's standard streams, so it
+/// outlives the run and never holds a pipe the launcher's output goes to.
 pub fn spawn_viewer(port: u16) -> Result<String, VizError> {
-    let opts = rerun::SpawnOptions {
-        port,
-        ..Default::default()
-    };
-    rerun::spawn(&opts).map_err(|e| {
-        VizError::Rerun(format!(
-            "could not start the viewer ({e}); install it with `pip install rerun-sdk=={}` or give --rerun-connect",
-            crate::RERUN_VERSION
-        ))
-    })?;
-    Ok(crate::grpc_url("127.0.0.1", port))
+    use std::net::{SocketAddr, TcpStream};
+    use std::os::unix::process::CommandExt;
+    use std::time::{Duration, Instant};
+    let addr = SocketAddr::from(([127, 0, 0, 1], port));
+    let listening = || TcpStream::connect_timeout(&addr, Duration::from_millis(200)).is_ok();
+    let url = crate::grpc_url("127.0.0.1", port);
+    if listening() {
+        return Ok(url);
+    }
+    let exe = rerun::SpawnOptions::default().executable_path();
+    std::process::Command::new(&exe)
+        .arg(format!("--port={port}"))
+        .arg("--memory-limit=75%")
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .process_group(0)
+        .spawn()
+        .map_err(|e| {
+            VizError::Rerun(format!(
+                "could not start the viewer `{exe}` ({e}); install it with `pip install rerun-sdk=={}`, or give --rerun-connect",
+                crate::RERUN_VERSION
+            ))
+        })?;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !listening() {
+        if Instant::now() > deadline {
+            return Err(VizError::Rerun(format!(
+                "the viewer `{exe}` started but does not listen on port {port} after 20 s"
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    Ok(url)
 }
