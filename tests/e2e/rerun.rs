@@ -182,17 +182,12 @@ fn a_viewer_that_is_not_there_neither_stops_nor_changes_the_run() {
     let mut with = args.to_vec();
     // Nothing listens on port 1.
     with.extend(["--rerun-connect", "127.0.0.1:1"]);
-    let mut cmd = dme();
-    cmd.arg("explore")
-        .arg("--json")
-        .arg("--run-id")
-        .arg(&streamed.id)
-        .arg("--out")
-        .arg(&streamed.out)
-        .args(&with)
+    let mut child = streamed
+        .explore_command(&with)
         .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped());
-    let mut child = cmd.spawn().expect("dme starts");
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("dme starts");
     let deadline = Instant::now() + Duration::from_secs(600);
     while child.try_wait().expect("wait").is_none() {
         if Instant::now() > deadline {
@@ -317,16 +312,7 @@ fn training_records_every_nth_evaluation_and_no_training_episode() {
         .args(["--maps", "office:1-50:size=100x100", "--max-rounds", "8"])
         .args(["--episodes", "4", "--eval-every", "1", "--eval-maps", "1"])
         .args(["--eval-starts", "1", "--warmup", "4", "--batch", "4"])
-        .args([
-            "--obs-size",
-            "16",
-            "--frames",
-            "2",
-            "--hidden",
-            "32",
-            "--replay",
-            "200",
-        ])
+        .args(crate::train::SMALL_NET)
         .args(["--rerun-evals", "2", "--rerun-save"])
         .arg(&file)
         .status()

@@ -5,7 +5,7 @@ use crate::util::{TestRun, dme};
 use std::path::Path;
 
 /// A network small enough for a training run in a test.
-const SMALL_NET: &[&str] = &[
+pub const SMALL_NET: &[&str] = &[
     "--obs-size",
     "16",
     "--frames",

@@ -25,8 +25,8 @@ impl TestRun {
         Self { id, out }
     }
 
-    /// `dme explore` for this run with `args`, JSON on stdout.
-    pub fn explore(&self, args: &[&str]) -> Output {
+    /// The `dme explore` command of this run with `args`, JSON on stdout.
+    pub fn explore_command(&self, args: &[&str]) -> Command {
         let mut cmd = dme();
         cmd.arg("explore")
             .arg("--json")
@@ -35,7 +35,12 @@ impl TestRun {
             .arg("--out")
             .arg(&self.out)
             .args(args);
-        cmd.output().expect("dme runs")
+        cmd
+    }
+
+    /// `dme explore` for this run with `args`, JSON on stdout.
+    pub fn explore(&self, args: &[&str]) -> Output {
+        self.explore_command(args).output().expect("dme runs")
     }
 
     /// Runs `dme explore` and parses the result, failing the test on error.

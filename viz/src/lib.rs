@@ -7,7 +7,7 @@
 //! probabilities of each decision. Rerun shows data of one application id and recording id
 //! as one recording, whichever process sent it.
 //!
-//! The launcher writes a [`VizConfig`] into the run directory ([`VizConfig::write`]) when
+//! The launcher writes a [`VizConfig`] into the run directory ([`VizConfig::write_into`]) when
 //! `--rerun`, `--rerun-connect` or `--rerun-save` is given; the processes read it at start.
 //! Before each episode the world server writes an [`EpisodeRecording`] (which recording the
 //! episode goes to, and whether it is logged at all), which the robots read when the episode
@@ -162,11 +162,6 @@ impl VizConfig {
     /// The config file of run `run_id`.
     pub fn path(run_id: &str) -> String {
         format!("{}{CONFIG_FILE}", shared::rundir::run_dir(run_id))
-    }
-
-    /// Writes the config into the run directory of `run_id`.
-    pub fn write(&self, run_id: &str) -> Result<(), VizError> {
-        write_json(&Self::path(run_id), self)
     }
 
     /// The config of run `run_id`, or `None` if the run logs nothing.
