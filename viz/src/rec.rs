@@ -4,12 +4,11 @@
 //! [`Recorder::finish`], so a viewer that goes away never stops a run.
 
 use crate::{APPLICATION_ID, EpisodeRecording, Role, VizConfig, VizError, entity, paint};
-use rerun::external::re_uri::RedapUri;
-use rerun::log::TimeColumn;
-use rerun::{
-    BarChart, Color, Image, LineStrips2D, Points2D, RecordingStream, RecordingStreamBuilder,
-    Scalars, TextLog,
-};
+use re_sdk::external::re_uri::RedapUri;
+use re_sdk::log::TimeColumn;
+use re_sdk::{RecordingStream, RecordingStreamBuilder};
+use re_sdk_types::archetypes::{BarChart, Image, LineStrips2D, Points2D, Scalars, TextLog};
+use re_sdk_types::components::Color;
 use shared::grid::{Belief, Cell, Truth};
 use shared::msg::LinkFlags;
 use std::cell::RefCell;
@@ -98,7 +97,7 @@ impl Recorder {
             .recording_id(episode.recording_id.clone())
             .default_enabled(true);
         let rec = builder.buffered().map_err(rerun_error)?;
-        let mut sinks: Vec<Box<dyn rerun::sink::LogSink>> = Vec::new();
+        let mut sinks: Vec<Box<dyn re_sdk::sink::LogSink>> = Vec::new();
         if let Some(url) = &cfg.connect {
             let bad = |why: String| {
                 VizError::Rerun(format!(
@@ -109,7 +108,7 @@ impl Recorder {
             let RedapUri::Proxy(uri) = parsed else {
                 return Err(bad("not a proxy endpoint".into()));
             };
-            sinks.push(Box::new(rerun::sink::GrpcSink::new(uri)));
+            sinks.push(Box::new(re_sdk::sink::GrpcSink::new(uri)));
         }
         if let Some(dir) = &cfg.parts_dir {
             let dir = dir.join(&episode.recording_id);
@@ -118,7 +117,7 @@ impl Recorder {
                 source,
             })?;
             let path = dir.join(role.part_name());
-            let sink = rerun::sink::FileSink::new(&path)
+            let sink = re_sdk::sink::FileSink::new(&path)
                 .map_err(|e| VizError::Rerun(format!("{}: {e}", path.display())))?;
             sinks.push(Box::new(sink));
         }
@@ -153,7 +152,7 @@ impl Recorder {
     /// trails, targets, paths and links on the left; each robot's own view, the metric plots,
     /// the messages and (learned policies) the sector probabilities on the right.
     pub fn layout(&self, robots: usize) {
-        use rerun::blueprint::{
+        use re_sdk::blueprint::{
             BarChartView, Blueprint, BlueprintActivation, BlueprintPanel, ContainerLike, Grid,
             Horizontal, SelectionPanel, Spatial2DView, TextLogView, TimePanel, TimeSeriesView,
             Vertical,
@@ -284,11 +283,11 @@ impl Recorder {
         }
     }
 
-    fn send<I: IntoIterator<Item = rerun::SerializedComponentColumn>>(
+    fn send<I: IntoIterator<Item = re_sdk::SerializedComponentColumn>>(
         &self,
-        path: impl Into<rerun::EntityPath>,
+        path: impl Into<re_sdk::EntityPath>,
         ticks: TimeColumn,
-        cols: Result<I, rerun::SerializationError>,
+        cols: Result<I, re_sdk::SerializationError>,
     ) {
         match cols {
             Ok(cols) => self.keep(self.rec.send_columns(path, [ticks], cols)),
@@ -488,7 +487,7 @@ pub fn spawn_viewer(port: u16) -> Result<String, VizError> {
     if listening() {
         return Ok(url);
     }
-    let exe = rerun::SpawnOptions::default().executable_path();
+    let exe = re_sdk::SpawnOptions::default().executable_path();
     std::process::Command::new(&exe)
         .arg(format!("--port={port}"))
         .arg("--memory-limit=75%")

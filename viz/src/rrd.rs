@@ -3,7 +3,7 @@
 
 use crate::{MergeStats, VizError, entity};
 use re_log_encoding::{Decoder, Encoder, EncodingOptions};
-use rerun::log::{Chunk, LogMsg};
+use re_sdk::log::{Chunk, LogMsg};
 use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
@@ -140,8 +140,8 @@ pub fn summary(path: &Path) -> Result<Summary, VizError> {
     if let Some(reason) = damage {
         return Err(rrd_error(path, reason));
     }
-    let timeline = rerun::TimelineName::from_static_str(entity::TIMELINE);
-    let scalar = rerun::Scalars::descriptor_scalars().component;
+    let timeline = re_sdk::TimelineName::from_static_str(entity::TIMELINE);
+    let scalar = re_sdk_types::archetypes::Scalars::descriptor_scalars().component;
     let mut out = Summary::default();
     let mut last_scalar_tick: BTreeMap<String, i64> = BTreeMap::new();
     for msg in msgs {
