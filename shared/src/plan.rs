@@ -386,14 +386,27 @@ impl Search {
         goals: &mut GoalDistance,
         is_goal: impl Fn(usize) -> bool,
     ) -> Option<usize> {
-        self.start_passable = passable(start);
-        let found = if goals.is_empty() {
+        if goals.is_empty() {
+            self.start_passable = passable(start);
             self.start = Some(start as u32);
-            None
-        } else {
-            let heuristic = |x, y| goals.distance(x, y);
-            self.run(passable, start, heuristic, is_goal, f64::INFINITY, true)
-        };
+            self.canonical = true;
+            return None;
+        }
+        self.exact_astar(passable, start, |x, y| goals.distance(x, y), is_goal)
+    }
+
+    /// A* from `start` to the nearest cell where `is_goal` holds, with the consistent
+    /// `heuristic`: the same goal, costs and paths as [`Search::dijkstra`] (see `all_ties` in
+    /// [`Search::run`]).
+    fn exact_astar(
+        &mut self,
+        passable: impl Fn(usize) -> bool,
+        start: usize,
+        heuristic: impl FnMut(i32, i32) -> u64,
+        is_goal: impl Fn(usize) -> bool,
+    ) -> Option<usize> {
+        self.start_passable = passable(start);
+        let found = self.run(passable, start, heuristic, is_goal, f64::INFINITY, true);
         self.canonical = true;
         found
     }
@@ -806,6 +819,31 @@ impl Planner {
         is_goal: impl Fn(usize) -> bool,
     ) -> Option<Path> {
         Self::nearest_in(&mut self.search, width, height, passable, start, is_goal)
+    }
+
+    /// The shortest path from `start` to `goal` on a `width` x `height` grid with passability
+    /// `passable`: the same path as [`Planner::nearest_by`] with the predicate "is `goal`"
+    /// (the one a [`DistanceField`] from `start` gives), found by A* with the octile distance
+    /// to `goal` as heuristic, so it settles the cells around the way to the goal instead of
+    /// every cell nearer than it. `None` if either end is outside the grid or the goal is
+    /// unreachable; start == goal gives an empty path.
+    pub fn toward_by(
+        &mut self,
+        width: u32,
+        height: u32,
+        passable: impl Fn(usize) -> bool,
+        start: Cell,
+        goal: Cell,
+    ) -> Option<Path> {
+        self.search.begin(width, height);
+        let start_idx = self.search.index(start)?;
+        let goal_idx = self.search.index(goal)?;
+        let (gx, gy) = (goal.x, goal.y);
+        let heuristic = |x, y| octile_key(x, y, gx, gy);
+        let reached = self
+            .search
+            .exact_astar(passable, start_idx, heuristic, |i| i == goal_idx)?;
+        self.search.path_to(reached)
     }
 
     fn nearest_in(
@@ -1644,6 +1682,34 @@ mod tests {
             let beyond = outside.then_some([grid.len(), grid.len() + 3]).into_iter().flatten();
             let a = planner.nearest_among_by(w, h, passable, start, goal_idx.iter().copied().chain(beyond));
             let b = Planner::new().nearest_by(w, h, passable, start, |i| goal_idx.contains(&i));
+            prop_assert_eq!(&a, &b);
+        }
+
+        /// A* toward one goal returns the path the bucket Dijkstra stopped at that goal
+        /// returns (the same cells, not only the same cost), for goals that are blocked,
+        /// unreachable, the start itself or outside the grid, with scratch left over from an
+        /// earlier search.
+        #[test]
+        fn astar_toward_one_goal_finds_the_path_dijkstra_finds(
+            (grid, start, goal) in arb_grid(40),
+            earlier in any::<proptest::sample::Index>(),
+            at_start in any::<bool>(),
+            outside in any::<bool>(),
+        ) {
+            let cells = grid.cells();
+            let passable = |i: usize| cells[i];
+            let (w, h) = (grid.width(), grid.height());
+            let goal = match (at_start, outside) {
+                (true, _) => start,
+                (false, true) => Cell::new(w as i32, 0),
+                (false, false) => goal,
+            };
+            let mut planner = Planner::new();
+            planner.toward_by(w, h, passable, start, grid.cell_of(earlier.index(grid.len())));
+            let a = planner.toward_by(w, h, passable, start, goal);
+            let b = grid.contains(goal).then(|| grid.index_of(goal)).and_then(|g| {
+                Planner::new().nearest_by(w, h, passable, start, |i| i == g)
+            });
             prop_assert_eq!(&a, &b);
         }
 

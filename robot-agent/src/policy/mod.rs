@@ -194,12 +194,9 @@ pub fn shortest_path(
     if !belief.contains(goal) {
         return None;
     }
-    // A bucket Dijkstra stopped at the goal: with one goal, A*'s narrower search does not
-    // pay for its heap and its ties here (measured on the `rf` episodes of `dme bench sim`).
-    let goal_idx = belief.index_of(goal);
     let (w, h) = (belief.width(), belief.height());
     shared::with_passable!(traversal, belief.cells(), |passable| {
-        planner.nearest_by(w, h, passable, start, |i| i == goal_idx)
+        planner.toward_by(w, h, passable, start, goal)
     })
 }
 
