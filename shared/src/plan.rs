@@ -720,6 +720,21 @@ impl Planner {
         start: Cell,
         goal: Cell,
     ) -> Option<Path> {
+        self.octile_astar(width, height, passable, start, goal, false)
+    }
+
+    /// A* from `start` to `goal` with the octile distance to `goal` as heuristic; with
+    /// `exact`, through every tie (the path [`Planner::nearest_by`] gives), else the first
+    /// path found. An impassable goal is refused before any search.
+    fn octile_astar(
+        &mut self,
+        width: u32,
+        height: u32,
+        passable: impl Fn(usize) -> bool,
+        start: Cell,
+        goal: Cell,
+        exact: bool,
+    ) -> Option<Path> {
         self.search.begin(width, height);
         let start_idx = self.search.index(start)?;
         let goal_idx = self.search.index(goal)?;
@@ -730,14 +745,22 @@ impl Planner {
             return None;
         }
         let (gx, gy) = (goal.x, goal.y);
-        let reached = self.search.run(
-            passable,
-            start_idx,
-            |x, y| octile_key(x, y, gx, gy),
-            |i| i == goal_idx,
-            f64::INFINITY,
-            false,
-        )?;
+        let heuristic = |x, y| octile_key(x, y, gx, gy);
+        let is_goal = |i| i == goal_idx;
+        let reached = if exact {
+            self.search
+                .exact_astar(passable, start_idx, heuristic, is_goal)
+        } else {
+            let search = &mut self.search;
+            search.run(
+                passable,
+                start_idx,
+                heuristic,
+                is_goal,
+                f64::INFINITY,
+                false,
+            )
+        }?;
         self.search.path_to(reached)
     }
 
@@ -835,15 +858,7 @@ impl Planner {
         start: Cell,
         goal: Cell,
     ) -> Option<Path> {
-        self.search.begin(width, height);
-        let start_idx = self.search.index(start)?;
-        let goal_idx = self.search.index(goal)?;
-        let (gx, gy) = (goal.x, goal.y);
-        let heuristic = |x, y| octile_key(x, y, gx, gy);
-        let reached = self
-            .search
-            .exact_astar(passable, start_idx, heuristic, |i| i == goal_idx)?;
-        self.search.path_to(reached)
+        self.octile_astar(width, height, passable, start, goal, true)
     }
 
     fn nearest_in(
