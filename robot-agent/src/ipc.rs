@@ -18,7 +18,7 @@ use shared::iox::{node, open_with_retry, svc};
 use shared::msg::{
     IntentHeader, PeerHeader, RobotId, TrajHeader, WakeHeader, WeightsHeader, services,
 };
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// The ports of one robot process.
 pub struct AgentPorts {
@@ -29,11 +29,14 @@ pub struct AgentPorts {
     reply: Notifier<ipc::Service>,
     inbox: Subscriber<ipc::Service, [u8], PeerHeader>,
     peers: Vec<Option<Publisher<ipc::Service, [u8], PeerHeader>>>,
+    /// How long to poll for a wake-up before blocking on the wake event.
+    spin: Duration,
 }
 
 impl AgentPorts {
-    /// Opens every port robot `robot` of an `n_robots` team needs.
-    pub fn open(run_id: &str, robot: RobotId, n_robots: usize) -> Result<Self> {
+    /// Opens every port robot `robot` of an `n_robots` team needs; the robot polls `spin`
+    /// for a wake-up before it blocks.
+    pub fn open(run_id: &str, robot: RobotId, n_robots: usize, spin: Duration) -> Result<Self> {
         let node = node(run_id, &format!("agent-{robot}"))?;
         let wake_name = svc(run_id, &format!("{}/{robot}", services::WAKE))?;
         let wake_svc = open_with_retry(&wake_name.to_string(), || {
@@ -117,6 +120,7 @@ impl AgentPorts {
             reply,
             inbox,
             peers,
+            spin,
         })
     }
 
@@ -143,6 +147,17 @@ impl RobotLink for AgentPorts {
         while let Some(s) = receive()? {
             f(s.user_header(), s.payload())?;
             n += 1;
+        }
+        if n == 0 && !self.spin.is_zero() {
+            // Poll while the spin lasts, yielding to whoever shares the CPU.
+            let until = Instant::now() + self.spin;
+            while n == 0 && Instant::now() < until {
+                std::thread::yield_now();
+                while let Some(s) = receive()? {
+                    f(s.user_header(), s.payload())?;
+                    n += 1;
+                }
+            }
         }
         if n > 0 {
             self.wake_listener

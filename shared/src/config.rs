@@ -236,6 +236,11 @@ pub struct RunConfig {
     pub plan: PlanMode,
     /// Milliseconds the server waits for an agent before declaring it failed.
     pub agent_timeout_ms: u64,
+    /// Microseconds a process polls for the next message before it blocks on the event (0:
+    /// block at once). Polling spares the wake-up of an idle CPU, which costs about 40 us
+    /// per hop on a VM, at the price of CPU time spent polling. Results are unchanged.
+    #[serde(default)]
+    pub spin_us: u32,
     /// Actor checkpoint for learned policies (a `.safetensors` file or a checkpoint dir).
     pub checkpoint: Option<String>,
     /// Where outputs go (`result.json`, `trajectory.csv`, `final.png`).
@@ -270,6 +275,8 @@ pub const DEFAULT_D1: f64 = 20.0;
 pub const DEFAULT_D2: f64 = 60.0;
 /// Shortest agent timeout accepted, milliseconds.
 pub const MIN_AGENT_TIMEOUT_MS: u64 = 100;
+/// Longest poll before blocking accepted, microseconds.
+pub const MAX_SPIN_US: u32 = 100_000;
 /// Default ticks between periodic exchanges.
 pub const DEFAULT_COMM_PERIOD: u32 = 20;
 
@@ -295,6 +302,7 @@ impl Default for RunConfig {
             wake: WakeMode::Event,
             plan: PlanMode::Known,
             agent_timeout_ms: 10_000,
+            spin_us: 0,
             checkpoint: None,
             out_dir: None,
             gif: false,
@@ -553,6 +561,9 @@ pub enum ConfigError {
     /// Agent timeout too short to ever get an answer.
     #[error("--agent-timeout-ms {0} is too short (at least {MIN_AGENT_TIMEOUT_MS} ms)")]
     AgentTimeout(u64),
+    /// A poll before blocking longer than [`MAX_SPIN_US`].
+    #[error("--spin-us {0}: at most {MAX_SPIN_US} microseconds")]
+    Spin(u32),
     /// A fault for a robot that does not exist.
     #[error("fault injected into robot {0}, but the run has {1} robots")]
     FaultRobot(u32, u32),
@@ -654,6 +665,9 @@ impl RunConfig {
         }
         if self.agent_timeout_ms < MIN_AGENT_TIMEOUT_MS {
             return Err(ConfigError::AgentTimeout(self.agent_timeout_ms));
+        }
+        if self.spin_us > MAX_SPIN_US {
+            return Err(ConfigError::Spin(self.spin_us));
         }
         if let Some(f) = self.fault
             && f.robot.get() >= self.robots
@@ -766,6 +780,24 @@ mod tests {
             };
             assert_eq!(cfg.validate(), Err(ConfigError::Robots(robots)));
         }
+    }
+
+    #[test]
+    fn spin_is_bounded_and_absent_from_older_configs_means_none() {
+        let at_max = RunConfig {
+            spin_us: MAX_SPIN_US,
+            ..RunConfig::default()
+        };
+        assert_eq!(at_max.validate(), Ok(()));
+        let over = RunConfig {
+            spin_us: MAX_SPIN_US + 1,
+            ..RunConfig::default()
+        };
+        assert_eq!(over.validate(), Err(ConfigError::Spin(MAX_SPIN_US + 1)));
+        let mut json = serde_json::to_value(&at_max).expect("serialises");
+        json.as_object_mut().expect("object").remove("spin_us");
+        let back: RunConfig = serde_json::from_value(json).expect("parses");
+        assert_eq!(back.spin_us, 0);
     }
 
     #[test]

@@ -44,11 +44,14 @@ pub struct ServerPorts {
     timeout: Duration,
     last_liveness: Instant,
     declared_dead: Vec<bool>,
+    /// How long to poll for answers before blocking on the reply event.
+    spin: Duration,
 }
 
 impl ServerPorts {
-    /// Creates every service of a run of `n` robots.
-    pub fn create(run_id: &str, n: usize, agent_timeout: Duration) -> Result<Self> {
+    /// Creates every service of a run of `n` robots; the server polls `spin` for answers
+    /// before it blocks.
+    pub fn create(run_id: &str, n: usize, agent_timeout: Duration, spin: Duration) -> Result<Self> {
         let node = node(run_id, "world-server")?;
         let nodes = n + 4;
         let mut wake_svcs = Vec::with_capacity(n);
@@ -154,6 +157,7 @@ impl ServerPorts {
             timeout: agent_timeout,
             last_liveness: Instant::now(),
             declared_dead: vec![false; n],
+            spin,
         })
     }
 
@@ -279,11 +283,20 @@ impl Transport for ServerPorts {
         }
         let mut pending = wakes.len();
         let t0 = Instant::now();
+        let spin_until = t0 + self.spin;
         let mut last_check = t0;
+        let mut spinning = !self.spin.is_zero();
         while pending > 0 {
-            self.reply
-                .timed_wait(|_| {}, REPLY_POLL)
-                .map_err(|e| receive("waiting for intents")(&e))?;
+            // Poll first while the spin lasts (yielding to whoever shares the CPU), then
+            // block on the reply event; either way the queues are drained after.
+            if spinning && Instant::now() < spin_until {
+                std::thread::yield_now();
+            } else {
+                spinning = false;
+                self.reply
+                    .timed_wait(|_| {}, REPLY_POLL)
+                    .map_err(|e| receive("waiting for intents")(&e))?;
+            }
             for (i, sub) in self.intent.iter().enumerate() {
                 let Some(seq) = expected[i] else { continue };
                 while let Some(s) = sub
@@ -306,6 +319,13 @@ impl Transport for ServerPorts {
                 }
             }
             if pending == 0 {
+                if spinning {
+                    // The notifications of the answers polled stay pending; clear them so
+                    // that the next wait does not return at once.
+                    self.reply
+                        .try_wait(|_| {})
+                        .map_err(|e| receive("clearing reply events")(&e))?;
+                }
                 break;
             }
             let now = Instant::now();

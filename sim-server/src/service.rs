@@ -121,7 +121,12 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
     }
     let done_dir = ServicePlan::done_dir(run_id);
     std::fs::create_dir_all(&done_dir).with_context(|| format!("creating {done_dir}"))?;
-    let mut ports = ServerPorts::create(run_id, n, Duration::from_millis(cfg.agent_timeout_ms))?;
+    let mut ports = ServerPorts::create(
+        run_id,
+        n,
+        Duration::from_millis(cfg.agent_timeout_ms),
+        Duration::from_micros(u64::from(cfg.spin_us)),
+    )?;
     let pids = ports.wait_hello()?;
     crate::mark_running(run_id, &pids)?;
     let mut maps = MapCache::default();

@@ -62,7 +62,12 @@ fn play(
 /// Runs the training episodes of `plan` with base configuration `cfg`.
 pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
     let n = cfg.robots as usize;
-    let mut ports = ServerPorts::create(run_id, n, Duration::from_millis(cfg.agent_timeout_ms))?;
+    let mut ports = ServerPorts::create(
+        run_id,
+        n,
+        Duration::from_millis(cfg.agent_timeout_ms),
+        Duration::from_micros(u64::from(cfg.spin_us)),
+    )?;
     let mut train = TrainServerPorts::create(ports.node(), run_id, n, cfg.max_rounds)?;
     let pids = ports.wait_hello()?;
     crate::mark_running(run_id, &pids)?;

@@ -84,6 +84,12 @@ pub struct EpisodeArgs {
     /// Milliseconds the server waits for a robot before declaring it failed.
     #[arg(long, default_value_t = 10_000)]
     pub agent_timeout_ms: u64,
+    /// Microseconds each process polls for its next message before it blocks on the
+    /// wake-up event (0: block at once, the default). Polling spares the wake-up of an idle
+    /// CPU (about 40 us per hop on a VM) and burns CPU while it polls; results are
+    /// unchanged. Useful for batches of short episodes on a quiet machine.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(..=i64::from(shared::config::MAX_SPIN_US)))]
+    pub spin_us: u32,
     /// Actor checkpoint directory for learned policies (default: the shipped one,
     /// assets/checkpoints/POLICY under the current directory, else in the source tree the
     /// binary was built from).
@@ -176,6 +182,7 @@ impl EpisodeArgs {
             wake: self.wake,
             plan: self.plan,
             agent_timeout_ms: self.agent_timeout_ms,
+            spin_us: self.spin_us,
             checkpoint: self
                 .checkpoint
                 .clone()

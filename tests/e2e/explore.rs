@@ -116,6 +116,25 @@ fn waking_on_events_gives_the_same_result_as_every_tick_lockstep() {
 }
 
 #[test]
+fn polling_before_blocking_changes_no_result() {
+    // Polling changes only who waits how: the wake-ups drained while polling, and the
+    // answers, must be exactly those that blocking would have delivered.
+    let base = [
+        "--map", SMALL, "--policy", "nf", "--seed", "3", "--robots", "3",
+    ];
+    let blocked = TestRun::new("block").explore_ok(&base);
+    let polled = TestRun::new("poll").explore_ok(&[&base[..], &["--spin-us", "500"]].concat());
+    assert_eq!(polled.config.spin_us, 500);
+    let a = comparable(&blocked).expect("serialises");
+    let mut b = comparable(&polled).expect("serialises");
+    b["config"]
+        .as_object_mut()
+        .expect("config")
+        .insert("spin_us".into(), 0.into());
+    assert_eq!(a, b);
+}
+
+#[test]
 fn multi_process_run_matches_the_in_process_oracle() {
     let run = TestRun::new("oracle");
     let r = run.explore_ok(&["--map", SMALL, "--policy", "utility", "--seed", "9"]);

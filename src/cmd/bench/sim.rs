@@ -6,11 +6,14 @@
 //!   ([`REFERENCE_MEDIANS`]; provenance in docs/RESULTS.md). For `nf`, `nf-sector` and `rf`
 //!   on each map the bench plays start configurations `0..N` in batch mode (one persistent
 //!   episode service), times whole `dme explore` commands (process start included), and
-//!   reports both as ratios against the reference median;
+//!   reports both as ratios against the reference median; the batch is played a second
+//!   time with every process polling before it blocks (`--spin-us`), checked to give the
+//!   same episodes;
 //! - the in-process lower bound: the same world and agent code in one thread without IPC
 //!   (`loopback`), run on the same episodes right after.
 //!
-//! Then ticks per second as the map and the team grow (generated offices), in batch mode.
+//! Then ticks per second as the map and the team grow (generated offices), in batch mode,
+//! blocking at once and polling first.
 
 use super::ipc::report::{Machine, describe_machine, shell_join};
 use crate::episode::run_batch;
@@ -64,6 +67,10 @@ pub struct BenchSimArgs {
     /// meaningful).
     #[arg(long, default_value_t = 4000)]
     pub max_ticks: u64,
+    /// Microseconds of polling before blocking in the second batch of every row (the first
+    /// blocks at once, the default of `dme explore`): see `dme explore --spin-us`.
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u32).range(1..=i64::from(shared::config::MAX_SPIN_US)))]
+    pub spin_us: u32,
     /// A short run for CI and demos: `nf` only, 2 episodes and 1 command per map, sizes 100
     /// and 400, teams 1 and 4, one episode each.
     #[arg(long)]
@@ -100,6 +107,11 @@ pub struct ReferenceRow {
     pub batch_episodes_per_s: f64,
     /// `reference_s / batch_median_s`: how many times the reference's episodes per second.
     pub batch_ratio: f64,
+    /// The same batch with every process polling `spin_us` before it blocks: median of
+    /// the episodes' shares, seconds.
+    pub spin_median_s: f64,
+    /// `reference_s / spin_median_s`.
+    pub spin_ratio: f64,
     /// Whole `dme explore` commands: median wall time from spawn to exit, seconds.
     pub command_median_s: f64,
     /// `reference_s / command_median_s`.
@@ -127,6 +139,8 @@ pub struct ScaleRow {
     pub reached: u32,
     /// Batch mode: ticks per second of server-side episode wall time.
     pub mp_ticks_per_s: f64,
+    /// The same batch with every process polling `spin_us` before it blocks.
+    pub spin_ticks_per_s: f64,
     /// Batch mode: microseconds per tick per 1000 map cells (flat when cost is linear in
     /// cells).
     pub mp_us_per_tick_per_kcell: f64,
@@ -195,6 +209,30 @@ fn batch(episodes: &[RunConfig]) -> Result<(Vec<EpisodeResult>, f64)> {
 }
 
 /// Wall time of one whole `dme explore` command for `cfg`, spawned as a child process.
+/// Plays `episodes` again with every process polling `spin_us` before it blocks, checks
+/// that every episode ends as in `reference` (polling changes timing only) and returns the
+/// results.
+fn spin_batch(
+    episodes: &[RunConfig],
+    spin_us: u32,
+    reference: &[EpisodeResult],
+) -> Result<Vec<EpisodeResult>> {
+    let spun: Vec<RunConfig> = episodes
+        .iter()
+        .map(|c| RunConfig {
+            spin_us,
+            ..c.clone()
+        })
+        .collect();
+    let (results, _) = batch(&spun)?;
+    for (k, (a, b)) in results.iter().zip(reference).enumerate() {
+        if (a.ticks, a.moves) != (b.ticks, b.moves) {
+            bail!("episode {k}: polling before blocking changed the result");
+        }
+    }
+    Ok(results)
+}
+
 fn time_command(cfg: &RunConfig, out: &Path) -> Result<f64> {
     let exe = crate::launch::role_executable()?;
     let t0 = Instant::now();
@@ -226,6 +264,7 @@ fn reference_row(
     policy: PolicyKind,
     n_episodes: u32,
     n_commands: u32,
+    spin_us: u32,
     dir: &Path,
 ) -> Result<ReferenceRow> {
     let map = format!(
@@ -251,6 +290,11 @@ fn reference_row(
         .collect();
     let (results, batch_wall) = batch(&episodes)?;
     check_interrupt()?;
+    let mut spin_shares: Vec<f64> = spin_batch(&episodes, spin_us, &results)?
+        .iter()
+        .map(|r| r.timing.launcher_wall_time_s)
+        .collect();
+    check_interrupt()?;
     let mut commands = Vec::new();
     for cfg in episodes.iter().take(n_commands as usize) {
         commands.push(time_command(cfg, &dir.join("command"))?);
@@ -273,6 +317,7 @@ fn reference_row(
     let mut walls: Vec<f64> = results.iter().map(|r| r.timing.wall_time_s).collect();
     let mut ticks: Vec<f64> = results.iter().map(|r| r.ticks as f64).collect();
     let batch_median_s = median(&mut shares);
+    let spin_median_s = median(&mut spin_shares);
     let command_median_s = median(&mut commands);
     let inproc_median_s = median(&mut inproc);
     Ok(ReferenceRow {
@@ -290,6 +335,8 @@ fn reference_row(
         batch_episode_median_s: median(&mut walls),
         batch_episodes_per_s: f64::from(n_episodes) / batch_wall.max(1e-9),
         batch_ratio: reference_s / batch_median_s.max(1e-9),
+        spin_median_s,
+        spin_ratio: reference_s / spin_median_s.max(1e-9),
         command_median_s,
         command_ratio: if command_median_s > 0.0 {
             reference_s / command_median_s
@@ -324,6 +371,8 @@ fn scale_row(
         .collect();
     let (results, batch_wall) = batch(&episodes)?;
     check_interrupt()?;
+    let spun = spin_batch(&episodes, args.spin_us, &results)?;
+    check_interrupt()?;
     let mut inproc_s = 0.0;
     let mut inproc_ticks = 0u64;
     for cfg in &episodes {
@@ -337,6 +386,7 @@ fn scale_row(
     let episode_s: f64 = results.iter().map(|r| r.timing.wall_time_s).sum();
     let mut rtts: Vec<f64> = results.iter().map(|r| r.timing.rtt_us.p50).collect();
     let mp_ticks_per_s = ticks as f64 / episode_s.max(1e-9);
+    let spin_s: f64 = spun.iter().map(|r| r.timing.wall_time_s).sum();
     let inproc_ticks_per_s = inproc_ticks as f64 / inproc_s.max(1e-9);
     let kcells = f64::from(side) * f64::from(side) / 1000.0;
     Ok(ScaleRow {
@@ -347,6 +397,7 @@ fn scale_row(
         ticks,
         reached: results.iter().filter(|r| r.reached_95).count() as u32,
         mp_ticks_per_s,
+        spin_ticks_per_s: ticks as f64 / spin_s.max(1e-9),
         mp_us_per_tick_per_kcell: 1e6 / mp_ticks_per_s.max(1e-9) / kcells,
         mp_episodes_per_s: f64::from(reps) / batch_wall.max(1e-9),
         rtt_p50_us: median(&mut rtts),
@@ -358,11 +409,11 @@ fn scale_row(
 /// The reference table printed by `dme bench sim`.
 pub fn reference_table(rows: &[ReferenceRow]) -> String {
     let mut s = String::from(
-        "map       policy     eps  ticks  reached  distance  moves  ref s  batch ms  eps/s  x ref  command ms  x ref  inproc ms  x inproc\n",
+        "map       policy     eps  ticks  reached  distance  moves  ref s  batch ms  eps/s  x ref  spin ms  x ref  command ms  x ref  inproc ms  x inproc\n",
     );
     for r in rows {
         s.push_str(&format!(
-            "{:<9} {:<9} {:>4} {:>6} {:>8} {:>9.0} {:>6.0} {:>6.2} {:>9.2} {:>6.1} {:>6.0} {:>11.1} {:>6.0} {:>10.2} {:>9.2}\n",
+            "{:<9} {:<9} {:>4} {:>6} {:>8} {:>9.0} {:>6.0} {:>6.2} {:>9.2} {:>6.1} {:>6.0} {:>8.2} {:>6.0} {:>11.1} {:>6.0} {:>10.2} {:>9.2}\n",
             r.map,
             r.policy,
             r.episodes,
@@ -374,6 +425,8 @@ pub fn reference_table(rows: &[ReferenceRow]) -> String {
             1e3 * r.batch_median_s,
             r.batch_episodes_per_s,
             r.batch_ratio,
+            1e3 * r.spin_median_s,
+            r.spin_ratio,
             1e3 * r.command_median_s,
             r.command_ratio,
             1e3 * r.inproc_median_s,
@@ -386,11 +439,11 @@ pub fn reference_table(rows: &[ReferenceRow]) -> String {
 /// The scaling table printed by `dme bench sim`.
 pub fn scale_table(rows: &[ScaleRow]) -> String {
     let mut s = String::from(
-        "group   side  robots  eps  ticks  reached  mp ticks/s  us/tick/kcell  mp eps/s  rtt p50 us  inproc ticks/s  ratio\n",
+        "group   side  robots  eps  ticks  reached  mp ticks/s  spin ticks/s  us/tick/kcell  mp eps/s  rtt p50 us  inproc ticks/s  ratio\n",
     );
     for r in rows {
         s.push_str(&format!(
-            "{:<6} {:>5} {:>7} {:>4} {:>6} {:>8} {:>11.0} {:>14.3} {:>9.2} {:>11.0} {:>15.0} {:>6.2}\n",
+            "{:<6} {:>5} {:>7} {:>4} {:>6} {:>8} {:>11.0} {:>13.0} {:>14.3} {:>9.2} {:>11.0} {:>15.0} {:>6.2}\n",
             r.group,
             r.side,
             r.robots,
@@ -398,6 +451,7 @@ pub fn scale_table(rows: &[ScaleRow]) -> String {
             r.ticks,
             r.reached,
             r.mp_ticks_per_s,
+            r.spin_ticks_per_s,
             r.mp_us_per_tick_per_kcell,
             r.mp_episodes_per_s,
             r.rtt_p50_us,
@@ -435,6 +489,7 @@ pub fn run(args: &BenchSimArgs) -> Result<()> {
                 policy,
                 n_episodes,
                 n_commands,
+                args.spin_us,
                 &dir,
             )?);
         }
@@ -459,7 +514,7 @@ pub fn run(args: &BenchSimArgs) -> Result<()> {
             format!("command ms = median wall time of {n_commands} whole `dme explore` commands (spawn to exit: launcher, map loading, process start, episode, outputs, teardown); x ref = ref s / command ms"),
             "inproc ms = median of the same episodes in one thread without IPC (src/loopback.rs), the lower bound; x inproc = batch ms / inproc ms".into(),
             format!("scaling rows: nf, comm lc, async, generated offices with map seeds 1..=reps, one batch per row, to 95 % coverage or {} ticks; ticks/s over the server's episode wall time; us/tick/kcell = microseconds per tick per 1000 map cells", args.max_ticks),
-            "event wake-ups (no busy polling); nothing pinned, no priorities changed; other work on the machine changes every timing (see machine.load_average)".into(),
+            format!("batch and command columns: event wake-ups, each process blocks at once; spin columns: the same batch again with every process polling {} us (yielding the CPU between polls) before it blocks on the event (`--spin-us`), checked to end every episode as the first batch did; x ref = ref s / spin ms; nothing pinned, no priorities changed; other work on the machine changes every timing (see machine.load_average)", args.spin_us),
         ],
         reference,
         scaling,
