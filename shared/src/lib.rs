@@ -19,6 +19,7 @@ pub mod render;
 pub mod rng;
 pub mod robot_id;
 pub mod rundir;
+pub mod scan_skip;
 pub mod sensor;
 pub mod testing;
 

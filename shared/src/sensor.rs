@@ -392,6 +392,14 @@ impl Sensor {
         TAU * k as f64 / self.n_templates() as f64
     }
 
+    /// Whether a scan is a function of the truth and the pose alone (noise-free, full field
+    /// of view). Then a robot that scans again from a cell it has scanned from before learns
+    /// nothing: [`Sensor::scan_changes`] finds every revealed cell known and reports nothing,
+    /// so the scan can be skipped.
+    pub fn repeats_exactly(&self) -> bool {
+        self.cfg.noise_std <= 0.0 && matches!(self.fov, Fov::Full)
+    }
+
     /// The templates a scan at `heading_rad` uses: `(first, count)`, wrapping around the
     /// full circle.
     pub fn beam_window(&self, heading_rad: f64) -> (usize, usize) {
@@ -860,6 +868,24 @@ mod tests {
         };
         let scan = scan_once(&mut Sensor::new(cfg), &truth, Cell::new(2, 2));
         assert_eq!(scan, vec![(12, Belief::Free)]);
+    }
+
+    #[test]
+    fn only_a_noise_free_full_circle_repeats_exactly() {
+        let base = SensorConfig::default();
+        assert!(Sensor::new(base).repeats_exactly());
+        for cfg in [
+            SensorConfig {
+                noise_std: 0.5,
+                ..base
+            },
+            SensorConfig {
+                fov_deg: 270.0,
+                ..base
+            },
+        ] {
+            assert!(!Sensor::new(cfg).repeats_exactly(), "{cfg:?}");
+        }
     }
 
     #[test]

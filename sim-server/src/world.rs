@@ -26,6 +26,7 @@ use shared::msg::{
     WakeFlags, WakeHeader, WakeKind, WakeReasons, WakeWriter, pack_cell, unpack_cell,
 };
 use shared::rng::{Stream, hash_unit, rng_for};
+use shared::scan_skip::{Revealable, UnseenCounts};
 use shared::sensor::Sensor;
 use std::collections::VecDeque;
 use std::time::Instant;
@@ -186,6 +187,13 @@ struct Robot {
     macro_done: bool,
     /// What this robot's own scans have reported, cell by cell.
     own: BeliefGrid,
+    /// The cells this robot has scanned from (empty unless the sensor
+    /// [repeats exactly](Sensor::repeats_exactly): then a second scan from one of them would
+    /// report nothing and is skipped).
+    scanned_from: Vec<bool>,
+    /// The revealable cells its scans have not reported yet, per block (with a sensor that
+    /// repeats exactly: a scan that cannot reach one is skipped).
+    unseen: Option<UnseenCounts>,
     batch: WakeWriter,
     reasons: WakeReasons,
     distance: f64,
@@ -230,6 +238,8 @@ pub struct World {
     map: WorldMap,
     cfg: RunConfig,
     sensor: Sensor,
+    /// The revealable cells of the map (with a sensor that repeats exactly).
+    revealable: Option<Revealable>,
     robots: Vec<Robot>,
     coverage: CoverageTracker,
     team: BeliefGrid,
@@ -267,6 +277,10 @@ impl World {
         }
         let starts = start_poses(&map, &cfg);
         let (w, h) = (map.truth.width(), map.truth.height());
+        let sensor = Sensor::new(cfg.sensor);
+        let revealable = sensor
+            .repeats_exactly()
+            .then(|| Revealable::new(&map.truth));
         let robots = starts
             .iter()
             .enumerate()
@@ -279,6 +293,12 @@ impl World {
                 idle: false,
                 macro_done: false,
                 own: Grid::new(w, h, Belief::Unknown),
+                scanned_from: if sensor.repeats_exactly() {
+                    vec![false; w as usize * h as usize]
+                } else {
+                    Vec::new()
+                },
+                unseen: revealable.as_ref().map(Revealable::unseen),
                 batch: WakeWriter::default(),
                 reasons: WakeReasons::NONE,
                 distance: 0.0,
@@ -295,7 +315,8 @@ impl World {
             .expect("static histogram bounds are valid");
         let coverage = CoverageTracker::new(&map.reachable, n);
         Ok(Self {
-            sensor: Sensor::new(cfg.sensor),
+            sensor,
+            revealable,
             team: Grid::new(w, h, Belief::Unknown),
             coverage,
             robots,
@@ -456,6 +477,7 @@ impl World {
     fn sense(&mut self, i: usize, scan: bool) {
         self.changed_buf.clear();
         let mut team_new = 0;
+        let scan = scan && self.first_scan_from_here(i) && self.may_reveal(i);
         if scan {
             let r = &mut self.robots[i];
             self.scan_buf.clear();
@@ -478,6 +500,9 @@ impl World {
                 }
             }
             team_new = self.coverage.observe(i, &self.scan_buf).team;
+            if let (Some(unseen), Some(rev)) = (&mut r.unseen, &self.revealable) {
+                unseen.observe(rev, &self.scan_buf);
+            }
             if r.idle && !self.changed_buf.is_empty() {
                 r.reasons |= WakeReasons::CHANGED;
             }
@@ -487,6 +512,27 @@ impl World {
         if moved || !self.changed_buf.is_empty() {
             r.batch
                 .push_record(self.tick as u32, r.pose, team_new as u32, &self.changed_buf);
+        }
+    }
+
+    /// False if robot `i` has scanned from its cell before and the sensor repeats exactly
+    /// (the scan would report nothing); marks the cell.
+    fn first_scan_from_here(&mut self, i: usize) -> bool {
+        let r = &mut self.robots[i];
+        let idx = r.own.index_of(r.pose);
+        match r.scanned_from.get_mut(idx) {
+            Some(seen) => !std::mem::replace(seen, true),
+            None => true,
+        }
+    }
+
+    /// False if no revealable cell within range of robot `i` is unknown to it, so that a
+    /// scan would report nothing (sensors that repeat exactly only).
+    fn may_reveal(&self, i: usize) -> bool {
+        let r = &self.robots[i];
+        match (&r.unseen, &self.revealable) {
+            (Some(unseen), Some(rev)) => unseen.may_reveal(rev, r.pose, self.sensor.config().range),
+            _ => true,
         }
     }
 
