@@ -5,6 +5,7 @@
 
 use robot_agent::agent::{Agent, PeerMsg, TrajStep};
 use shared::config::RunConfig;
+use shared::map::WorldMap;
 use shared::metrics::EpisodeResult;
 use shared::msg::WakeView;
 use sim_server::world::{Answer, EpisodeOutputs, Reply, Transport, TransportError, Wake, World};
@@ -123,7 +124,15 @@ impl Transport for Loopback {
 
 /// Runs one episode of `cfg` in-process; returns the outputs and the agents' final state.
 pub fn run_in_process(cfg: &RunConfig) -> anyhow::Result<(EpisodeOutputs, Loopback)> {
-    let map = shared::map::load(&cfg.map)?;
+    run_in_process_on(shared::map::load(&cfg.map)?, cfg)
+}
+
+/// The same on `map`, already loaded (`cfg.map`'s own map), as the persistent episode
+/// service loads each map once.
+pub fn run_in_process_on(
+    map: WorldMap,
+    cfg: &RunConfig,
+) -> anyhow::Result<(EpisodeOutputs, Loopback)> {
     let world = World::new(map, cfg.clone())?;
     let mut lb = Loopback::new(cfg)?;
     let out = world.run(&mut lb)?;

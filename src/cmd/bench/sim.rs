@@ -17,7 +17,7 @@
 
 use super::ipc::report::{Machine, describe_machine, shell_join};
 use crate::episode::run_batch;
-use crate::loopback::run_in_process;
+use crate::loopback::run_in_process_on;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use shared::config::{PolicyKind, RunConfig};
@@ -300,10 +300,12 @@ fn reference_row(
         commands.push(time_command(cfg, &dir.join("command"))?);
         check_interrupt()?;
     }
+    // Loaded once, as the episode service does; each episode clones it, as the service does.
+    let world_map = shared::map::load(&map)?;
     let mut inproc = Vec::new();
     for cfg in &episodes {
         let t0 = Instant::now();
-        let (out, _) = run_in_process(cfg)?;
+        let (out, _) = run_in_process_on(world_map.clone(), cfg)?;
         inproc.push(t0.elapsed().as_secs_f64());
         if out.result.ticks != results[inproc.len() - 1].ticks {
             bail!("episode {}: the in-process run differs", cfg.episode);
@@ -376,8 +378,10 @@ fn scale_row(
     let mut inproc_s = 0.0;
     let mut inproc_ticks = 0u64;
     for cfg in &episodes {
+        // The server's episode wall time does not include loading the map either.
+        let world_map = shared::map::load(&cfg.map)?;
         let t0 = Instant::now();
-        let (out, _) = run_in_process(cfg)?;
+        let (out, _) = run_in_process_on(world_map, cfg)?;
         inproc_s += t0.elapsed().as_secs_f64();
         inproc_ticks += out.result.ticks;
         check_interrupt()?;
@@ -512,7 +516,7 @@ pub fn run(args: &BenchSimArgs) -> Result<()> {
             "distance = mean total path length in cells (diagonal steps count sqrt(2)); moves = mean total steps, each counting 1, the reference's own distance measure (the length of its A* paths)".into(),
             "batch ms = median of each episode's share of the wall time of one persistent episode service playing them all (from the previous episode's end, or from the processes' start, to its end); x ref = ref s / batch ms; eps/s = episodes / the batch's whole wall time, start-up and teardown included".into(),
             format!("command ms = median wall time of {n_commands} whole `dme explore` commands (spawn to exit: launcher, map loading, process start, episode, outputs, teardown); x ref = ref s / command ms"),
-            "inproc ms = median of the same episodes in one thread without IPC (src/loopback.rs), the lower bound; x inproc = batch ms / inproc ms".into(),
+            "inproc ms = median of the same episodes in one thread without IPC (src/loopback.rs), the lower bound, on the map loaded once beforehand (as the episode service loads each map once); x inproc = batch ms / inproc ms".into(),
             format!("scaling rows: nf, comm lc, async, generated offices with map seeds 1..=reps, one batch per row, to 95 % coverage or {} ticks; ticks/s over the server's episode wall time; us/tick/kcell = microseconds per tick per 1000 map cells", args.max_ticks),
             format!("batch and command columns: event wake-ups, each process blocks at once; spin columns: the same batch again with every process polling {} us (yielding the CPU between polls) before it blocks on the event (`--spin-us`), checked to end every episode as the first batch did; x ref = ref s / spin ms; nothing pinned, no priorities changed; other work on the machine changes every timing (see machine.load_average)", args.spin_us),
         ],
