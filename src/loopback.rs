@@ -140,7 +140,7 @@ pub fn run_in_process_on(
 }
 
 /// The parts of a result that must not depend on the machine or the transport: everything
-/// but timing, pids and the output directory.
+/// but timing, pids, the output settings and the polling before blocking.
 pub fn comparable(r: &EpisodeResult) -> serde_json::Result<serde_json::Value> {
     let mut v = serde_json::to_value(r)?;
     if let Some(o) = v.as_object_mut() {
@@ -150,6 +150,8 @@ pub fn comparable(r: &EpisodeResult) -> serde_json::Result<serde_json::Value> {
             c.remove("out_dir");
             c.remove("gif");
             c.remove("result_only");
+            // How long processes poll before they block changes timing only.
+            c.remove("spin_us");
         }
     }
     Ok(v)

@@ -118,6 +118,10 @@ impl UnseenCounts {
     /// `pose` holds an unseen revealable cell: then a noise-free scan from `pose` with that
     /// range reports nothing new.
     pub fn may_reveal(&self, rev: &Revealable, pose: Cell, range: u32) -> bool {
+        if !(0..rev.width).contains(&pose.x) || !(0..rev.height).contains(&pose.y) {
+            // Robots stand inside the grid; anything else is not ruled out.
+            return true;
+        }
         let (shift, side) = (rev.shift, 1i32 << rev.shift);
         let r = range as i32;
         let r2 = i64::from(r) * i64::from(r);
@@ -223,6 +227,9 @@ mod tests {
         partial.observe(&rev, &seen);
         assert!(partial.may_reveal(&rev, Cell::new(5, 8), 1));
         assert!(!partial.may_reveal(&rev, Cell::new(14, 5), 3));
+        // A pose outside the grid is never ruled out.
+        assert!(unseen.may_reveal(&rev, Cell::new(-1, 5), 30));
+        assert!(unseen.may_reveal(&rev, Cell::new(5, 20), 30));
     }
 
     /// Every known cell of `known` as a scan's news.

@@ -125,13 +125,10 @@ fn polling_before_blocking_changes_no_result() {
     let blocked = TestRun::new("block").explore_ok(&base);
     let polled = TestRun::new("poll").explore_ok(&[&base[..], &["--spin-us", "500"]].concat());
     assert_eq!(polled.config.spin_us, 500);
-    let a = comparable(&blocked).expect("serialises");
-    let mut b = comparable(&polled).expect("serialises");
-    b["config"]
-        .as_object_mut()
-        .expect("config")
-        .insert("spin_us".into(), 0.into());
-    assert_eq!(a, b);
+    assert_eq!(
+        comparable(&blocked).expect("serialises"),
+        comparable(&polled).expect("serialises")
+    );
 }
 
 #[test]

@@ -17,7 +17,7 @@
 
 use super::ipc::report::{Machine, describe_machine, shell_join};
 use crate::episode::run_batch;
-use crate::loopback::run_in_process_on;
+use crate::loopback::{comparable, run_in_process_on};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 use shared::config::{PolicyKind, RunConfig};
@@ -208,10 +208,10 @@ fn batch(episodes: &[RunConfig]) -> Result<(Vec<EpisodeResult>, f64)> {
     Ok((results, stats.wall_s))
 }
 
-/// Wall time of one whole `dme explore` command for `cfg`, spawned as a child process.
 /// Plays `episodes` again with every process polling `spin_us` before it blocks, checks
-/// that every episode ends as in `reference` (polling changes timing only) and returns the
-/// results.
+/// that every episode's result equals the one in `reference` (polling changes timing only:
+/// everything but the timings, the pids, the output directory and `spin_us` itself) and
+/// returns the results.
 fn spin_batch(
     episodes: &[RunConfig],
     spin_us: u32,
@@ -226,13 +226,14 @@ fn spin_batch(
         .collect();
     let (results, _) = batch(&spun)?;
     for (k, (a, b)) in results.iter().zip(reference).enumerate() {
-        if (a.ticks, a.moves) != (b.ticks, b.moves) {
+        if comparable(a)? != comparable(b)? {
             bail!("episode {k}: polling before blocking changed the result");
         }
     }
     Ok(results)
 }
 
+/// Wall time of one whole `dme explore` command for `cfg`, spawned as a child process.
 fn time_command(cfg: &RunConfig, out: &Path) -> Result<f64> {
     let exe = crate::launch::role_executable()?;
     let t0 = Instant::now();
@@ -518,7 +519,7 @@ pub fn run(args: &BenchSimArgs) -> Result<()> {
             format!("command ms = median wall time of {n_commands} whole `dme explore` commands (spawn to exit: launcher, map loading, process start, episode, outputs, teardown); x ref = ref s / command ms"),
             "inproc ms = median of the same episodes in one thread without IPC (src/loopback.rs), the lower bound, on the map loaded once beforehand (as the episode service loads each map once); x inproc = batch ms / inproc ms".into(),
             format!("scaling rows: nf, comm lc, async, generated offices with map seeds 1..=reps, one batch per row, to 95 % coverage or {} ticks; ticks/s over the server's episode wall time; us/tick/kcell = microseconds per tick per 1000 map cells", args.max_ticks),
-            format!("batch and command columns: event wake-ups, each process blocks at once; spin columns: the same batch again with every process polling {} us (yielding the CPU between polls) before it blocks on the event (`--spin-us`), checked to end every episode as the first batch did; x ref = ref s / spin ms; nothing pinned, no priorities changed; other work on the machine changes every timing (see machine.load_average)", args.spin_us),
+            format!("batch and command columns: event wake-ups, each process blocks at once; spin columns: the same batch again with every process polling {} us (yielding the CPU between polls) before it blocks on the event (`--spin-us`), checked to give every episode the same result as the first batch (all but timings); it always runs second, on warm caches; x ref = ref s / spin ms; nothing pinned, no priorities changed; other work on the machine changes every timing (see machine.load_average)", args.spin_us),
         ],
         reference,
         scaling,
