@@ -231,6 +231,9 @@ pub struct EpisodeOutputs {
     pub team: BeliefGrid,
     /// Animation frames (empty unless asked for).
     pub frames: Vec<Frame>,
+    /// Scans skipped because they could not report anything (a sensor that repeats
+    /// exactly; see `shared::scan_skip`).
+    pub scans_skipped: u64,
 }
 
 /// The world of one episode.
@@ -252,6 +255,8 @@ pub struct World {
     answers: Vec<(usize, Answer)>,
     rtt: Histogram<u64>,
     phases: u64,
+    /// Scans skipped because they could not report anything.
+    scans_skipped: u64,
     coverage_log: Vec<f64>,
     frames: Vec<Frame>,
     gif_interval: u64,
@@ -329,6 +334,7 @@ impl World {
             answers: Vec::new(),
             rtt,
             phases: 0,
+            scans_skipped: 0,
             coverage_log: Vec::new(),
             frames: Vec::new(),
             gif_interval: GIF_FIRST_INTERVAL,
@@ -477,7 +483,9 @@ impl World {
     fn sense(&mut self, i: usize, scan: bool) {
         self.changed_buf.clear();
         let mut team_new = 0;
-        let scan = scan && self.first_scan_from_here(i) && self.may_reveal(i);
+        let skip = scan && !(self.first_scan_from_here(i) && self.may_reveal(i));
+        self.scans_skipped += u64::from(skip);
+        let scan = scan && !skip;
         if scan {
             let r = &mut self.robots[i];
             self.scan_buf.clear();
@@ -864,7 +872,20 @@ impl World {
             coverage: self.coverage_log,
             team: self.team,
             frames: self.frames,
+            scans_skipped: self.scans_skipped,
         }
+    }
+
+    /// Scans every time a robot moves, as if the sensor never repeated exactly (tests
+    /// compare this against the skipping world).
+    #[cfg(test)]
+    fn without_scan_skip(mut self) -> Self {
+        self.revealable = None;
+        for r in &mut self.robots {
+            r.scanned_from.clear();
+            r.unseen = None;
+        }
+        self
     }
 
     /// Records the pid an agent announced in its `Hello`.

@@ -391,3 +391,104 @@ fn records_count_the_cells_each_robot_sensed_first_in_the_team() {
         "every cell the team knows was new to exactly one robot"
     );
 }
+
+/// Walks every robot back and forth between its start and the next cell of its row (again
+/// at each arrival) and logs every wake-up delivered, header and slice.
+struct Pacing {
+    width: i32,
+    starts: Vec<Cell>,
+    log: Vec<String>,
+}
+
+impl Transport for Pacing {
+    fn exchange(
+        &mut self,
+        wakes: &[Wake<'_>],
+        answers: &mut Vec<(usize, Answer)>,
+    ) -> Result<(), TransportError> {
+        for w in wakes {
+            self.log
+                .push(format!("{} {:?} {:?}", w.robot, w.header, w.words));
+            let s = self.starts[w.robot];
+            // Every start lies inside a room, away from its right wall or its left one.
+            let step = if s.x % 15 < 13 { 1 } else { -1 };
+            let next = Cell::new(s.x + step, s.y);
+            let path: Vec<u32> = [next, s, next, s]
+                .iter()
+                .map(|c| (c.y * self.width + c.x) as u32)
+                .collect();
+            answers.push((
+                w.robot,
+                Answer::Reply(Reply {
+                    header: IntentHeader {
+                        seq: w.header.seq,
+                        robot: RobotId::from_index(w.robot),
+                        kind: IntentKind::Commit as u32,
+                        n_path: path.len() as u32,
+                        ..IntentHeader::default()
+                    },
+                    words: path,
+                }),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn skipping_scans_that_report_nothing_changes_no_wake_up_and_no_result() {
+    use shared::sensor::SensorConfig;
+    let short = SensorConfig {
+        range: 4,
+        ..SensorConfig::default()
+    };
+    for (sensor, skips) in [
+        (short, true),
+        (SensorConfig::default(), true),
+        (
+            SensorConfig {
+                noise_std: 0.4,
+                ..short
+            },
+            false,
+        ),
+        (
+            SensorConfig {
+                fov_deg: 180.0,
+                ..short
+            },
+            false,
+        ),
+    ] {
+        let cfg = RunConfig {
+            robots: 2,
+            max_ticks: 60,
+            sensor,
+            ..RunConfig::default()
+        };
+        let play = |skip: bool| {
+            let world = World::new(two_rooms(), cfg.clone()).expect("world");
+            let world = if skip {
+                world
+            } else {
+                world.without_scan_skip()
+            };
+            let mut t = Pacing {
+                width: 30,
+                starts: world.starts().to_vec(),
+                log: Vec::new(),
+            };
+            let out = world.run(&mut t).expect("runs");
+            (out, t.log)
+        };
+        let (skipped, log_skipped) = play(true);
+        let (scanned, log_scanned) = play(false);
+        assert_eq!(log_skipped, log_scanned, "{sensor:?}");
+        assert_eq!(skipped.trails, scanned.trails);
+        assert_eq!(skipped.coverage, scanned.coverage);
+        assert_eq!(skipped.team.cells(), scanned.team.cells());
+        assert_eq!(scanned.scans_skipped, 0);
+        // Pacing between two cells, the robots scan again and again from where they were.
+        assert_eq!(skipped.scans_skipped > 0, skips, "{sensor:?}");
+    }
+}
