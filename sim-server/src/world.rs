@@ -876,6 +876,16 @@ impl World {
         }
     }
 
+    /// Whether this world keeps any state for skipping scans.
+    #[cfg(test)]
+    fn may_skip_scans(&self) -> bool {
+        self.revealable.is_some()
+            || self
+                .robots
+                .iter()
+                .any(|r| !r.scanned_from.is_empty() || r.unseen.is_some())
+    }
+
     /// Scans every time a robot moves, as if the sensor never repeated exactly (tests
     /// compare this against the skipping world).
     #[cfg(test)]

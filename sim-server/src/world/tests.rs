@@ -468,11 +468,13 @@ fn skipping_scans_that_report_nothing_changes_no_wake_up_and_no_result() {
         };
         let play = |skip: bool| {
             let world = World::new(two_rooms(), cfg.clone()).expect("world");
+            assert_eq!(world.may_skip_scans(), skips, "{sensor:?}");
             let world = if skip {
                 world
             } else {
                 world.without_scan_skip()
             };
+            assert_eq!(world.may_skip_scans(), skip && skips);
             let mut t = Pacing {
                 width: 30,
                 starts: world.starts().to_vec(),
