@@ -5,7 +5,7 @@
 //! run has a run id; its iceoryx2 prefix, services, config file and directory derive from
 //! it, so parallel runs never interfere, and teardown removes exactly what the run created:
 //! the run's `/dev/shm/dme<run>_*` objects (including the node counter iceoryx2 0.10 always
-//! leaves behind) and its directory under the user's runs root (`/tmp/dme-iox2-<uid>/`,
+//! leaves behind) and its directory under the user's runs root (`/dev/shm/dme-iox2-<uid>/`,
 //! see `shared::rundir`). Runs whose launcher died
 //! without cleaning up are found by their `owner.pid` file and removed at the next start.
 

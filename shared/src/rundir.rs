@@ -1,6 +1,10 @@
-//! Where a run keeps its files outside `/dev/shm`: one runs root per user,
-//! `/tmp/dme-iox2-<uid>/`, and under it one directory per run (its config, plan, owner file
-//! and the iceoryx2 root path).
+//! Where a run keeps its files besides its shared memory: one runs root per user,
+//! `/dev/shm/dme-iox2-<uid>/` (`/tmp/dme-iox2-<uid>/` where there is no `/dev/shm`), and under
+//! it one directory per run (its config, plan, owner file and the iceoryx2 root path).
+//!
+//! The root lives on `/dev/shm`, a memory file system, because iceoryx2 writes a file for
+//! every node, service and port under its root and syncs each one to disk: on a disk-backed
+//! `/tmp` that was about 60 `fsync` calls and 20 ms per `dme explore` command.
 //!
 //! The root is per user so that a second user on the host can start runs of their own, and
 //! so that nobody else can choose where a user's runs go: [`ensure_runs_root`] creates it
@@ -62,14 +66,16 @@ fn euid() -> u32 {
     nix::unistd::geteuid().as_raw()
 }
 
-/// The parent of all of this user's run directories, `/tmp/dme-iox2-<uid>/`.
+/// The parent of all of this user's run directories, `/dev/shm/dme-iox2-<uid>/` (or under
+/// `/tmp` without `/dev/shm`).
 pub fn runs_root() -> &'static str {
     static ROOT: OnceLock<String> = OnceLock::new();
-    ROOT.get_or_init(|| root_for(euid()))
+    ROOT.get_or_init(|| root_for(euid(), std::path::Path::new("/dev/shm").is_dir()))
 }
 
-fn root_for(uid: u32) -> String {
-    format!("/tmp/dme-iox2-{uid}/")
+fn root_for(uid: u32, shm: bool) -> String {
+    let base = if shm { "/dev/shm" } else { "/tmp" };
+    format!("{base}/dme-iox2-{uid}/")
 }
 
 /// Creates the runs root if it is missing (mode 0700) and checks that it is a directory of
@@ -131,8 +137,9 @@ mod tests {
 
     #[test]
     fn the_root_is_per_user_and_short() {
-        assert_eq!(root_for(1000), "/tmp/dme-iox2-1000/");
-        assert_ne!(root_for(1000), root_for(1001));
+        assert_eq!(root_for(1000, true), "/dev/shm/dme-iox2-1000/");
+        assert_eq!(root_for(1000, false), "/tmp/dme-iox2-1000/");
+        assert_ne!(root_for(1000, true), root_for(1001, true));
         assert!(runs_root().ends_with(&format!("-{}/", euid())));
         // Room for a 24-character run id and iceoryx2's socket names under its root.
         assert!(iox_root(&"x".repeat(24)).len() < 60);

@@ -60,7 +60,7 @@ impl TestRun {
     }
 }
 
-/// What a run left in `/dev/shm` and in the user's runs root (`/tmp/dme-iox2-<uid>/`): every entry whose
+/// What a run left in `/dev/shm` and in the user's runs root (`/dev/shm/dme-iox2-<uid>/`): every entry whose
 /// name contains `needle` (a run id, or the `r<pid>x` start of the ids a launcher makes).
 /// Reads the directories itself rather than through the code under test, and fails the
 /// test if `/dev/shm` cannot be read (an empty answer must mean "nothing left").
