@@ -127,9 +127,14 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
         Duration::from_millis(cfg.agent_timeout_ms),
         Duration::from_micros(u64::from(cfg.spin_us)),
     )?;
+    // The first episode's map loads while the robot processes start (a map that does not
+    // load is reported by its episode, as before).
+    let mut maps = MapCache::default();
+    if let Some(first) = plan.episodes.first() {
+        let _ = maps.get(&first.map);
+    }
     let pids = ports.wait_hello()?;
     crate::mark_running(run_id, &pids)?;
-    let mut maps = MapCache::default();
     let recording = viz::VizConfig::read(run_id)?;
     let mut broken = None;
     let mut live: Vec<usize> = (0..n).collect();
