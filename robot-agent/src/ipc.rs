@@ -138,26 +138,25 @@ impl RobotLink for AgentPorts {
         timeout: Duration,
         mut f: impl FnMut(&WakeHeader, &[u32]) -> Result<(), E>,
     ) -> Result<usize, E> {
-        let receive = || {
-            self.wake
+        // Calls `f` on every wake-up waiting now; how many there were.
+        let mut drain = || -> Result<usize, E> {
+            let mut n = 0;
+            while let Some(s) = self
+                .wake
                 .receive()
-                .map_err(|e| LinkError::new("receiving a wake-up", e))
-        };
-        let mut n = 0;
-        while let Some(s) = receive()? {
-            f(s.user_header(), s.payload())?;
-            n += 1;
-        }
-        if n == 0 && !self.spin.is_zero() {
-            // Poll while the spin lasts, yielding to whoever shares the CPU.
-            let until = Instant::now() + self.spin;
-            while n == 0 && Instant::now() < until {
-                std::thread::yield_now();
-                while let Some(s) = receive()? {
-                    f(s.user_header(), s.payload())?;
-                    n += 1;
-                }
+                .map_err(|e| LinkError::new("receiving a wake-up", e))?
+            {
+                f(s.user_header(), s.payload())?;
+                n += 1;
             }
+            Ok(n)
+        };
+        let mut n = drain()?;
+        // Poll while the spin lasts, yielding to whoever shares the CPU.
+        let until = Instant::now() + self.spin;
+        while n == 0 && Instant::now() < until {
+            std::thread::yield_now();
+            n = drain()?;
         }
         if n > 0 {
             self.wake_listener
@@ -168,11 +167,7 @@ impl RobotLink for AgentPorts {
         self.wake_listener
             .timed_wait(|_| {}, timeout)
             .map_err(|e| LinkError::new("waiting for a wake event", e))?;
-        while let Some(s) = receive()? {
-            f(s.user_header(), s.payload())?;
-            n += 1;
-        }
-        Ok(n)
+        drain()
     }
 
     fn drain_inbox(&self, inbox: &mut Vec<PeerMsg>) -> Result<(), LinkError> {

@@ -132,9 +132,8 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     }
     let policy = make_policy(&cfg, &args.run_id)?;
     let training = cfg.mode == shared::config::RunMode::Train;
-    let spin = Duration::from_micros(u64::from(cfg.spin_us));
+    let ports = ipc::AgentPorts::open(&args.run_id, args.robot, n, cfg.spin())?;
     let agent = Agent::new(args.robot, cfg, policy);
-    let ports = ipc::AgentPorts::open(&args.run_id, args.robot, n, spin)?;
     let train = if training {
         Some(ipc::TrainPorts::open(&ports, &args.run_id)?)
     } else {

@@ -631,6 +631,11 @@ impl RunConfig {
         write_json(self, path)
     }
 
+    /// How long a process polls for its next message before it blocks (`spin_us`).
+    pub fn spin(&self) -> std::time::Duration {
+        std::time::Duration::from_micros(u64::from(self.spin_us))
+    }
+
     /// Checks everything that can be checked without loading the map.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.robots == 0 || self.robots as usize > crate::msg::MAX_ROBOTS {

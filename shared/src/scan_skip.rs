@@ -14,6 +14,10 @@
 //! blocks that reach into the range disc: about 120 counters for the default range of 40,
 //! against the tens of thousands of instructions of a scan. The test is one-sided: a `true`
 //! does not promise anything new (a wall may hide the unseen cells).
+//!
+//! A second scan from a cell the robot has scanned from reports nothing either (with a full
+//! circle of beams the scan depends on the pose alone). [`ScanSkip`] holds both records of
+//! one robot and makes the decision.
 
 use crate::grid::{Belief, Cell, Truth, TruthGrid};
 
@@ -92,6 +96,41 @@ impl Revealable {
         UnseenCounts {
             per_block: self.per_block.clone(),
         }
+    }
+
+    /// The records of a robot that has not scanned yet.
+    pub fn robot(&self) -> ScanSkip {
+        ScanSkip {
+            scanned_from: vec![false; self.revealable.len()],
+            unseen: self.unseen(),
+        }
+    }
+}
+
+/// What one robot's scans have covered: the cells it has scanned from and its
+/// [`UnseenCounts`]. For noise-free scans with a full circle of beams only.
+#[derive(Debug, Clone)]
+pub struct ScanSkip {
+    /// Per cell, row-major: has the robot scanned from it.
+    scanned_from: Vec<bool>,
+    unseen: UnseenCounts,
+}
+
+impl ScanSkip {
+    /// True if a scan from `pose` with sensor range `range` would report nothing: the robot
+    /// has scanned from `pose` before, or no revealable cell within range is unseen. Marks
+    /// `pose` as scanned from. A pose outside the grid is never skipped.
+    pub fn skip(&mut self, rev: &Revealable, pose: Cell, range: u32) -> bool {
+        if !(0..rev.width).contains(&pose.x) || !(0..rev.height).contains(&pose.y) {
+            return false;
+        }
+        let seen = &mut self.scanned_from[(pose.y * rev.width + pose.x) as usize];
+        std::mem::replace(seen, true) || !self.unseen.may_reveal(rev, pose, range)
+    }
+
+    /// Counts a noise-free scan's news as seen (see [`UnseenCounts::observe`]).
+    pub fn observe(&mut self, rev: &Revealable, news: &[(u32, Belief)]) {
+        self.unseen.observe(rev, news);
     }
 }
 

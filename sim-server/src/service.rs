@@ -125,7 +125,7 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
         run_id,
         n,
         Duration::from_millis(cfg.agent_timeout_ms),
-        Duration::from_micros(u64::from(cfg.spin_us)),
+        cfg.spin(),
     )?;
     // The first episode's map loads while the robot processes start (a map that does not
     // load is reported by its episode, as before).

@@ -66,7 +66,7 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
         run_id,
         n,
         Duration::from_millis(cfg.agent_timeout_ms),
-        Duration::from_micros(u64::from(cfg.spin_us)),
+        cfg.spin(),
     )?;
     let mut train = TrainServerPorts::create(ports.node(), run_id, n, cfg.max_rounds)?;
     let pids = ports.wait_hello()?;

@@ -26,7 +26,7 @@ use shared::msg::{
     WakeFlags, WakeHeader, WakeKind, WakeReasons, WakeWriter, pack_cell, unpack_cell,
 };
 use shared::rng::{Stream, hash_unit, rng_for};
-use shared::scan_skip::{Revealable, UnseenCounts};
+use shared::scan_skip::{Revealable, ScanSkip};
 use shared::sensor::Sensor;
 use std::collections::VecDeque;
 use std::time::Instant;
@@ -187,13 +187,9 @@ struct Robot {
     macro_done: bool,
     /// What this robot's own scans have reported, cell by cell.
     own: BeliefGrid,
-    /// The cells this robot has scanned from (empty unless the sensor
-    /// [repeats exactly](Sensor::repeats_exactly): then a second scan from one of them would
-    /// report nothing and is skipped).
-    scanned_from: Vec<bool>,
-    /// The revealable cells its scans have not reported yet, per block (with a sensor that
-    /// repeats exactly: a scan that cannot reach one is skipped).
-    unseen: Option<UnseenCounts>,
+    /// What its scans have covered, to skip those that would report nothing (with a sensor
+    /// that [repeats exactly](Sensor::repeats_exactly) only).
+    skip: Option<ScanSkip>,
     batch: WakeWriter,
     reasons: WakeReasons,
     distance: f64,
@@ -298,12 +294,7 @@ impl World {
                 idle: false,
                 macro_done: false,
                 own: Grid::new(w, h, Belief::Unknown),
-                scanned_from: if sensor.repeats_exactly() {
-                    vec![false; w as usize * h as usize]
-                } else {
-                    Vec::new()
-                },
-                unseen: revealable.as_ref().map(Revealable::unseen),
+                skip: revealable.as_ref().map(Revealable::robot),
                 batch: WakeWriter::default(),
                 reasons: WakeReasons::NONE,
                 distance: 0.0,
@@ -483,11 +474,15 @@ impl World {
     fn sense(&mut self, i: usize, scan: bool) {
         self.changed_buf.clear();
         let mut team_new = 0;
-        let skip = scan && !(self.first_scan_from_here(i) && self.may_reveal(i));
+        let range = self.sensor.config().range;
+        let r = &mut self.robots[i];
+        let skip = scan
+            && match (&mut r.skip, &self.revealable) {
+                (Some(s), Some(rev)) => s.skip(rev, r.pose, range),
+                _ => false,
+            };
         self.scans_skipped += u64::from(skip);
-        let scan = scan && !skip;
-        if scan {
-            let r = &mut self.robots[i];
+        if scan && !skip {
             self.scan_buf.clear();
             // Only what differs from the robot's own earlier reports matters: the record
             // for the agent, the team map, the watch list and coverage (a cell reported
@@ -508,8 +503,8 @@ impl World {
                 }
             }
             team_new = self.coverage.observe(i, &self.scan_buf).team;
-            if let (Some(unseen), Some(rev)) = (&mut r.unseen, &self.revealable) {
-                unseen.observe(rev, &self.scan_buf);
+            if let (Some(s), Some(rev)) = (&mut r.skip, &self.revealable) {
+                s.observe(rev, &self.scan_buf);
             }
             if r.idle && !self.changed_buf.is_empty() {
                 r.reasons |= WakeReasons::CHANGED;
@@ -520,27 +515,6 @@ impl World {
         if moved || !self.changed_buf.is_empty() {
             r.batch
                 .push_record(self.tick as u32, r.pose, team_new as u32, &self.changed_buf);
-        }
-    }
-
-    /// False if robot `i` has scanned from its cell before and the sensor repeats exactly
-    /// (the scan would report nothing); marks the cell.
-    fn first_scan_from_here(&mut self, i: usize) -> bool {
-        let r = &mut self.robots[i];
-        let idx = r.own.index_of(r.pose);
-        match r.scanned_from.get_mut(idx) {
-            Some(seen) => !std::mem::replace(seen, true),
-            None => true,
-        }
-    }
-
-    /// False if no revealable cell within range of robot `i` is unknown to it, so that a
-    /// scan would report nothing (sensors that repeat exactly only).
-    fn may_reveal(&self, i: usize) -> bool {
-        let r = &self.robots[i];
-        match (&r.unseen, &self.revealable) {
-            (Some(unseen), Some(rev)) => unseen.may_reveal(rev, r.pose, self.sensor.config().range),
-            _ => true,
         }
     }
 
@@ -879,11 +853,7 @@ impl World {
     /// Whether this world keeps any state for skipping scans.
     #[cfg(test)]
     fn may_skip_scans(&self) -> bool {
-        self.revealable.is_some()
-            || self
-                .robots
-                .iter()
-                .any(|r| !r.scanned_from.is_empty() || r.unseen.is_some())
+        self.revealable.is_some() || self.robots.iter().any(|r| r.skip.is_some())
     }
 
     /// Scans every time a robot moves, as if the sensor never repeated exactly (tests
@@ -892,8 +862,7 @@ impl World {
     fn without_scan_skip(mut self) -> Self {
         self.revealable = None;
         for r in &mut self.robots {
-            r.scanned_from.clear();
-            r.unseen = None;
+            r.skip = None;
         }
         self
     }

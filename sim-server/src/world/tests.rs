@@ -392,49 +392,6 @@ fn records_count_the_cells_each_robot_sensed_first_in_the_team() {
     );
 }
 
-/// Walks every robot back and forth between its start and the next cell of its row (again
-/// at each arrival) and logs every wake-up delivered, header and slice.
-struct Pacing {
-    width: i32,
-    starts: Vec<Cell>,
-    log: Vec<String>,
-}
-
-impl Transport for Pacing {
-    fn exchange(
-        &mut self,
-        wakes: &[Wake<'_>],
-        answers: &mut Vec<(usize, Answer)>,
-    ) -> Result<(), TransportError> {
-        for w in wakes {
-            self.log
-                .push(format!("{} {:?} {:?}", w.robot, w.header, w.words));
-            let s = self.starts[w.robot];
-            // Every start lies inside a room, away from its right wall or its left one.
-            let step = if s.x % 15 < 13 { 1 } else { -1 };
-            let next = Cell::new(s.x + step, s.y);
-            let path: Vec<u32> = [next, s, next, s]
-                .iter()
-                .map(|c| (c.y * self.width + c.x) as u32)
-                .collect();
-            answers.push((
-                w.robot,
-                Answer::Reply(Reply {
-                    header: IntentHeader {
-                        seq: w.header.seq,
-                        robot: RobotId::from_index(w.robot),
-                        kind: IntentKind::Commit as u32,
-                        n_path: path.len() as u32,
-                        ..IntentHeader::default()
-                    },
-                    words: path,
-                }),
-            ));
-        }
-        Ok(())
-    }
-}
-
 #[test]
 fn skipping_scans_that_report_nothing_changes_no_wake_up_and_no_result() {
     use shared::sensor::SensorConfig;
@@ -475,13 +432,29 @@ fn skipping_scans_that_report_nothing_changes_no_wake_up_and_no_result() {
                 world.without_scan_skip()
             };
             assert_eq!(world.may_skip_scans(), skip && skips);
-            let mut t = Pacing {
-                width: 30,
-                starts: world.starts().to_vec(),
-                log: Vec::new(),
+            let starts = world.starts();
+            let mut log = Vec::new();
+            // Every robot walks back and forth between its start and the next cell of its
+            // row (again at each arrival); every wake-up delivered is logged.
+            let mut t = Scripted {
+                script: |robot, header: &WakeHeader, view: &WakeView<'_>| {
+                    log.push(format!("{robot} {header:?} {view:?}"));
+                    let s = starts[robot];
+                    // Every start lies inside a room, away from its right wall or its left one.
+                    let step = if s.x % 15 < 13 { 1 } else { -1 };
+                    let next = Cell::new(s.x + step, s.y);
+                    let path = [next, s, next, s]
+                        .iter()
+                        .map(|c| (c.y * 30 + c.x) as u32)
+                        .collect();
+                    (path, false)
+                },
+                fail: Vec::new(),
+                seen_links: Vec::new(),
             };
             let out = world.run(&mut t).expect("runs");
-            (out, t.log)
+            drop(t);
+            (out, log)
         };
         let (skipped, log_skipped) = play(true);
         let (scanned, log_scanned) = play(false);
