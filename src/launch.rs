@@ -237,6 +237,21 @@ pub fn role_executable() -> Result<PathBuf> {
     std::env::current_exe().context("locating the dme executable")
 }
 
+/// `cfg`, with a free port on loopback for the world server to listen on when the run is
+/// over Zenoh and names no endpoint (the port is free when chosen; another program could
+/// take it before the server binds it, and the run would then fail to start, not mix).
+fn with_endpoint(cfg: &RunConfig) -> Result<RunConfig> {
+    let mut cfg = cfg.clone();
+    if cfg.transport == shared::config::TransportKind::Zenoh && cfg.listen.is_none() {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .context("choosing a port for the world server")?
+            .port();
+        cfg.listen = Some(format!("tcp/127.0.0.1:{port}"));
+    }
+    Ok(cfg)
+}
+
 fn role_command(exe: &Path, role: &str, run_id: &str) -> Command {
     let mut cmd = Command::new(exe);
     cmd.arg(role).arg("--run-id").arg(run_id);
@@ -265,6 +280,7 @@ impl Run {
     ) -> Result<Self> {
         let dir = claim_run_dir(run_id)?;
         let started = (|| -> Result<Self> {
+            let cfg = &with_endpoint(cfg)?;
             cfg.write(&config_path(run_id))?;
             extra_files(&dir)?;
             let exe = role_executable()?;
@@ -284,6 +300,13 @@ impl Run {
                 cleaned: false,
             };
             for i in 0..cfg.robots {
+                if cfg.remote_robots.contains(&i) {
+                    eprintln!(
+                        "dme: robot {i} joins from its host with: dme agent --connect {} --run-id {run_id} --robot {i}",
+                        cfg.listen.as_deref().unwrap_or("?")
+                    );
+                    continue;
+                }
                 let child = role_command(&exe, "__agent", run_id)
                     .arg("--robot")
                     .arg(i.to_string())

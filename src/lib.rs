@@ -44,6 +44,12 @@ pub enum Command {
     /// against a baseline measured in the same run.
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
+    /// Join a run over Zenoh as one of its robots, from this host: `dme agent --connect
+    /// tcp/ADDR:PORT --run-id ID --robot I` (the run was started with `dme explore
+    /// --transport zenoh --listen tcp/ADDR:PORT --remote-robots I`, which prints this
+    /// command).
+    #[command(name = "agent")]
+    Join(robot_agent::AgentArgs),
     /// Role: the world server of a run (started by the launcher).
     #[command(name = "__server", hide = true)]
     Server(sim_server::ServerArgs),
@@ -103,6 +109,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Agent(args) => {
             launch::die_with_parent();
+            robot_agent::run(&args)
+        }
+        Command::Join(args) => {
+            if args.connect.is_none() {
+                anyhow::bail!(
+                    "dme agent joins a run over zenoh: give the world server's endpoint with --connect tcp/ADDR:PORT"
+                );
+            }
             robot_agent::run(&args)
         }
     }

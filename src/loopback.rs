@@ -140,7 +140,7 @@ pub fn run_in_process_on(
 }
 
 /// The parts of a result that must not depend on the machine or the transport: everything
-/// but timing, pids, the output settings and the polling before blocking.
+/// but timing, pids, the output settings, the polling before blocking and the transport.
 pub fn comparable(r: &EpisodeResult) -> serde_json::Result<serde_json::Value> {
     let mut v = serde_json::to_value(r)?;
     if let Some(o) = v.as_object_mut() {
@@ -152,6 +152,10 @@ pub fn comparable(r: &EpisodeResult) -> serde_json::Result<serde_json::Value> {
             c.remove("result_only");
             // How long processes poll before they block changes timing only.
             c.remove("spin_us");
+            // Nor does what carries the messages.
+            c.remove("transport");
+            c.remove("listen");
+            c.remove("remote_robots");
         }
     }
     Ok(v)

@@ -13,6 +13,7 @@ pub mod link;
 pub mod obs;
 pub mod policy;
 pub mod record;
+pub mod zlink;
 
 use agent::{Agent, PeerMsg, classic_policy};
 use anyhow::{Context, Result, bail};
@@ -33,6 +34,16 @@ pub struct AgentArgs {
     /// Process id of the world server; the agent exits when it is gone.
     #[arg(long)]
     pub server_pid: Option<u32>,
+    /// Join a run over Zenoh whose world server listens on this endpoint
+    /// (`tcp/ADDR:PORT`, the server's `--listen`); the configuration comes from the server,
+    /// so no run directory is needed on this host.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Option<String>,
+    /// With `--connect`: the endpoint this robot listens on for its teammates' messages
+    /// (default: an ephemeral port on every interface, or on loopback when the server is on
+    /// loopback).
+    #[arg(long, value_name = "ENDPOINT", requires = "connect")]
+    pub listen: Option<String>,
 }
 
 /// How long an agent waits for a wake-up before checking that the server still lives.
@@ -123,13 +134,55 @@ fn ensure_weights(
         .with_context(|| format!("weights version {want}"))
 }
 
-/// Runs a robot process until the server shuts the run down or goes away.
-pub fn run(args: &AgentArgs) -> Result<()> {
-    let cfg = RunConfig::read(&shared::config::config_path(&args.run_id))?;
+/// The team size, if the robot of `args` is one of it.
+fn check_robot(args: &AgentArgs, cfg: &RunConfig) -> Result<usize> {
     let n = cfg.robots as usize;
     if args.robot.index() >= n {
         bail!("robot index {} out of range for a team of {n}", args.robot);
     }
+    Ok(n)
+}
+
+/// A robot over Zenoh (exploration and evaluation runs; training runs stay on one host).
+fn serve_zenoh(args: &AgentArgs, cfg: RunConfig, joined: zlink::Joined) -> Result<()> {
+    let n = check_robot(args, &cfg)?;
+    if cfg.mode == shared::config::RunMode::Train {
+        bail!("training runs over iceoryx2 only (zenoh carries explore and eval runs)");
+    }
+    let policy = make_policy(&cfg, &args.run_id)?;
+    let link = zlink::ZenohAgent::open(joined, args.robot, n)?;
+    let agent = Agent::new(args.robot, cfg, policy);
+    // A robot that joined from another host has no run directory, hence no recording.
+    let recorder = match args.connect {
+        Some(_) => None,
+        None => record::AgentRecorder::for_run(&args.run_id, args.robot)?,
+    };
+    serve_recorded(
+        agent,
+        &link,
+        None::<&ipc::TrainPorts>,
+        args.server_pid,
+        recorder,
+    )
+}
+
+/// Runs a robot process until the server shuts the run down or goes away.
+pub fn run(args: &AgentArgs) -> Result<()> {
+    if let Some(connect) = &args.connect {
+        let joined = zlink::Joined::open(&args.run_id, connect, args.listen.as_deref())?;
+        let cfg = joined.fetch_config()?;
+        return serve_zenoh(args, cfg, joined);
+    }
+    let cfg = RunConfig::read(&shared::config::config_path(&args.run_id))?;
+    if cfg.transport == shared::config::TransportKind::Zenoh {
+        let connect = cfg
+            .listen
+            .clone()
+            .context("a run over zenoh names the server's endpoint (listen)")?;
+        let joined = zlink::Joined::open(&args.run_id, &connect, None)?;
+        return serve_zenoh(args, cfg, joined);
+    }
+    let n = check_robot(args, &cfg)?;
     let policy = make_policy(&cfg, &args.run_id)?;
     let training = cfg.mode == shared::config::RunMode::Train;
     let ports = ipc::AgentPorts::open(&args.run_id, args.robot, n, cfg.spin())?;
@@ -244,6 +297,9 @@ pub fn serve_recorded(
             && !process_alive(pid)
         {
             bail!("world server (pid {pid}) is gone");
+        }
+        if link.server_gone() {
+            bail!("the world server is gone");
         }
         if !started && last_wake.elapsed() > FIRST_WAKE_TIMEOUT {
             bail!("no wake-up from the world server within {FIRST_WAKE_TIMEOUT:?}");

@@ -49,6 +49,12 @@ pub trait RobotLink {
     /// Sends each message to the teammate its header names (messages to itself or to a
     /// robot outside the team are dropped).
     fn send_peers(&self, out: &[PeerMsg]) -> Result<(), LinkError>;
+
+    /// True once the transport knows that the world server went away (transports that
+    /// cannot watch the server's process id, such as robots on another host).
+    fn server_gone(&self) -> bool {
+        false
+    }
 }
 
 /// The robot's side of the trainer (training runs only).

@@ -84,6 +84,24 @@ crate::choice_enum! {
 }
 
 // `choice_enum!` takes doc comments only on variants, so no `#[default]` there.
+crate::choice_enum! {
+    /// What carries a run's messages between its processes.
+    pub enum TransportKind {
+        /// Shared memory on one host (zero copy; the default).
+        Iceoryx2 => "iceoryx2",
+        /// Zenoh over TCP: processes on one host or on several (`--listen`, `dme agent
+        /// --connect`).
+        Zenoh => "zenoh",
+    }
+}
+
+#[allow(clippy::derivable_impls)]
+impl Default for TransportKind {
+    fn default() -> Self {
+        Self::Iceoryx2
+    }
+}
+
 #[allow(clippy::derivable_impls)]
 impl Default for Novelty {
     fn default() -> Self {
@@ -241,6 +259,18 @@ pub struct RunConfig {
     /// per hop on a VM, at the price of CPU time spent polling. Results are unchanged.
     #[serde(default)]
     pub spin_us: u32,
+    /// What carries the run's messages (configurations written before it existed read as
+    /// iceoryx2).
+    #[serde(default)]
+    pub transport: TransportKind,
+    /// Zenoh only: the endpoint the world server listens on and robots connect to
+    /// (`tcp/ADDR:PORT`).
+    #[serde(default)]
+    pub listen: Option<String>,
+    /// Zenoh only: robots the launcher does not start; each joins from its own host with
+    /// `dme agent --connect ENDPOINT --run-id ID --robot I`.
+    #[serde(default)]
+    pub remote_robots: Vec<u32>,
     /// Actor checkpoint for learned policies (a `.safetensors` file or a checkpoint dir).
     pub checkpoint: Option<String>,
     /// Where outputs go (`result.json`, `trajectory.csv`, `final.png`).
@@ -303,6 +333,9 @@ impl Default for RunConfig {
             plan: PlanMode::Known,
             agent_timeout_ms: 10_000,
             spin_us: 0,
+            transport: TransportKind::Iceoryx2,
+            listen: None,
+            remote_robots: Vec::new(),
             checkpoint: None,
             out_dir: None,
             gif: false,
@@ -567,6 +600,10 @@ pub enum ConfigError {
     /// A fault for a robot that does not exist.
     #[error("fault injected into robot {0}, but the run has {1} robots")]
     FaultRobot(u32, u32),
+    /// Zenoh options of a run over iceoryx2, a bad endpoint, or a remote robot the team
+    /// does not have.
+    #[error("{0}")]
+    Transport(String),
 }
 
 /// Why a run configuration file could not be read or written.
@@ -678,6 +715,29 @@ impl RunConfig {
             && f.robot.get() >= self.robots
         {
             return Err(ConfigError::FaultRobot(f.robot.get(), self.robots));
+        }
+        self.validate_transport()
+    }
+
+    /// The transport options agree with each other and with the team.
+    fn validate_transport(&self) -> Result<(), ConfigError> {
+        let bad = |s: String| Err(ConfigError::Transport(s));
+        if self.transport == TransportKind::Iceoryx2 {
+            if self.listen.is_some() || !self.remote_robots.is_empty() {
+                return bad("--listen and --remote-robots need --transport zenoh".into());
+            }
+            return Ok(());
+        }
+        if let Some(e) = &self.listen {
+            crate::zlink::check_endpoint(e).or_else(|e| bad(format!("--listen: {e}")))?;
+        } else if !self.remote_robots.is_empty() {
+            return bad("--remote-robots needs --listen tcp/ADDR:PORT, an endpoint the remote robots can reach".into());
+        }
+        if let Some(&r) = self.remote_robots.iter().find(|&&r| r >= self.robots) {
+            return bad(format!(
+                "--remote-robots {r}: the team has robots 0..{}",
+                self.robots
+            ));
         }
         Ok(())
     }

@@ -17,7 +17,7 @@ use std::path::PathBuf;
 /// One edit of a byte string: overwrite, insert, delete, truncate, or splice a varint-like
 /// run of continuation bytes (the shape that stresses length fields).
 #[derive(Debug, Clone)]
-enum Edit {
+pub(crate) enum Edit {
     Set(usize, u8),
     Insert(usize, u8),
     Delete(usize),
@@ -25,7 +25,7 @@ enum Edit {
     Continuations(usize, u8),
 }
 
-fn edit() -> impl Strategy<Value = Edit> {
+pub(crate) fn edit() -> impl Strategy<Value = Edit> {
     prop_oneof![
         (any::<usize>(), any::<u8>()).prop_map(|(p, b)| Edit::Set(p, b)),
         (any::<usize>(), any::<u8>()).prop_map(|(p, b)| Edit::Insert(p, b)),
@@ -35,7 +35,7 @@ fn edit() -> impl Strategy<Value = Edit> {
     ]
 }
 
-fn apply(bytes: &mut Vec<u8>, edits: &[Edit]) {
+pub(crate) fn apply(bytes: &mut Vec<u8>, edits: &[Edit]) {
     for e in edits {
         let at = |p: usize, len: usize| if len == 0 { 0 } else { p % len };
         match *e {

@@ -22,6 +22,8 @@ pub mod rundir;
 pub mod scan_skip;
 pub mod sensor;
 pub mod testing;
+pub mod wire;
+pub mod zlink;
 
 #[cfg(test)]
 mod fuzz_tests;

@@ -10,6 +10,7 @@
 //!   inbox can never block a live sender, and receivers count sequence gaps;
 //! - events: one notifier per agent on the shared reply event.
 
+use crate::link::ServerLink;
 use crate::world::{Answer, Reply, Transport, TransportError, Wake};
 use anyhow::{Context, Result, bail};
 use iceoryx2::port::listener::Listener;
@@ -167,7 +168,7 @@ impl ServerPorts {
     }
 
     /// Waits until every agent has said hello; returns their pids by robot index.
-    pub fn wait_hello(&mut self) -> Result<Vec<u32>> {
+    fn hello(&mut self) -> Result<Vec<u32>> {
         let n = self.intent.len();
         let mut seen = vec![false; n];
         let t0 = Instant::now();
@@ -194,29 +195,43 @@ impl ServerPorts {
 }
 
 /// How long robots get to acknowledge the shutdown.
-const SHUTDOWN_TIMEOUT: Duration = Duration::from_secs(2);
+pub const SHUTDOWN_TIMEOUT: Duration = Duration::from_secs(2);
 
 impl ServerPorts {
     /// Tells the robots in `live` that the run is over and waits briefly for their goodbye.
-    pub fn shutdown(&mut self, live: &[usize], seq: u64) -> Result<()> {
-        let wakes: Vec<Wake<'_>> = live
-            .iter()
-            .map(|&robot| Wake {
-                robot,
-                header: WakeHeader {
-                    seq,
-                    kind: shared::msg::WakeKind::Shutdown as u32,
-                    ..WakeHeader::default()
-                },
-                words: &[],
-            })
-            .collect();
+    fn goodbye(&mut self, live: &[usize], seq: u64) -> Result<()> {
+        let wakes = shutdown_wakes(live, seq);
         let timeout = std::mem::replace(&mut self.timeout, SHUTDOWN_TIMEOUT);
         let mut answers = Vec::new();
         let r = self.exchange(&wakes, &mut answers);
         self.timeout = timeout;
         Ok(r?)
     }
+}
+
+impl ServerLink for ServerPorts {
+    fn wait_hello(&mut self) -> Result<Vec<u32>> {
+        self.hello()
+    }
+
+    fn shutdown(&mut self, live: &[usize], seq: u64) -> Result<()> {
+        self.goodbye(live, seq)
+    }
+}
+
+/// The shutdown wake-ups of the robots in `live`.
+pub fn shutdown_wakes(live: &[usize], seq: u64) -> Vec<Wake<'static>> {
+    live.iter()
+        .map(|&robot| Wake {
+            robot,
+            header: WakeHeader {
+                seq,
+                kind: shared::msg::WakeKind::Shutdown as u32,
+                ..WakeHeader::default()
+            },
+            words: &[],
+        })
+        .collect()
 }
 
 fn process_alive(pid: u32) -> bool {

@@ -5,10 +5,12 @@
 //! iceoryx2; [`output`] writes files.
 
 pub mod ipc;
+pub mod link;
 pub mod output;
 pub mod service;
 pub mod train;
 pub mod world;
+pub mod zlink;
 
 use anyhow::{Context, Result};
 use shared::config::{RunConfig, ServicePlan, config_path};

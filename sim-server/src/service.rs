@@ -13,14 +13,13 @@
 //! in which a robot failed, or the transport broke, is reported as the service's last, and
 //! the launcher starts fresh processes for the episodes left.
 
-use crate::ipc::ServerPorts;
+use crate::link::ServerLink;
 use crate::world::World;
 use anyhow::{Context, Result};
 use shared::config::{EpisodeReport, RunConfig, ServicePlan};
 use shared::map::WorldMap;
 use shared::msg::RobotId;
 use std::collections::HashMap;
-use std::time::Duration;
 
 /// Nanoseconds since the Unix epoch (0 if the clock is before it).
 pub fn unix_ns() -> u64 {
@@ -63,7 +62,7 @@ fn setup(cfg: &RunConfig, maps: &mut MapCache) -> Result<World> {
 }
 
 fn play(
-    ports: &mut ServerPorts,
+    ports: &mut dyn ServerLink,
     pids: &[u32],
     cfg: &RunConfig,
     maps: &mut MapCache,
@@ -110,27 +109,27 @@ fn write_report(run_id: &str, report: &EpisodeReport) -> Result<()> {
 pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
     let n = cfg.robots as usize;
     let process = cfg.process_config();
-    if let Some(k) = plan
+    // The launcher chooses the endpoint of a run over Zenoh after writing the plan.
+    let episodes: Vec<RunConfig> = plan
         .episodes
         .iter()
-        .position(|e| e.process_config() != process)
-    {
+        .map(|e| RunConfig {
+            listen: cfg.listen.clone(),
+            ..e.clone()
+        })
+        .collect();
+    if let Some(k) = episodes.iter().position(|e| e.process_config() != process) {
         anyhow::bail!(
             "episode {k} of the plan needs other robot processes than the run's configuration"
         );
     }
     let done_dir = ServicePlan::done_dir(run_id);
     std::fs::create_dir_all(&done_dir).with_context(|| format!("creating {done_dir}"))?;
-    let mut ports = ServerPorts::create(
-        run_id,
-        n,
-        Duration::from_millis(cfg.agent_timeout_ms),
-        cfg.spin(),
-    )?;
+    let mut ports = crate::link::open(run_id, cfg)?;
     // The first episode's map loads while the robot processes start (a map that does not
     // load is reported by its episode, as before).
     let mut maps = MapCache::default();
-    if let Some(first) = plan.episodes.first() {
+    if let Some(first) = episodes.first() {
         let _ = maps.get(&first.map);
     }
     let pids = ports.wait_hello()?;
@@ -138,11 +137,11 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
     let recording = viz::VizConfig::read(run_id)?;
     let mut broken = None;
     let mut live: Vec<usize> = (0..n).collect();
-    for (index, episode) in plan.episodes.iter().enumerate() {
+    for (index, episode) in episodes.iter().enumerate() {
         let started_unix_ns = unix_ns();
         let key = format!("{index:03}-episode-{}", episode.episode);
         let rec = recording.as_ref().map(|v| (v, key));
-        let played = play(&mut ports, &pids, episode, &mut maps, run_id, rec);
+        let played = play(ports.as_mut(), &pids, episode, &mut maps, run_id, rec);
         let (error, last) = match played {
             Played::Done { failed } => {
                 live.retain(|&i| !failed.contains(&RobotId::from_index(i)));

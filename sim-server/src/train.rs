@@ -4,6 +4,7 @@
 //! held-out maps every few episodes.
 
 use crate::ipc::{ServerPorts, TrainServerPorts};
+use crate::link::ServerLink;
 use crate::world::World;
 use anyhow::{Context, Result, bail};
 use shared::config::{EVAL_EPISODE_BASE, RunConfig, RunMode, TrainPlan};
@@ -61,6 +62,9 @@ fn play(
 
 /// Runs the training episodes of `plan` with base configuration `cfg`.
 pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
+    if cfg.transport != shared::config::TransportKind::Iceoryx2 {
+        anyhow::bail!("training runs over iceoryx2 only (zenoh carries explore and eval runs)");
+    }
     let n = cfg.robots as usize;
     let mut ports = ServerPorts::create(
         run_id,

@@ -1,0 +1,321 @@
+//! The robot process over Zenoh: the [`RobotLink`] of a robot that may run on another host
+//! than the world server.
+//!
+//! The robot connects to the server's endpoint and listens on one of its own, so that
+//! teammates, which learn its address by gossip, send peer messages to it directly. Before
+//! it says hello it waits until the server and every teammate are reachable (each of its
+//! publishers has a subscriber), since Zenoh keeps nothing for late subscribers. A wake-up
+//! frame lists the peer messages the robot must hold before handling it; the robot waits
+//! for them (up to [`BARRIER_TIMEOUT`]; one still missing then is left to the agent's loss
+//! count), which keeps a run over Zenoh identical to the same run over iceoryx2.
+
+use crate::agent::{Commit, PeerMsg};
+use crate::link::{LinkError, RobotLink};
+use anyhow::{Context, Result, bail};
+use shared::config::RunConfig;
+use shared::msg::{IntentHeader, PeerHeader, RobotId, StartInfo, WakeHeader, WakeKind, services};
+use shared::wire;
+use shared::zlink::{self, ZenohError, key};
+use std::cell::RefCell;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::{Sample, SampleKind};
+
+/// Longest wait for a peer message a wake-up says was sent.
+pub const BARRIER_TIMEOUT: Duration = Duration::from_secs(2);
+/// Longest wait for the server and every teammate to become reachable.
+const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
+/// Samples a subscriber's queue holds before Zenoh applies back-pressure.
+const QUEUE: usize = 4096;
+
+type Sub = Subscriber<FifoChannelHandler<Sample>>;
+
+fn z(what: &str) -> impl FnOnce(zenoh::Error) -> ZenohError + '_ {
+    move |e| ZenohError::new(what, e)
+}
+
+/// A session joined to a run: connected to the server's endpoint, listening on its own.
+pub struct Joined {
+    session: zenoh::Session,
+    run_id: String,
+}
+
+impl Joined {
+    /// Connects to `connect` (the server's `tcp/HOST:PORT`) and listens on `listen`
+    /// (default: an ephemeral port on loopback when the server is on loopback, else on
+    /// every interface).
+    pub fn open(run_id: &str, connect: &str, listen: Option<&str>) -> Result<Self> {
+        zlink::check_endpoint(connect)?;
+        let listen = listen.map_or_else(
+            || {
+                if connect.starts_with("tcp/127.") || connect.starts_with("tcp/localhost:") {
+                    "tcp/127.0.0.1:0".to_string()
+                } else {
+                    "tcp/0.0.0.0:0".to_string()
+                }
+            },
+            str::to_string,
+        );
+        let session = zlink::open(&[listen], &[connect.to_string()])?;
+        Ok(Self {
+            session,
+            run_id: run_id.to_string(),
+        })
+    }
+
+    /// The run's configuration, asked of the world server (robots on another host have no
+    /// run directory).
+    pub fn fetch_config(&self) -> Result<RunConfig> {
+        let t0 = Instant::now();
+        let k = key(&self.run_id, zlink::CONFIG);
+        while t0.elapsed() < JOIN_TIMEOUT {
+            let replies = self
+                .session
+                .get(&k)
+                .timeout(Duration::from_secs(2))
+                .wait()
+                .map_err(z("asking for the run's configuration"))?;
+            while let Ok(reply) = replies.recv() {
+                if let Ok(sample) = reply.result() {
+                    let bytes = sample.payload().to_bytes();
+                    return serde_json::from_slice(&bytes)
+                        .context("the server's run configuration does not parse");
+                }
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        bail!(
+            "no world server of run {} answered within {JOIN_TIMEOUT:?}",
+            self.run_id
+        )
+    }
+}
+
+/// What the robot has received but not yet handed on.
+#[derive(Default)]
+struct Held {
+    /// Peer messages received and not yet drained.
+    received: Vec<PeerMsg>,
+    /// Every peer message received (sender, episode, sender's phase) that a later wake-up
+    /// may still list; pruned after each wake-up.
+    got: Vec<(RobotId, u32, u64)>,
+    /// The episode of the last `Start` wake-up.
+    episode: Option<u32>,
+    expect: Vec<(RobotId, u64)>,
+    words: Vec<u32>,
+    frame: Vec<u8>,
+    server_gone: bool,
+}
+
+/// The robot's ports over Zenoh.
+pub struct ZenohAgent {
+    _session: zenoh::Session,
+    wake: Sub,
+    intent: Publisher<'static>,
+    inbox: Sub,
+    peers: Vec<Option<Publisher<'static>>>,
+    server: Sub,
+    _token: zenoh::liveliness::LivelinessToken,
+    held: RefCell<Held>,
+}
+
+impl ZenohAgent {
+    /// Declares robot `robot`'s ports of an `n_robots` team in the joined session, and waits
+    /// until the server and every teammate are reachable.
+    pub fn open(joined: Joined, robot: RobotId, n_robots: usize) -> Result<Self> {
+        let Joined { session, run_id } = joined;
+        let publisher = |name: String| {
+            session
+                .declare_publisher(key(&run_id, &name))
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .map_err(z("declaring a publisher"))
+        };
+        let subscriber = |name: String| {
+            session
+                .declare_subscriber(key(&run_id, &name))
+                .with(zenoh::handlers::FifoChannel::new(QUEUE))
+                .wait()
+                .map_err(z("declaring a subscriber"))
+        };
+        let wake = subscriber(format!("{}/{robot}", services::WAKE))?;
+        let inbox = subscriber(format!("{}/{robot}", services::PEER))?;
+        let intent = publisher(format!("{}/{robot}", services::INTENT))?;
+        let mut peers = Vec::with_capacity(n_robots);
+        for j in 0..n_robots {
+            peers.push(if j == robot.index() {
+                None
+            } else {
+                Some(publisher(format!("{}/{j}", services::PEER))?)
+            });
+        }
+        let server = session
+            .liveliness()
+            .declare_subscriber(key(&run_id, zlink::ALIVE_SERVER))
+            .history(true)
+            .with(zenoh::handlers::FifoChannel::new(QUEUE))
+            .wait()
+            .map_err(z("declaring the server's liveliness subscriber"))?;
+        let token = session
+            .liveliness()
+            .declare_token(key(&run_id, &format!("{}/{robot}", zlink::ALIVE_ROBOT)))
+            .wait()
+            .map_err(z("declaring the robot's liveliness token"))?;
+        let t0 = Instant::now();
+        for (what, p) in std::iter::once(("the world server".to_string(), &intent)).chain(
+            peers
+                .iter()
+                .enumerate()
+                .filter_map(|(j, p)| p.as_ref().map(|p| (format!("robot {j}"), p))),
+        ) {
+            while !p
+                .matching_status()
+                .wait()
+                .map_err(z("checking who is reachable"))?
+                .matching()
+            {
+                if t0.elapsed() > JOIN_TIMEOUT {
+                    bail!("{what} was not reachable within {JOIN_TIMEOUT:?}");
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        Ok(Self {
+            _session: session,
+            wake,
+            intent,
+            inbox,
+            peers,
+            server,
+            _token: token,
+            held: RefCell::new(Held::default()),
+        })
+    }
+
+    /// Moves the peer messages waiting in the subscriber into `held`, until `until` if it
+    /// is given and `done` is not yet true.
+    fn receive_peers(
+        &self,
+        held: &mut Held,
+        until: Option<Instant>,
+        done: impl Fn(&Held) -> bool,
+    ) -> Result<(), LinkError> {
+        loop {
+            let s = match until {
+                Some(t) if !done(held) => self.inbox.recv_deadline(t),
+                _ => self.inbox.try_recv(),
+            }
+            .map_err(|e| LinkError::new("receiving a peer message", e))?;
+            let Some(s) = s else { return Ok(()) };
+            let bytes = s.payload().to_bytes();
+            // A frame that does not decode is dropped; the agent counts the gap it leaves.
+            if let Ok((header, payload)) = wire::decode::<PeerHeader, u8>(&bytes) {
+                held.got.push((header.from, header.episode, header.seq));
+                held.received.push(PeerMsg { header, payload });
+            }
+        }
+    }
+}
+
+/// True if every expected message of the current episode has been received: one of the
+/// sender's, sent in that phase or later, since a sender's messages to one robot arrive in
+/// the order they were sent.
+fn has_expected(held: &Held) -> bool {
+    held.expect.iter().all(|&(from, seq)| {
+        held.got
+            .iter()
+            .any(|&(f, e, s)| f == from && Some(e) == held.episode && s >= seq)
+    })
+}
+
+/// Forgets, once wake-up `h` is handled, the messages no later wake-up can list: those of
+/// earlier phases or of another episode.
+fn after_wake(held: &mut Held, h: &WakeHeader) {
+    let episode = held.episode;
+    held.got
+        .retain(|&(_, e, s)| Some(e) == episode && s >= h.seq);
+}
+
+impl RobotLink for ZenohAgent {
+    fn wait_wake<E: From<LinkError>>(
+        &self,
+        timeout: Duration,
+        mut f: impl FnMut(&WakeHeader, &[u32]) -> Result<(), E>,
+    ) -> Result<usize, E> {
+        let mut n = 0;
+        let mut next = self
+            .wake
+            .recv_timeout(timeout)
+            .map_err(|e| LinkError::new("waiting for a wake-up", e))?;
+        while let Some(s) = next {
+            let bytes = s.payload().to_bytes();
+            let (header, words) = {
+                let mut held = self.held.borrow_mut();
+                let held = &mut *held;
+                let h = zlink::decode_wake(&bytes, &mut held.expect, &mut held.words)
+                    .map_err(|e| LinkError::new("decoding a wake-up frame", e))?;
+                if WakeKind::from_u32(h.kind) == Some(WakeKind::Start) {
+                    held.episode = StartInfo::read(&held.words).ok().map(|s| s.episode);
+                }
+                let until = Instant::now() + BARRIER_TIMEOUT;
+                self.receive_peers(held, Some(until), has_expected)?;
+                (h, std::mem::take(&mut held.words))
+            };
+            f(&header, &words)?;
+            let mut held = self.held.borrow_mut();
+            after_wake(&mut held, &header);
+            held.words = words;
+            drop(held);
+            n += 1;
+            next = self
+                .wake
+                .try_recv()
+                .map_err(|e| LinkError::new("receiving a wake-up", e))?;
+        }
+        Ok(n)
+    }
+
+    fn send_commit(&self, c: &Commit) -> Result<(), LinkError> {
+        let mut held = self.held.borrow_mut();
+        wire::encode_into::<IntentHeader, u32>(&c.header, &c.words, &mut held.frame);
+        self.intent
+            .put(held.frame.as_slice())
+            .wait()
+            .map_err(|e| LinkError::new("sending an intent", e))
+    }
+
+    fn drain_inbox(&self, inbox: &mut Vec<PeerMsg>) -> Result<(), LinkError> {
+        let mut held = self.held.borrow_mut();
+        self.receive_peers(&mut held, None, |_| true)?;
+        inbox.append(&mut held.received);
+        Ok(())
+    }
+
+    fn send_peers(&self, out: &[PeerMsg]) -> Result<(), LinkError> {
+        let mut held = self.held.borrow_mut();
+        for m in out {
+            let Some(Some(p)) = self.peers.get(m.header.to.index()) else {
+                continue;
+            };
+            wire::encode_into::<PeerHeader, u8>(&m.header, &m.payload, &mut held.frame);
+            p.put(held.frame.as_slice()).wait().map_err(|e| LinkError {
+                what: "sending a peer message",
+                reason: format!("to robot {}: {e}", m.header.to),
+            })?;
+        }
+        Ok(())
+    }
+
+    fn server_gone(&self) -> bool {
+        let mut held = self.held.borrow_mut();
+        while let Ok(Some(s)) = self.server.try_recv() {
+            if s.kind() == SampleKind::Delete {
+                held.server_gone = true;
+            }
+        }
+        held.server_gone
+    }
+}
