@@ -150,7 +150,8 @@ fn serve_zenoh(args: &AgentArgs, cfg: RunConfig, joined: zlink::Joined) -> Resul
         bail!("training runs over iceoryx2 only (zenoh carries explore and eval runs)");
     }
     let policy = make_policy(&cfg, &args.run_id)?;
-    let link = zlink::ZenohAgent::open(joined, args.robot, n)?;
+    let timeout = Duration::from_millis(cfg.agent_timeout_ms);
+    let link = zlink::ZenohAgent::open(joined, args.robot, n, timeout)?;
     let agent = Agent::new(args.robot, cfg, policy);
     // A robot that joined from another host has no run directory, hence no recording.
     let recorder = match args.connect {

@@ -6,7 +6,8 @@
 //! it says hello it waits until the server and every teammate are reachable (each of its
 //! publishers has a subscriber), since Zenoh keeps nothing for late subscribers. A wake-up
 //! frame lists the peer messages the robot must hold before handling it; the robot waits
-//! for them (up to [`BARRIER_TIMEOUT`]; one still missing then is left to the agent's loss
+//! for them (up to a quarter of the run's agent timeout, so that a sender whose host went
+//! away cannot make this robot late too; one still missing then is left to the agent's loss
 //! count), which keeps a run over Zenoh identical to the same run over iceoryx2.
 
 use crate::agent::{Commit, PeerMsg};
@@ -24,8 +25,6 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
 
-/// Longest wait for a peer message a wake-up says was sent.
-pub const BARRIER_TIMEOUT: Duration = Duration::from_secs(2);
 /// Longest wait for the server and every teammate to become reachable.
 const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
 /// Samples a subscriber's queue holds before Zenoh applies back-pressure.
@@ -107,25 +106,43 @@ struct Held {
     expect: Vec<(RobotId, u64)>,
     words: Vec<u32>,
     frame: Vec<u8>,
+    /// A removal of the server's token was announced and not yet checked.
+    server_suspect: bool,
     server_gone: bool,
+    /// When the last wake-up arrived.
+    last_wake: Option<Instant>,
 }
 
 /// The robot's ports over Zenoh.
 pub struct ZenohAgent {
-    _session: zenoh::Session,
+    session: zenoh::Session,
     wake: Sub,
     intent: Publisher<'static>,
     inbox: Sub,
     peers: Vec<Option<Publisher<'static>>>,
     server: Sub,
     _token: zenoh::liveliness::LivelinessToken,
+    _probe: zenoh::query::Queryable<()>,
     held: RefCell<Held>,
+    /// Longest wait for the peer messages a wake-up lists.
+    barrier: Duration,
+    /// How long the server must have been silent before a removal of its token is believed.
+    silence: Duration,
+    run_id: String,
 }
 
 impl ZenohAgent {
     /// Declares robot `robot`'s ports of an `n_robots` team in the joined session, and waits
-    /// until the server and every teammate are reachable.
-    pub fn open(joined: Joined, robot: RobotId, n_robots: usize) -> Result<Self> {
+    /// until the server and every teammate are reachable. With the run's agent timeout
+    /// `agent_timeout`, a wake-up waits at most a quarter of it for the peer messages it
+    /// lists, and the server counts as gone only after it has been silent for longer than
+    /// it (plus two leases) and no longer answers its probe.
+    pub fn open(
+        joined: Joined,
+        robot: RobotId,
+        n_robots: usize,
+        agent_timeout: Duration,
+    ) -> Result<Self> {
         let Joined { session, run_id } = joined;
         let publisher = |name: String| {
             session
@@ -149,7 +166,13 @@ impl ZenohAgent {
             peers.push(if j == robot.index() {
                 None
             } else {
-                Some(publisher(format!("{}/{j}", services::PEER))?)
+                Some(
+                    session
+                        .declare_publisher(key(&run_id, &format!("{}/{j}", services::PEER)))
+                        .congestion_control(CongestionControl::Drop)
+                        .wait()
+                        .map_err(z("declaring a peer publisher"))?,
+                )
             });
         }
         let server = session
@@ -164,6 +187,10 @@ impl ZenohAgent {
             .declare_token(key(&run_id, &format!("{}/{robot}", zlink::ALIVE_ROBOT)))
             .wait()
             .map_err(z("declaring the robot's liveliness token"))?;
+        let probe = zlink::declare_probe(
+            &session,
+            &zlink::probe_key(&run_id, &format!("robot/{robot}")),
+        )?;
         let t0 = Instant::now();
         for (what, p) in std::iter::once(("the world server".to_string(), &intent)).chain(
             peers
@@ -184,14 +211,18 @@ impl ZenohAgent {
             }
         }
         Ok(Self {
-            _session: session,
+            session,
             wake,
             intent,
             inbox,
             peers,
             server,
             _token: token,
+            _probe: probe,
             held: RefCell::new(Held::default()),
+            barrier: agent_timeout / 4,
+            silence: agent_timeout + 2 * Duration::from_millis(zlink::LEASE_MS),
+            run_id,
         })
     }
 
@@ -255,12 +286,13 @@ impl RobotLink for ZenohAgent {
             let (header, words) = {
                 let mut held = self.held.borrow_mut();
                 let held = &mut *held;
+                held.last_wake = Some(Instant::now());
                 let h = zlink::decode_wake(&bytes, &mut held.expect, &mut held.words)
                     .map_err(|e| LinkError::new("decoding a wake-up frame", e))?;
                 if WakeKind::from_u32(h.kind) == Some(WakeKind::Start) {
                     held.episode = StartInfo::read(&held.words).ok().map(|s| s.episode);
                 }
-                let until = Instant::now() + BARRIER_TIMEOUT;
+                let until = Instant::now() + self.barrier;
                 self.receive_peers(held, Some(until), has_expected)?;
                 (h, std::mem::take(&mut held.words))
             };
@@ -309,12 +341,20 @@ impl RobotLink for ZenohAgent {
         Ok(())
     }
 
+    /// A removal of the server's token counts once no wake-up came for the silence bound
+    /// and the server's probe does not answer (a removal is also announced when only a
+    /// route through a teammate whose host went away closed, and the server may be busy
+    /// waiting out that teammate's timeout).
     fn server_gone(&self) -> bool {
         let mut held = self.held.borrow_mut();
         while let Ok(Some(s)) = self.server.try_recv() {
-            if s.kind() == SampleKind::Delete {
-                held.server_gone = true;
-            }
+            held.server_suspect = s.kind() == SampleKind::Delete;
+        }
+        let quiet = held.last_wake.is_none_or(|t| t.elapsed() > self.silence);
+        if held.server_suspect && quiet {
+            held.server_suspect = false;
+            held.server_gone =
+                !zlink::answers(&self.session, &zlink::probe_key(&self.run_id, "server"));
         }
         held.server_gone
     }

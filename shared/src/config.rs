@@ -733,6 +733,14 @@ impl RunConfig {
         } else if !self.remote_robots.is_empty() {
             return bad("--remote-robots needs --listen tcp/ADDR:PORT, an endpoint the remote robots can reach".into());
         }
+        if self.agent_timeout_ms < crate::zlink::MIN_AGENT_TIMEOUT_MS {
+            return bad(format!(
+                "--agent-timeout-ms {}: a run over zenoh needs at least {} ms (a link takes {} ms to give up on a host that went away)",
+                self.agent_timeout_ms,
+                crate::zlink::MIN_AGENT_TIMEOUT_MS,
+                crate::zlink::MIN_AGENT_TIMEOUT_MS - 1000,
+            ));
+        }
         if let Some(&r) = self.remote_robots.iter().find(|&&r| r >= self.robots) {
             return bad(format!(
                 "--remote-robots {r}: the team has robots 0..{}",

@@ -66,9 +66,26 @@ pub fn check_endpoint(endpoint: &str) -> Result<(), ZenohError> {
     Ok(())
 }
 
+/// A link silent this long is closed (a host that went away): then its liveliness tokens
+/// disappear, and the run names the robot failed.
+pub const LEASE_MS: u64 = 4000;
+/// A publication blocked this long on a full queue (the receiver's link stalled) closes the
+/// link rather than stall the sender.
+pub const BLOCK_CLOSE_US: u64 = 2_000_000;
+
+/// Shortest agent timeout of a run over Zenoh, milliseconds: longer than a link takes to
+/// give up on a host that went away (a lease, and a blocked publication's wait, plus a
+/// second), so that the robots still there are not timed out while their sessions wait on it.
+pub const MIN_AGENT_TIMEOUT_MS: u64 = LEASE_MS + BLOCK_CLOSE_US / 1000 + 1000;
+
+/// A peer message (published with drop on congestion, as radio messages may be lost) waits
+/// this long for room in a stalled queue before it is dropped; the receiver counts the gap.
+pub const DROP_WAIT_US: u64 = 250_000;
+
 /// Opens a peer session that listens on `listen` and connects to `connect` (each a
 /// `tcp/HOST:PORT` endpoint): no multicast scouting, gossip to find teammates, frames
-/// bounded by [`MAX_FRAME_BYTES`], quick reconnection attempts while the server starts.
+/// bounded by [`MAX_FRAME_BYTES`], quick reconnection attempts while the server starts, and
+/// [`LEASE_MS`] and [`BLOCK_CLOSE_US`] to notice a host that went away.
 pub fn open(listen: &[String], connect: &[String]) -> Result<zenoh::Session, ZenohError> {
     for e in listen.iter().chain(connect) {
         check_endpoint(e)?;
@@ -89,7 +106,19 @@ pub fn open(listen: &[String], connect: &[String]) -> Result<zenoh::Session, Zen
                 gossip: {{ enabled: true, multihop: false }},
             }},
             transport: {{
-                link: {{ rx: {{ max_message_size: {MAX_FRAME_BYTES} }} }},
+                link: {{
+                    tx: {{
+                        lease: {LEASE_MS},
+                        queue: {{ congestion_control: {{
+                            block: {{ wait_before_close: {BLOCK_CLOSE_US} }},
+                            drop: {{
+                                wait_before_drop: {DROP_WAIT_US},
+                                max_wait_before_drop_fragments: {DROP_WAIT_US},
+                            }},
+                        }} }},
+                    }},
+                    rx: {{ max_message_size: {MAX_FRAME_BYTES} }},
+                }},
             }},
         }}"#,
         listen = list(listen)?,
@@ -100,6 +129,45 @@ pub fn open(listen: &[String], connect: &[String]) -> Result<zenoh::Session, Zen
     zenoh::open(cfg)
         .wait()
         .map_err(|e| ZenohError::new("opening a session", e))
+}
+
+/// How long a check that a process still answers waits.
+pub const PROBE_TIMEOUT: std::time::Duration = std::time::Duration::from_millis(1000);
+
+/// Key of process `role`'s probe (`server`, `robot/<i>`): a queryable that answers while
+/// the process lives.
+pub fn probe_key(run_id: &str, role: &str) -> String {
+    key(run_id, &format!("probe/{role}"))
+}
+
+/// Declares the probe of this process at `key` (see [`probe_key`]).
+pub fn declare_probe(
+    session: &zenoh::Session,
+    key: &str,
+) -> Result<zenoh::query::Queryable<()>, ZenohError> {
+    let reply_key = key.to_string();
+    session
+        .declare_queryable(key)
+        .callback(move |q| {
+            let _ = q.reply(&reply_key, Vec::<u8>::new()).wait();
+        })
+        .wait()
+        .map_err(|e| ZenohError::new("declaring a probe", e))
+}
+
+/// True if the probe at `key` answers within [`PROBE_TIMEOUT`]. A liveliness token's
+/// removal is also announced when only one route to it closed (a teammate's host went
+/// away), so a removal is confirmed with this before a process is declared gone.
+pub fn answers(session: &zenoh::Session, key: &str) -> bool {
+    let Ok(replies) = session.get(key).timeout(PROBE_TIMEOUT).wait() else {
+        return false;
+    };
+    while let Ok(reply) = replies.recv() {
+        if reply.result().is_ok() {
+            return true;
+        }
+    }
+    false
 }
 
 /// Most expectations one wake-up can carry: a message per teammate per phase, over the few

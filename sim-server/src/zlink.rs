@@ -34,23 +34,27 @@ type Sub = Subscriber<FifoChannelHandler<Sample>>;
 
 /// The server's Zenoh session and ports for one run.
 pub struct ZenohServer {
-    _session: zenoh::Session,
+    session: zenoh::Session,
     wake: Vec<Publisher<'static>>,
     intent: Sub,
     alive: Sub,
     _config: zenoh::query::Queryable<()>,
     _token: zenoh::liveliness::LivelinessToken,
+    _probe: zenoh::query::Queryable<()>,
     /// Per robot: the peer messages (sender, sender's phase) sent to it since its last
     /// wake-up, which its next wake-up lists.
     expect: Vec<Vec<(RobotId, u64)>>,
-    /// Per robot: its liveliness token has been seen, and has not gone since.
-    present: Vec<bool>,
+    /// Per robot: a removal of its token was announced and not yet checked.
+    suspect: Vec<bool>,
+    /// Per robot: when its last answer arrived.
+    heard: Vec<Option<Instant>>,
     /// Per robot: declared gone (reported once by [`Transport::failed`]).
     gone: Vec<bool>,
     reported: Vec<bool>,
     pids: Vec<u32>,
     timeout: Duration,
     frame: Vec<u8>,
+    run_id: String,
 }
 
 fn z(what: &str) -> impl FnOnce(zenoh::Error) -> ZenohError + '_ {
@@ -78,7 +82,9 @@ impl ZenohServer {
             wake.push(
                 session
                     .declare_publisher(key(run_id, &format!("{}/{i}", services::WAKE)))
-                    .congestion_control(CongestionControl::Block)
+                    // A wake-up that finds the queue stalled (the robot's host went away)
+                    // is dropped rather than stall the world; the robot then times out.
+                    .congestion_control(CongestionControl::Drop)
                     .wait()
                     .map_err(z("declaring a wake-up publisher"))?,
             );
@@ -105,25 +111,29 @@ impl ZenohServer {
             })
             .wait()
             .map_err(z("declaring the configuration queryable"))?;
+        let probe = zlink::declare_probe(&session, &zlink::probe_key(run_id, "server"))?;
         let token = session
             .liveliness()
             .declare_token(key(run_id, zlink::ALIVE_SERVER))
             .wait()
             .map_err(z("declaring the server's liveliness token"))?;
         Ok(Self {
-            _session: session,
+            session,
             wake,
             intent,
             alive,
             _config: config,
             _token: token,
+            _probe: probe,
             expect: vec![Vec::new(); n],
-            present: vec![false; n],
+            suspect: vec![false; n],
+            heard: vec![None; n],
             gone: vec![false; n],
             reported: vec![false; n],
             pids: vec![0; n],
             timeout,
             frame: Vec::new(),
+            run_id: run_id.to_string(),
         })
     }
 
@@ -135,10 +145,17 @@ impl ZenohServer {
             reason: e.to_string(),
         })? {
             let Some(i) = robot_of(&s, n) else { continue };
-            match s.kind() {
-                SampleKind::Put => self.present[i] = true,
-                SampleKind::Delete => {
-                    self.present[i] = false;
+            self.suspect[i] = s.kind() == SampleKind::Delete;
+        }
+        // A removal is also announced when only a route through another robot's host
+        // closed: it counts when the token cannot be found.
+        // A robot heard from within a lease is not gone.
+        let lease = Duration::from_millis(zlink::LEASE_MS);
+        for i in 0..n {
+            if self.suspect[i] && self.heard[i].is_none_or(|t| t.elapsed() > lease) {
+                self.suspect[i] = false;
+                let k = zlink::probe_key(&self.run_id, &format!("robot/{i}"));
+                if !zlink::answers(&self.session, &k) {
                     self.gone[i] = true;
                 }
             }
@@ -269,6 +286,7 @@ impl Transport for ZenohServer {
                     }),
                 ));
                 expected[i] = None;
+                self.heard[i] = Some(Instant::now());
                 pending -= 1;
                 continue;
             }

@@ -6,8 +6,10 @@
 mod comm;
 mod explore;
 mod faults;
+mod netns;
 #[cfg(feature = "rerun")]
 mod rerun;
 mod smoke;
 mod train;
 mod util;
+mod zenoh;

@@ -1,0 +1,343 @@
+//! Runs over Zenoh: the same results as over iceoryx2 on one host, a robot that joins by
+//! hand with `dme agent --connect`, hosts in their own network namespaces, packet loss, and
+//! a host that goes away mid-episode.
+
+use crate::netns::Hosts;
+use crate::util::{TestRun, dme};
+use dme::loopback::comparable;
+use shared::metrics::EpisodeResult;
+use shared::msg::RobotId;
+use std::process::{Child, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// A small generated map so the runs stay quick.
+const SMALL: &str = "gen:office:seed=3:size=120x120";
+
+fn parse(out: &Output, what: &str) -> EpisodeResult {
+    assert!(
+        out.status.success(),
+        "{what} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{what}: stdout is not one result ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
+}
+
+fn same(a: &EpisodeResult, b: &EpisodeResult, what: &str) {
+    assert_eq!(
+        comparable(a).expect("serialises"),
+        comparable(b).expect("serialises"),
+        "{what}"
+    );
+}
+
+#[test]
+fn a_run_over_zenoh_gives_the_iceoryx2_result() {
+    for (policy, enc) in [("nf", "delta"), ("utility", "full")] {
+        let base = [
+            "--map",
+            SMALL,
+            "--policy",
+            policy,
+            "--map-encoding",
+            enc,
+            "--seed",
+            "6",
+        ];
+        let shm = TestRun::new("zi").explore_ok(&base);
+        let z = TestRun::new("zz").explore_ok(&[&base[..], &["--transport", "zenoh"]].concat());
+        assert_eq!(z.config.transport, shared::config::TransportKind::Zenoh);
+        assert!(z.bytes_map > 0, "{policy}: maps were exchanged");
+        same(&shm, &z, policy);
+    }
+}
+
+#[test]
+fn zenoh_options_are_checked_before_anything_starts() {
+    for (args, says) in [
+        (
+            &["--listen", "tcp/127.0.0.1:7447"][..],
+            "need --transport zenoh",
+        ),
+        (
+            &["--transport", "zenoh", "--listen", "udp/1.2.3.4:5"][..],
+            "tcp/HOST:PORT",
+        ),
+        (
+            &["--transport", "zenoh", "--remote-robots", "1"][..],
+            "needs --listen",
+        ),
+        (
+            &["--transport", "zenoh", "--agent-timeout-ms", "3000"][..],
+            "needs at least 7000 ms",
+        ),
+        (
+            &[
+                "--transport",
+                "zenoh",
+                "--listen",
+                "tcp/127.0.0.1:7447",
+                "--remote-robots",
+                "7",
+            ][..],
+            "robots 0..3",
+        ),
+    ] {
+        let run = TestRun::new("zbad");
+        let out = run.explore(args);
+        assert!(!out.status.success(), "{args:?} must be refused");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert!(!run.out.exists(), "{args:?}: no output directory");
+    }
+    let out = dme()
+        .args(["agent", "--run-id", "x", "--robot", "0"])
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--connect"));
+}
+
+/// A free TCP port on loopback.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port()
+}
+
+fn spawn_agent(mut cmd: std::process::Command) -> Child {
+    cmd.stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("dme agent starts")
+}
+
+#[test]
+fn a_robot_started_by_hand_joins_with_dme_agent_connect() {
+    let base = ["--map", SMALL, "--policy", "nf", "--seed", "8"];
+    let shm = TestRun::new("zhi").explore_ok(&base);
+    let run = TestRun::new("zhand");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let launcher = run
+        .explore_command(
+            &[
+                &base[..],
+                &[
+                    "--transport",
+                    "zenoh",
+                    "--listen",
+                    &endpoint,
+                    "--remote-robots",
+                    "1",
+                ],
+            ]
+            .concat(),
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("dme explore starts");
+    let mut agent = dme();
+    agent.args([
+        "agent",
+        "--connect",
+        &endpoint,
+        "--run-id",
+        &run.id,
+        "--robot",
+        "1",
+    ]);
+    let agent = spawn_agent(agent).wait_with_output().expect("agent exits");
+    let out = launcher.wait_with_output().expect("launcher exits");
+    assert!(
+        agent.status.success(),
+        "the robot started by hand failed: {}",
+        String::from_utf8_lossy(&agent.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&format!(
+            "dme agent --connect {endpoint} --run-id {} --robot 1",
+            run.id
+        )),
+        "the launcher prints the command that joins: {stderr}"
+    );
+    same(
+        &shm,
+        &parse(&out, "the run with a robot joined by hand"),
+        "joined by hand",
+    );
+}
+
+/// The world server's host and three robot hosts, or `None` (with the reason printed)
+/// where network namespaces cannot be made.
+fn hosts() -> Option<Hosts> {
+    match Hosts::new(&["server", "r0", "r1", "r2"]) {
+        Ok(h) => Some(h),
+        Err(why) => {
+            eprintln!("skipping: network namespaces are not available here ({why})");
+            None
+        }
+    }
+}
+
+/// Starts a 3-robot run on host `server` whose robots each join from their own host.
+fn start_across(h: &Hosts, run: &TestRun, args: &[&str]) -> (Child, Vec<Child>) {
+    let endpoint = format!("tcp/{}:7447", h.addr("server"));
+    let mut launcher = h.dme(
+        "server",
+        &[
+            "explore",
+            "--json",
+            "--run-id",
+            &run.id,
+            "--out",
+            run.out.to_str().expect("utf-8 path"),
+            "--robots",
+            "3",
+            "--transport",
+            "zenoh",
+            "--listen",
+            &endpoint,
+            "--remote-robots",
+            "0,1,2",
+        ],
+    );
+    launcher
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let launcher = launcher.spawn().expect("dme explore starts");
+    let agents = ["r0", "r1", "r2"]
+        .iter()
+        .enumerate()
+        .map(|(i, node)| {
+            let robot = i.to_string();
+            spawn_agent(h.dme(
+                node,
+                &[
+                    "agent",
+                    "--connect",
+                    &endpoint,
+                    "--run-id",
+                    &run.id,
+                    "--robot",
+                    &robot,
+                ],
+            ))
+        })
+        .collect();
+    (launcher, agents)
+}
+
+#[test]
+fn robots_on_their_own_hosts_reach_95_percent_with_the_iceoryx2_result() {
+    let Some(h) = hosts() else { return };
+    let base = ["--policy", "nf", "--seed", "2"];
+    let shm = TestRun::new("zns").explore_ok(&[&base[..], &["--robots", "3"]].concat());
+    let run = TestRun::new("znet");
+    let (launcher, agents) = start_across(&h, &run, &base);
+    let out = launcher.wait_with_output().expect("launcher exits");
+    for (i, a) in agents.into_iter().enumerate() {
+        let a = a.wait_with_output().expect("agent exits");
+        assert!(
+            a.status.success(),
+            "robot {i}: {}",
+            String::from_utf8_lossy(&a.stderr)
+        );
+    }
+    let r = parse(&out, "the run across hosts");
+    assert!(r.reached_95, "coverage {}", r.explored_fraction);
+    same(&shm, &r, "across hosts");
+    // Maps go from robot to robot: the server's host sends and receives far less than the
+    // robots' map messages, which all crossed the bridge between robot hosts.
+    let server = h.sent_bytes("server");
+    let robots: u64 = ["r0", "r1", "r2"].iter().map(|n| h.sent_bytes(n)).sum();
+    assert!(r.bytes_map > 1_000_000, "maps exchanged: {}", r.bytes_map);
+    assert!(
+        robots >= r.bytes_map,
+        "robot hosts sent {robots} B for {} B of maps",
+        r.bytes_map
+    );
+    assert!(
+        server * 5 < r.bytes_map,
+        "the server's host sent {server} B"
+    );
+}
+
+#[test]
+fn lost_packets_change_nothing_and_a_host_that_goes_away_is_a_failed_robot() {
+    let Some(h) = hosts() else { return };
+    h.rate_limit("20mbit").expect("tc tbf");
+    if !h.random_loss(2) {
+        eprintln!("nft is not installed: only the rate limit's queue drops packets");
+    }
+    let base = ["--map", SMALL, "--policy", "nf", "--seed", "4"];
+    let shm = TestRun::new("zls").explore_ok(&[&base[..], &["--robots", "3"]].concat());
+    let run = TestRun::new("zloss");
+    let (launcher, agents) = start_across(&h, &run, &base);
+    let r = parse(
+        &launcher.wait_with_output().expect("exits"),
+        "the lossy run",
+    );
+    for a in agents {
+        a.wait_with_output().expect("agent exits");
+    }
+    let dropped = h.dropped_packets();
+    assert!(dropped > 0, "the fault dropped no packet");
+    eprintln!("packets dropped on the bridge: {dropped}");
+    // TCP sends again what was dropped: the run is the same, only slower.
+    same(&shm, &r, "over lossy links");
+    assert!(r.per_robot.iter().all(|p| p.msgs_lost == 0));
+
+    // Robot 2's host goes away mid-episode: its link stops carrying anything.
+    let run = TestRun::new("zgone");
+    let (launcher, mut agents) = start_across(&h, &run, &["--policy", "nf", "--seed", "4"]);
+    let running = std::path::PathBuf::from(format!(
+        "{}{}",
+        shared::rundir::run_dir(&run.id),
+        sim_server::RUNNING_FILE
+    ));
+    let t0 = Instant::now();
+    let mut launcher = launcher;
+    while !running.exists() {
+        if t0.elapsed() > Duration::from_secs(60) || launcher.try_wait().ok().flatten().is_some() {
+            let _ = launcher.kill();
+            let out = launcher.wait_with_output().expect("exits");
+            panic!(
+                "the run never went live: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    h.cut("r2");
+    let r = parse(
+        &launcher.wait_with_output().expect("exits"),
+        "the run that lost a host",
+    );
+    let _ = agents[2].kill();
+    let said: Vec<String> = agents
+        .into_iter()
+        .map(|a| {
+            let out = a.wait_with_output().expect("agent exits");
+            String::from_utf8_lossy(&out.stderr).into_owned()
+        })
+        .collect();
+    assert_eq!(
+        r.failed_robots,
+        vec![RobotId::new(2)],
+        "the robots said {said:?}; per robot {:?}",
+        r.per_robot
+            .iter()
+            .map(|p| (p.robot, p.failed_at_tick))
+            .collect::<Vec<_>>()
+    );
+    assert!(r.ticks > 0);
+}
