@@ -172,6 +172,8 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     if let Some(connect) = &args.connect {
         let joined = zlink::Joined::open(&args.run_id, connect, args.listen.as_deref())?;
         let cfg = joined.fetch_config()?;
+        cfg.validate()
+            .context("the world server's run configuration")?;
         return serve_zenoh(args, cfg, joined);
     }
     let cfg = RunConfig::read(&shared::config::config_path(&args.run_id))?;

@@ -3,7 +3,7 @@
 
 use super::plan::{COMM_SETTINGS, Experiment, Plan, PlanInput, PlanSizes, encoding_name};
 use super::suite::{Suite, SuiteMaps};
-use shared::config::{DEFAULT_D1, DEFAULT_D2, PolicyKind, Schedule};
+use shared::config::{DEFAULT_D1, DEFAULT_D2, PolicyKind, Schedule, TransportKind};
 use std::fmt::Write;
 use std::ops::Range;
 use std::path::PathBuf;
@@ -79,6 +79,10 @@ pub struct EvalArgs {
     /// Robots in experiments 1 to 3 (experiment 4 varies it).
     #[arg(long, default_value_t = DEFAULT_ROBOTS)]
     pub robots: u32,
+    /// What carries every episode's messages: iceoryx2 (shared memory) or zenoh (TCP on
+    /// loopback); the results are the same.
+    #[arg(long, value_parser = crate::choice_arg::choice::<TransportKind>(), default_value_t = TransportKind::Iceoryx2)]
+    pub transport: TransportKind,
     /// Round limit of every episode (rounds schedule), instead of the suite's (paper: 100;
     /// real: none).
     #[arg(long)]

@@ -102,6 +102,9 @@ pub(super) struct Setup {
     pub(super) input: PlanInput,
     /// Episodes at once.
     pub(super) jobs: usize,
+    /// What carries the episodes' messages (it changes no result, so `settings.json` does
+    /// not record it).
+    pub(super) transport: shared::config::TransportKind,
 }
 
 /// Whether a policy can run, and with which checkpoint.
@@ -316,6 +319,7 @@ impl Setup {
                 extra_maps,
             },
             jobs,
+            transport: args.transport,
         })
     }
 
@@ -341,6 +345,7 @@ impl Setup {
             result_only: true,
             episode: run.start,
             mode: RunMode::Explore,
+            transport: self.transport,
             ..RunConfig::default()
         }
     }
