@@ -1,6 +1,7 @@
 //! `dme bench ipc`: the tick round trip between a server and N agent processes, and the
-//! peer map exchange between two processes, over iceoryx2 (event wake-ups and busy-polling)
-//! and over a baseline of Unix domain sockets carrying bincode 2, measured in the same run.
+//! peer map exchange between two processes, over iceoryx2 (event wake-ups and busy-polling),
+//! over Zenoh (TCP loopback, the transport of runs across hosts) and over a baseline of Unix
+//! domain sockets carrying bincode 2, measured in the same run.
 //!
 //! The benchmark process is the server (tick) or the sender (peer); it starts every peer as
 //! a real OS process by re-executing itself as `dme __bench-peer`, fresh for each row. Each
@@ -10,7 +11,7 @@
 //! peers are stopped and the run is cleaned up, and the `/dev/shm` leftovers are reported.
 //!
 //! Code map: `content` builds the messages both transports carry, `iox` is the only module
-//! touching iceoryx2, `uds` is the baseline, `procs` starts, watches and stops processes,
+//! touching iceoryx2, `uds` is the baseline, `zlink` the Zenoh rows, `procs` starts, watches and stops processes,
 //! `report` turns histograms into rows, tables and JSON.
 
 mod content;
@@ -18,6 +19,7 @@ mod iox;
 mod procs;
 pub(crate) mod report;
 mod uds;
+mod zlink;
 
 #[cfg(test)]
 mod tests;
@@ -83,6 +85,8 @@ pub enum Transport {
     Iceoryx2,
     /// Unix domain sockets with bincode 2 (the baseline).
     UdsBincode,
+    /// Zenoh peer sessions over TCP loopback, with the run's byte frames.
+    Zenoh,
 }
 
 impl Transport {
@@ -91,6 +95,7 @@ impl Transport {
         match self {
             Transport::Iceoryx2 => "iceoryx2",
             Transport::UdsBincode => "uds-bincode",
+            Transport::Zenoh => "zenoh",
         }
     }
 }
@@ -407,6 +412,11 @@ impl Plan {
                 wake: Wake::Blocking,
                 size: n,
             });
+            cases.push(Case {
+                transport: Transport::Zenoh,
+                wake: Wake::Blocking,
+                size: n,
+            });
         }
         let mut skipped = Vec::new();
         if !self.busy_poll {
@@ -444,6 +454,11 @@ impl Plan {
             }
             cases.push(Case {
                 transport: Transport::UdsBincode,
+                wake: Wake::Blocking,
+                size: bytes,
+            });
+            cases.push(Case {
+                transport: Transport::Zenoh,
                 wake: Wake::Blocking,
                 size: bytes,
             });
@@ -512,8 +527,14 @@ impl Plan {
              (config::standard, varint) behind a 4-byte length prefix; encoding and decoding \
              are inside the timed region."
                 .to_string(),
+            "zenoh: peer sessions over TCP on loopback (the configuration of runs across \
+             hosts), publishers that block on congestion, subscribers whose queue the receiver \
+             blocks on; messages are the run's byte frames (shared::wire: a 4-byte tag, the \
+             header's fields, the slice), encoded and decoded inside the timed region; the \
+             bytes columns count those frames, not Zenoh's own headers or TCP's."
+                .to_string(),
             "ratio = uds-bincode p50 / this row's p50 within the same N or size (above 1: \
-             iceoryx2 is faster)."
+             faster than the baseline)."
                 .to_string(),
             "Event and blocking RTTs on an idle 2-vCPU VM are dominated by waking a halted vCPU \
              (about 40 us per hop); they are several times lower when the other core is busy, \
@@ -599,6 +620,7 @@ impl Bench {
         let (measured, wire) = match case.transport {
             Transport::Iceoryx2 => drive(iox::TickServer::start(&self.endpoint, &spec)?, counts)?,
             Transport::UdsBincode => drive(uds::TickServer::start(&spec)?, counts)?,
+            Transport::Zenoh => drive(zlink::TickServer::start(&spec)?, counts)?,
         };
         Ok(TickRow {
             transport: case.transport,
@@ -619,6 +641,7 @@ impl Bench {
         let (measured, wire) = match case.transport {
             Transport::Iceoryx2 => drive(iox::MapSender::start(&self.endpoint, &spec)?, counts)?,
             Transport::UdsBincode => drive(uds::MapSender::start(&spec)?, counts)?,
+            Transport::Zenoh => drive(zlink::MapSender::start(&spec)?, counts)?,
         };
         let message_bytes = content::peer_message_bytes(case.size);
         let one_way = Latency::from_histogram(&measured.one_way);
@@ -808,6 +831,10 @@ pub fn peer(args: &BenchPeerArgs) -> Result<()> {
         (Transport::UdsBincode, Wake::Blocking) => match args.role {
             PeerRole::TickAgent => uds::tick_agent(args),
             PeerRole::MapReceiver => uds::map_receiver(args),
+        },
+        (Transport::Zenoh, Wake::Blocking) => match args.role {
+            PeerRole::TickAgent => zlink::tick_agent(args),
+            PeerRole::MapReceiver => zlink::map_receiver(args),
         },
         (transport, wake) => bail!(
             "transport {} does not support wake mode {}",

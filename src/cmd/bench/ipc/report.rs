@@ -219,7 +219,7 @@ impl Grouped for PeerRow {
     }
 }
 
-/// Sets `ratio_vs_baseline` of every iceoryx2 row from the baseline row of its group;
+/// Sets `ratio_vs_baseline` of every iceoryx2 and Zenoh row from the baseline row of its group;
 /// baseline rows (and groups without a baseline) get none.
 pub fn fill_ratios<R: Grouped>(rows: &mut [R]) {
     let baselines: Vec<(usize, f64)> = rows
@@ -233,7 +233,7 @@ pub fn fill_ratios<R: Grouped>(rows: &mut [R]) {
             .find(|(g, _)| *g == row.group())
             .map(|&(_, p50)| p50);
         let r = match (row.transport(), base) {
-            (Transport::Iceoryx2, Some(base)) => ratio(base, row.p50()),
+            (Transport::Iceoryx2 | Transport::Zenoh, Some(base)) => ratio(base, row.p50()),
             _ => None,
         };
         row.set_ratio(r);
