@@ -274,7 +274,8 @@ fn robots_on_their_own_hosts_reach_95_percent_with_the_iceoryx2_result() {
 fn lost_packets_change_nothing_and_a_host_that_goes_away_is_a_failed_robot() {
     let Some(h) = hosts() else { return };
     h.rate_limit("20mbit").expect("tc tbf");
-    if !h.random_loss(2) {
+    let lossy = h.random_loss(2);
+    if !lossy {
         eprintln!("nft is not installed: only the rate limit's queue drops packets");
     }
     let base = ["--map", SMALL, "--policy", "nf", "--seed", "4"];
@@ -289,7 +290,8 @@ fn lost_packets_change_nothing_and_a_host_that_goes_away_is_a_failed_robot() {
         a.wait_with_output().expect("agent exits");
     }
     let dropped = h.dropped_packets();
-    assert!(dropped > 0, "the fault dropped no packet");
+    // 2 % of some thousand packets: none dropped would mean the rule did nothing.
+    assert!(!lossy || dropped > 0, "the fault dropped no packet");
     eprintln!("packets dropped on the bridge: {dropped}");
     // TCP sends again what was dropped: the run is the same, only slower.
     same(&shm, &r, "over lossy links");
