@@ -301,9 +301,14 @@ impl Run {
             };
             for i in 0..cfg.robots {
                 if cfg.remote_robots.contains(&i) {
+                    // A wildcard address is where the server listens, not where to reach it.
+                    let endpoint = cfg.listen.as_deref().unwrap_or("?");
+                    let endpoint = match endpoint.strip_prefix("tcp/0.0.0.0:") {
+                        Some(port) => format!("tcp/THIS-HOST-ADDRESS:{port}"),
+                        None => endpoint.to_string(),
+                    };
                     eprintln!(
-                        "dme: robot {i} joins from its host with: dme agent --connect {} --run-id {run_id} --robot {i}",
-                        cfg.listen.as_deref().unwrap_or("?")
+                        "dme: robot {i} joins from its host with: dme agent --connect {endpoint} --run-id {run_id} --robot {i}"
                     );
                     continue;
                 }

@@ -112,6 +112,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             robot_agent::run(&args)
         }
         Command::Join(args) => {
+            launch::check_run_id(&args.run_id)?;
             if args.connect.is_none() {
                 anyhow::bail!(
                     "dme agent joins a run over zenoh: give the world server's endpoint with --connect tcp/ADDR:PORT"

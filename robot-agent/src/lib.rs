@@ -174,6 +174,13 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         let cfg = joined.fetch_config()?;
         cfg.validate()
             .context("the world server's run configuration")?;
+        if !cfg.remote_robots.contains(&args.robot.get()) {
+            bail!(
+                "robot {} is started by the run's launcher; the robots that join by hand are {:?}",
+                args.robot,
+                cfg.remote_robots
+            );
+        }
         return serve_zenoh(args, cfg, joined);
     }
     let cfg = RunConfig::read(&shared::config::config_path(&args.run_id))?;

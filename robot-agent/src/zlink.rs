@@ -111,6 +111,8 @@ struct Held {
     server_gone: bool,
     /// When the last wake-up arrived.
     last_wake: Option<Instant>,
+    /// When the server was last probed.
+    last_probe: Option<Instant>,
 }
 
 /// The robot's ports over Zenoh.
@@ -124,6 +126,8 @@ pub struct ZenohAgent {
     _token: zenoh::liveliness::LivelinessToken,
     _probe: zenoh::query::Queryable<()>,
     held: RefCell<Held>,
+    /// This robot.
+    robot: RobotId,
     /// Longest wait for the peer messages a wake-up lists.
     barrier: Duration,
     /// How long the server must have been silent before a removal of its token is believed.
@@ -220,6 +224,7 @@ impl ZenohAgent {
             _token: token,
             _probe: probe,
             held: RefCell::new(Held::default()),
+            robot,
             barrier: agent_timeout / 4,
             silence: agent_timeout + 2 * Duration::from_millis(zlink::LEASE_MS),
             run_id,
@@ -243,7 +248,10 @@ impl ZenohAgent {
             let Some(s) = s else { return Ok(()) };
             let bytes = s.payload().to_bytes();
             // A frame that does not decode is dropped; the agent counts the gap it leaves.
-            if let Ok((header, payload)) = wire::decode::<PeerHeader, u8>(&bytes) {
+            if let Ok((header, payload)) = wire::decode::<PeerHeader, u8>(&bytes)
+                && header.to == self.robot
+                && matches!(self.peers.get(header.from.index()), Some(Some(_)))
+            {
                 held.got.push((header.from, header.episode, header.seq));
                 held.received.push(PeerMsg { header, payload });
             }
@@ -266,8 +274,12 @@ fn has_expected(held: &Held) -> bool {
 /// earlier phases or of another episode.
 fn after_wake(held: &mut Held, h: &WakeHeader) {
     let episode = held.episode;
+    // At a start, only the messages of its own phase can belong to the new episode: a
+    // late message of the last one may carry the same episode number (evaluation batches
+    // repeat them), but not that phase.
+    let start = WakeKind::from_u32(h.kind) == Some(WakeKind::Start);
     held.got
-        .retain(|&(_, e, s)| Some(e) == episode && s >= h.seq);
+        .retain(|&(_, e, s)| Some(e) == episode && (s == h.seq || (!start && s > h.seq)));
 }
 
 impl RobotLink for ZenohAgent {
@@ -292,8 +304,18 @@ impl RobotLink for ZenohAgent {
                 if WakeKind::from_u32(h.kind) == Some(WakeKind::Start) {
                     held.episode = StartInfo::read(&held.words).ok().map(|s| s.episode);
                 }
+                // Only teammates send to this robot: an expectation naming anyone else
+                // (itself, a robot outside the team) cannot be met.
+                held.expect
+                    .retain(|(from, _)| matches!(self.peers.get(from.index()), Some(Some(_))));
                 let until = Instant::now() + self.barrier;
                 self.receive_peers(held, Some(until), has_expected)?;
+                if !has_expected(held) {
+                    eprintln!(
+                        "robot {}: wake-up {}: a listed peer message did not arrive within {:?} (listed: {:?}); this run may differ from the same run over iceoryx2",
+                        self.robot, h.seq, self.barrier, held.expect
+                    );
+                }
                 (h, std::mem::take(&mut held.words))
             };
             f(&header, &words)?;
@@ -351,8 +373,14 @@ impl RobotLink for ZenohAgent {
             held.server_suspect = s.kind() == SampleKind::Delete;
         }
         let quiet = held.last_wake.is_none_or(|t| t.elapsed() > self.silence);
-        if held.server_suspect && quiet {
+        // Silent past the bound, the server is also probed now and then without a notice
+        // (a removal believed false once is not announced again).
+        let due = held
+            .last_probe
+            .is_none_or(|t| t.elapsed() > Duration::from_millis(zlink::LEASE_MS));
+        if quiet && (held.server_suspect || due) {
             held.server_suspect = false;
+            held.last_probe = Some(Instant::now());
             held.server_gone =
                 !zlink::answers(&self.session, &zlink::probe_key(&self.run_id, "server"));
         }

@@ -239,8 +239,11 @@ pub fn decode_wake(
         .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
         .ok_or(bad(0))?;
     let n = n as usize;
+    if n > MAX_EXPECT {
+        return Err(bad(n as u64));
+    }
     let end = 4 + n * EXPECT_BYTES;
-    if n > MAX_EXPECT || bytes.len() < end {
+    if bytes.len() < end {
         return Err(bad(n as u64));
     }
     for e in bytes[4..end].chunks_exact(EXPECT_BYTES) {

@@ -231,8 +231,12 @@ impl Transport for ZenohServer {
         let mut expected: Vec<Option<u64>> = vec![None; n];
         for w in wakes {
             let kind = WakeKind::from_u32(w.header.kind);
-            // A new episode drops every message of the last one, and a goodbye needs none.
-            let expect = if matches!(kind, Some(WakeKind::Start | WakeKind::Shutdown)) {
+            // A new episode drops every message of the last one; an episode's end and a
+            // goodbye need none.
+            let expect = if matches!(
+                kind,
+                Some(WakeKind::Start | WakeKind::End | WakeKind::Shutdown)
+            ) {
                 self.expect[w.robot].clear();
                 &[][..]
             } else {

@@ -142,6 +142,22 @@ fn a_robot_started_by_hand_joins_with_dme_agent_connect() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("dme explore starts");
+    // Robot 0 is the launcher's: a second robot 0 is refused, and the run is unharmed.
+    let twin = dme()
+        .args([
+            "agent",
+            "--connect",
+            &endpoint,
+            "--run-id",
+            &run.id,
+            "--robot",
+            "0",
+        ])
+        .output()
+        .expect("dme agent runs");
+    assert!(!twin.status.success());
+    let said = String::from_utf8_lossy(&twin.stderr);
+    assert!(said.contains("started by the run's launcher"), "{said}");
     let mut agent = dme();
     agent.args([
         "agent",
