@@ -238,16 +238,11 @@ pub fn role_executable() -> Result<PathBuf> {
 }
 
 /// `cfg`, with a free port on loopback for the world server to listen on when the run is
-/// over Zenoh and names no endpoint (the port is free when chosen; another program could
-/// take it before the server binds it, and the run would then fail to start, not mix).
+/// over Zenoh and names no endpoint.
 fn with_endpoint(cfg: &RunConfig) -> Result<RunConfig> {
     let mut cfg = cfg.clone();
     if cfg.transport == shared::config::TransportKind::Zenoh && cfg.listen.is_none() {
-        let port = std::net::TcpListener::bind("127.0.0.1:0")
-            .and_then(|l| l.local_addr())
-            .context("choosing a port for the world server")?
-            .port();
-        cfg.listen = Some(format!("tcp/127.0.0.1:{port}"));
+        cfg.listen = Some(shared::zlink::free_loopback_endpoint()?);
     }
     Ok(cfg)
 }

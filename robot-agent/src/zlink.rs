@@ -32,10 +32,6 @@ const QUEUE: usize = 4096;
 
 type Sub = Subscriber<FifoChannelHandler<Sample>>;
 
-fn z(what: &str) -> impl FnOnce(zenoh::Error) -> ZenohError + '_ {
-    move |e| ZenohError::new(what, e)
-}
-
 /// A session joined to a run: connected to the server's endpoint, listening on its own.
 pub struct Joined {
     session: zenoh::Session,
@@ -76,7 +72,7 @@ impl Joined {
                 .get(&k)
                 .timeout(Duration::from_secs(2))
                 .wait()
-                .map_err(z("asking for the run's configuration"))?;
+                .map_err(ZenohError::with("asking for the run's configuration"))?;
             while let Ok(reply) = replies.recv() {
                 if let Ok(sample) = reply.result() {
                     let bytes = sample.payload().to_bytes();
@@ -153,14 +149,14 @@ impl ZenohAgent {
                 .declare_publisher(key(&run_id, &name))
                 .congestion_control(CongestionControl::Block)
                 .wait()
-                .map_err(z("declaring a publisher"))
+                .map_err(ZenohError::with("declaring a publisher"))
         };
         let subscriber = |name: String| {
             session
                 .declare_subscriber(key(&run_id, &name))
                 .with(zenoh::handlers::FifoChannel::new(QUEUE))
                 .wait()
-                .map_err(z("declaring a subscriber"))
+                .map_err(ZenohError::with("declaring a subscriber"))
         };
         let wake = subscriber(format!("{}/{robot}", services::WAKE))?;
         let inbox = subscriber(format!("{}/{robot}", services::PEER))?;
@@ -175,7 +171,7 @@ impl ZenohAgent {
                         .declare_publisher(key(&run_id, &format!("{}/{j}", services::PEER)))
                         .congestion_control(CongestionControl::Drop)
                         .wait()
-                        .map_err(z("declaring a peer publisher"))?,
+                        .map_err(ZenohError::with("declaring a peer publisher"))?,
                 )
             });
         }
@@ -185,12 +181,14 @@ impl ZenohAgent {
             .history(true)
             .with(zenoh::handlers::FifoChannel::new(QUEUE))
             .wait()
-            .map_err(z("declaring the server's liveliness subscriber"))?;
+            .map_err(ZenohError::with(
+                "declaring the server's liveliness subscriber",
+            ))?;
         let token = session
             .liveliness()
             .declare_token(key(&run_id, &format!("{}/{robot}", zlink::ALIVE_ROBOT)))
             .wait()
-            .map_err(z("declaring the robot's liveliness token"))?;
+            .map_err(ZenohError::with("declaring the robot's liveliness token"))?;
         let probe = zlink::declare_probe(
             &session,
             &zlink::probe_key(&run_id, &format!("robot/{robot}")),
@@ -205,7 +203,7 @@ impl ZenohAgent {
             while !p
                 .matching_status()
                 .wait()
-                .map_err(z("checking who is reachable"))?
+                .map_err(ZenohError::with("checking who is reachable"))?
                 .matching()
             {
                 if t0.elapsed() > JOIN_TIMEOUT {

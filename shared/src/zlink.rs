@@ -49,6 +49,21 @@ impl ZenohError {
             reason: why.to_string(),
         }
     }
+
+    /// The adapter for `map_err` of a Zenoh call doing `what`.
+    pub fn with(what: &str) -> impl FnOnce(zenoh::Error) -> Self + '_ {
+        move |e| Self::new(what, e)
+    }
+}
+
+/// A loopback endpoint on a port free when chosen (another program could take it before it
+/// is bound; the run then fails to start, it does not mix with anything).
+pub fn free_loopback_endpoint() -> Result<String, ZenohError> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map_err(|e| ZenohError::new("choosing a free port on loopback", e))?
+        .port();
+    Ok(format!("tcp/127.0.0.1:{port}"))
 }
 
 /// Checks that `endpoint` is a TCP endpoint `tcp/HOST:PORT`.

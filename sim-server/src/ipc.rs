@@ -166,9 +166,10 @@ impl ServerPorts {
     pub fn node(&self) -> &Node<ipc::Service> {
         &self.node
     }
+}
 
-    /// Waits until every agent has said hello; returns their pids by robot index.
-    fn hello(&mut self) -> Result<Vec<u32>> {
+impl ServerLink for ServerPorts {
+    fn wait_hello(&mut self) -> Result<Vec<u32>> {
         let n = self.intent.len();
         let mut seen = vec![false; n];
         let t0 = Instant::now();
@@ -192,46 +193,10 @@ impl ServerPorts {
         }
         Ok(self.pids.clone())
     }
-}
 
-/// How long robots get to acknowledge the shutdown.
-pub const SHUTDOWN_TIMEOUT: Duration = Duration::from_secs(2);
-
-impl ServerPorts {
-    /// Tells the robots in `live` that the run is over and waits briefly for their goodbye.
-    fn goodbye(&mut self, live: &[usize], seq: u64) -> Result<()> {
-        let wakes = shutdown_wakes(live, seq);
-        let timeout = std::mem::replace(&mut self.timeout, SHUTDOWN_TIMEOUT);
-        let mut answers = Vec::new();
-        let r = self.exchange(&wakes, &mut answers);
-        self.timeout = timeout;
-        Ok(r?)
+    fn set_timeout(&mut self, timeout: Duration) -> Duration {
+        std::mem::replace(&mut self.timeout, timeout)
     }
-}
-
-impl ServerLink for ServerPorts {
-    fn wait_hello(&mut self) -> Result<Vec<u32>> {
-        self.hello()
-    }
-
-    fn shutdown(&mut self, live: &[usize], seq: u64) -> Result<()> {
-        self.goodbye(live, seq)
-    }
-}
-
-/// The shutdown wake-ups of the robots in `live`.
-pub fn shutdown_wakes(live: &[usize], seq: u64) -> Vec<Wake<'static>> {
-    live.iter()
-        .map(|&robot| Wake {
-            robot,
-            header: WakeHeader {
-                seq,
-                kind: shared::msg::WakeKind::Shutdown as u32,
-                ..WakeHeader::default()
-            },
-            words: &[],
-        })
-        .collect()
 }
 
 fn process_alive(pid: u32) -> bool {

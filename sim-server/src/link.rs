@@ -3,8 +3,12 @@
 //! the last. [`crate::ipc::ServerPorts`] implements it over iceoryx2 on one host,
 //! [`crate::zlink::ZenohServer`] over Zenoh across hosts.
 
-use crate::world::Transport;
+use crate::world::{Transport, Wake};
 use anyhow::Result;
+use std::time::Duration;
+
+/// How long robots get to acknowledge the shutdown.
+pub const SHUTDOWN_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// The server's side of a run's transport.
 pub trait ServerLink: Transport {
@@ -12,8 +16,30 @@ pub trait ServerLink: Transport {
     /// of processes on other hosts are theirs, not this host's).
     fn wait_hello(&mut self) -> Result<Vec<u32>>;
 
+    /// Sets how long an exchange waits for a robot before it counts as failed; returns
+    /// the previous bound.
+    fn set_timeout(&mut self, timeout: Duration) -> Duration;
+
     /// Tells the robots in `live` that the run is over and waits briefly for their goodbye.
-    fn shutdown(&mut self, live: &[usize], seq: u64) -> Result<()>;
+    fn shutdown(&mut self, live: &[usize], seq: u64) -> Result<()> {
+        let wakes: Vec<Wake<'_>> = live
+            .iter()
+            .map(|&robot| Wake {
+                robot,
+                header: shared::msg::WakeHeader {
+                    seq,
+                    kind: shared::msg::WakeKind::Shutdown as u32,
+                    ..Default::default()
+                },
+                words: &[],
+            })
+            .collect();
+        let timeout = self.set_timeout(SHUTDOWN_TIMEOUT);
+        let mut answers = Vec::new();
+        let r = self.exchange(&wakes, &mut answers);
+        self.set_timeout(timeout);
+        Ok(r?)
+    }
 }
 
 /// Opens the transport the configuration names, for run `run_id`'s episode service (the

@@ -57,10 +57,6 @@ pub struct ZenohServer {
     run_id: String,
 }
 
-fn z(what: &str) -> impl FnOnce(zenoh::Error) -> ZenohError + '_ {
-    move |e| ZenohError::new(what, e)
-}
-
 /// The robot a key `.../<name>/<i>` names, if it is one of `n`.
 fn robot_of(sample: &Sample, n: usize) -> Option<usize> {
     let k = sample.key_expr().as_str();
@@ -86,21 +82,21 @@ impl ZenohServer {
                     // is dropped rather than stall the world; the robot then times out.
                     .congestion_control(CongestionControl::Drop)
                     .wait()
-                    .map_err(z("declaring a wake-up publisher"))?,
+                    .map_err(ZenohError::with("declaring a wake-up publisher"))?,
             );
         }
         let intent = session
             .declare_subscriber(key(run_id, &format!("{}/*", services::INTENT)))
             .with(zenoh::handlers::FifoChannel::new(QUEUE))
             .wait()
-            .map_err(z("declaring the intent subscriber"))?;
+            .map_err(ZenohError::with("declaring the intent subscriber"))?;
         let alive = session
             .liveliness()
             .declare_subscriber(key(run_id, &format!("{}/*", zlink::ALIVE_ROBOT)))
             .history(true)
             .with(zenoh::handlers::FifoChannel::new(QUEUE))
             .wait()
-            .map_err(z("declaring the liveliness subscriber"))?;
+            .map_err(ZenohError::with("declaring the liveliness subscriber"))?;
         let json = serde_json::to_string(cfg).context("writing the configuration")?;
         let config_key = key(run_id, zlink::CONFIG);
         let reply_key = config_key.clone();
@@ -110,13 +106,13 @@ impl ZenohServer {
                 let _ = q.reply(&reply_key, json.as_bytes()).wait();
             })
             .wait()
-            .map_err(z("declaring the configuration queryable"))?;
+            .map_err(ZenohError::with("declaring the configuration queryable"))?;
         let probe = zlink::declare_probe(&session, &zlink::probe_key(run_id, "server"))?;
         let token = session
             .liveliness()
             .declare_token(key(run_id, zlink::ALIVE_SERVER))
             .wait()
-            .map_err(z("declaring the server's liveliness token"))?;
+            .map_err(ZenohError::with("declaring the server's liveliness token"))?;
         Ok(Self {
             session,
             wake,
@@ -198,13 +194,8 @@ impl ServerLink for ZenohServer {
         Ok(self.pids.clone())
     }
 
-    fn shutdown(&mut self, live: &[usize], seq: u64) -> Result<()> {
-        let wakes = crate::ipc::shutdown_wakes(live, seq);
-        let timeout = std::mem::replace(&mut self.timeout, crate::ipc::SHUTDOWN_TIMEOUT);
-        let mut answers = Vec::new();
-        let r = self.exchange(&wakes, &mut answers);
-        self.timeout = timeout;
-        Ok(r?)
+    fn set_timeout(&mut self, timeout: Duration) -> Duration {
+        std::mem::replace(&mut self.timeout, timeout)
     }
 }
 

@@ -45,19 +45,24 @@ impl TestRun {
 
     /// Runs `dme explore` and parses the result, failing the test on error.
     pub fn explore_ok(&self, args: &[&str]) -> EpisodeResult {
-        let out = self.explore(args);
-        assert!(
-            out.status.success(),
-            "dme explore {args:?} failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-            panic!(
-                "stdout is not one result object ({e}): {}",
-                String::from_utf8_lossy(&out.stdout)
-            )
-        })
+        parse_result(&self.explore(args), &format!("dme explore {args:?}"))
     }
+}
+
+/// The one result object a successful `dme explore --json` (`what`) printed, failing the
+/// test otherwise.
+pub fn parse_result(out: &Output, what: &str) -> EpisodeResult {
+    assert!(
+        out.status.success(),
+        "{what} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{what}: stdout is not one result object ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
 }
 
 /// What a run left in `/dev/shm` and in the user's runs root (`/dev/shm/dme-iox2-<uid>/`): every entry whose

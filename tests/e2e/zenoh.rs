@@ -3,29 +3,15 @@
 //! a host that goes away mid-episode.
 
 use crate::netns::Hosts;
-use crate::util::{TestRun, dme};
+use crate::util::{TestRun, dme, parse_result};
 use dme::loopback::comparable;
 use shared::metrics::EpisodeResult;
 use shared::msg::RobotId;
-use std::process::{Child, Output, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 /// A small generated map so the runs stay quick.
 const SMALL: &str = "gen:office:seed=3:size=120x120";
-
-fn parse(out: &Output, what: &str) -> EpisodeResult {
-    assert!(
-        out.status.success(),
-        "{what} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "{what}: stdout is not one result ({e}): {}",
-            String::from_utf8_lossy(&out.stdout)
-        )
-    })
-}
 
 fn same(a: &EpisodeResult, b: &EpisodeResult, what: &str) {
     assert_eq!(
@@ -102,12 +88,17 @@ fn zenoh_options_are_checked_before_anything_starts() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--connect"));
 }
 
-/// A free TCP port on loopback.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port()
+/// The arguments of `dme agent` joining run `run_id` at `endpoint` as robot `robot`.
+fn join_args<'a>(endpoint: &'a str, run_id: &'a str, robot: &'a str) -> [&'a str; 7] {
+    [
+        "agent",
+        "--connect",
+        endpoint,
+        "--run-id",
+        run_id,
+        "--robot",
+        robot,
+    ]
 }
 
 fn spawn_agent(mut cmd: std::process::Command) -> Child {
@@ -122,7 +113,7 @@ fn a_robot_started_by_hand_joins_with_dme_agent_connect() {
     let base = ["--map", SMALL, "--policy", "nf", "--seed", "8"];
     let shm = TestRun::new("zhi").explore_ok(&base);
     let run = TestRun::new("zhand");
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let endpoint = shared::zlink::free_loopback_endpoint().expect("a free port");
     let launcher = run
         .explore_command(
             &[
@@ -144,30 +135,14 @@ fn a_robot_started_by_hand_joins_with_dme_agent_connect() {
         .expect("dme explore starts");
     // Robot 0 is the launcher's: a second robot 0 is refused, and the run is unharmed.
     let twin = dme()
-        .args([
-            "agent",
-            "--connect",
-            &endpoint,
-            "--run-id",
-            &run.id,
-            "--robot",
-            "0",
-        ])
+        .args(join_args(&endpoint, &run.id, "0"))
         .output()
         .expect("dme agent runs");
     assert!(!twin.status.success());
     let said = String::from_utf8_lossy(&twin.stderr);
     assert!(said.contains("started by the run's launcher"), "{said}");
     let mut agent = dme();
-    agent.args([
-        "agent",
-        "--connect",
-        &endpoint,
-        "--run-id",
-        &run.id,
-        "--robot",
-        "1",
-    ]);
+    agent.args(join_args(&endpoint, &run.id, "1"));
     let agent = spawn_agent(agent).wait_with_output().expect("agent exits");
     let out = launcher.wait_with_output().expect("launcher exits");
     assert!(
@@ -185,7 +160,7 @@ fn a_robot_started_by_hand_joins_with_dme_agent_connect() {
     );
     same(
         &shm,
-        &parse(&out, "the run with a robot joined by hand"),
+        &parse_result(&out, "the run with a robot joined by hand"),
         "joined by hand",
     );
 }
@@ -234,18 +209,7 @@ fn start_across(h: &Hosts, run: &TestRun, args: &[&str]) -> (Child, Vec<Child>) 
         .enumerate()
         .map(|(i, node)| {
             let robot = i.to_string();
-            spawn_agent(h.dme(
-                node,
-                &[
-                    "agent",
-                    "--connect",
-                    &endpoint,
-                    "--run-id",
-                    &run.id,
-                    "--robot",
-                    &robot,
-                ],
-            ))
+            spawn_agent(h.dme(node, &join_args(&endpoint, &run.id, &robot)))
         })
         .collect();
     (launcher, agents)
@@ -267,7 +231,7 @@ fn robots_on_their_own_hosts_reach_95_percent_with_the_iceoryx2_result() {
             String::from_utf8_lossy(&a.stderr)
         );
     }
-    let r = parse(&out, "the run across hosts");
+    let r = parse_result(&out, "the run across hosts");
     assert!(r.reached_95, "coverage {}", r.explored_fraction);
     same(&shm, &r, "across hosts");
     // Maps go from robot to robot: the server's host sends and receives far less than the
@@ -298,7 +262,7 @@ fn lost_packets_change_nothing_and_a_host_that_goes_away_is_a_failed_robot() {
     let shm = TestRun::new("zls").explore_ok(&[&base[..], &["--robots", "3"]].concat());
     let run = TestRun::new("zloss");
     let (launcher, agents) = start_across(&h, &run, &base);
-    let r = parse(
+    let r = parse_result(
         &launcher.wait_with_output().expect("exits"),
         "the lossy run",
     );
@@ -336,7 +300,7 @@ fn lost_packets_change_nothing_and_a_host_that_goes_away_is_a_failed_robot() {
     }
     std::thread::sleep(Duration::from_millis(500));
     h.cut("r2");
-    let r = parse(
+    let r = parse_result(
         &launcher.wait_with_output().expect("exits"),
         "the run that lost a host",
     );

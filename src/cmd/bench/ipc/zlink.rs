@@ -53,11 +53,7 @@ fn subscriber(s: &::zenoh::Session, k: String) -> Result<Sub> {
 /// The benchmark side's session, listening on a free loopback port it records for the
 /// peers of row `spec`.
 fn listen(spec: &RowSpec<'_>) -> Result<::zenoh::Session> {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .context("choosing a port")?
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = shared::zlink::free_loopback_endpoint()?;
     let session = shared::zlink::open(std::slice::from_ref(&endpoint), &[])?;
     let file = endpoint_file(spec.run_id, &spec.group);
     std::fs::write(&file, &endpoint).with_context(|| format!("writing {file}"))?;
