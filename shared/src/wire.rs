@@ -229,14 +229,20 @@ pub const TAG_BYTES: usize = 4;
 
 /// The frame of `header` followed by `items`.
 pub fn encode<H: WireHeader, T: Element>(header: &H, items: &[T]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(TAG_BYTES + H::BYTES + items.len() * T::BYTES);
-    encode_into(header, items, &mut out);
+    let mut out = Vec::new();
+    append(header, items, &mut out);
     out
 }
 
 /// [`encode`] into `out` (cleared first), to reuse its buffer.
 pub fn encode_into<H: WireHeader, T: Element>(header: &H, items: &[T], out: &mut Vec<u8>) {
     out.clear();
+    append(header, items, out);
+}
+
+/// Appends the frame of `header` and `items` to `out`.
+pub fn append<H: WireHeader, T: Element>(header: &H, items: &[T], out: &mut Vec<u8>) {
+    out.reserve(TAG_BYTES + H::BYTES + items.len() * T::BYTES);
     out.extend_from_slice(&H::TAG.to_be_bytes());
     header.put(out);
     for &x in items {

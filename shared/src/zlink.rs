@@ -200,16 +200,13 @@ pub fn encode_wake(
     words: &[u32],
     out: &mut Vec<u8>,
 ) {
-    let mut frame = Vec::new();
-    wire::encode_into(header, words, &mut frame);
     out.clear();
-    out.reserve(4 + expect.len() * EXPECT_BYTES + frame.len());
     out.extend_from_slice(&(expect.len() as u32).to_le_bytes());
     for &(from, seq) in expect {
         out.extend_from_slice(&from.get().to_le_bytes());
         out.extend_from_slice(&seq.to_le_bytes());
     }
-    out.extend_from_slice(&frame);
+    wire::append(header, words, out);
 }
 
 /// Why a wake-up frame was refused.
