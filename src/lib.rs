@@ -11,6 +11,7 @@ pub mod loopback;
 pub mod plot;
 pub mod recording;
 pub mod stats;
+pub mod transport_args;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 

@@ -55,8 +55,7 @@ fn process_alive(pid: u32) -> bool {
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid as i32), None).is_ok()
 }
 
-/// File, in the run directory of a training run, holding the actor's `NetConfig`.
-pub const NET_FILE: &str = "net.json";
+pub use shared::rundir::NET_FILE;
 
 /// How long a robot waits for the weights version an episode asks for.
 const WEIGHTS_TIMEOUT: Duration = Duration::from_secs(300);
@@ -67,21 +66,26 @@ pub fn make_policy(cfg: &RunConfig, run_id: &str) -> Result<Box<dyn policy::Poli
     if let Some(p) = classic_policy(cfg.policy) {
         return Ok(p);
     }
-    let actor = if cfg.mode == shared::config::RunMode::Train {
+    if cfg.mode == shared::config::RunMode::Train {
         let path = format!("{}{NET_FILE}", shared::rundir::run_dir(run_id));
-        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {path}"))?;
-        let net: actor::NetConfig =
-            serde_json::from_str(&text).with_context(|| format!("parsing {path}"))?;
-        actor::ActorRuntime::new(&net, cfg.seed)?
-    } else {
-        let path = cfg.checkpoint.as_deref().with_context(|| {
-            format!(
-                "policy {} needs a checkpoint (--checkpoint DIR)",
-                cfg.policy.name()
-            )
-        })?;
-        checkpoint::load_actor(std::path::Path::new(path))?
-    };
+        let text = std::fs::read(&path).with_context(|| format!("reading {path}"))?;
+        return training_policy(cfg, &text).with_context(|| format!("parsing {path}"));
+    }
+    let path = cfg.checkpoint.as_deref().with_context(|| {
+        format!(
+            "policy {} needs a checkpoint (--checkpoint DIR)",
+            cfg.policy.name()
+        )
+    })?;
+    let actor = checkpoint::load_actor(std::path::Path::new(path))?;
+    Ok(Box::new(policy::LearnedPolicy::new(actor)))
+}
+
+/// The policy of a training run whose actor is described by the JSON `net` (its weights
+/// come from the trainer).
+fn training_policy(cfg: &RunConfig, net: &[u8]) -> Result<Box<dyn policy::Policy>> {
+    let net: actor::NetConfig = serde_json::from_slice(net)?;
+    let actor = actor::ActorRuntime::new(&net, cfg.seed)?;
     Ok(Box::new(policy::LearnedPolicy::new(actor)))
 }
 
@@ -143,28 +147,34 @@ fn check_robot(args: &AgentArgs, cfg: &RunConfig) -> Result<usize> {
     Ok(n)
 }
 
-/// A robot over Zenoh (exploration and evaluation runs; training runs stay on one host).
+/// A robot over Zenoh. One that joined from another host has no run directory: it asks
+/// the server for the actor's network description in training runs, and records nothing.
 fn serve_zenoh(args: &AgentArgs, cfg: RunConfig, joined: zlink::Joined) -> Result<()> {
     let n = check_robot(args, &cfg)?;
-    if cfg.mode == shared::config::RunMode::Train {
-        bail!("training runs over iceoryx2 only (zenoh carries explore and eval runs)");
-    }
-    let policy = make_policy(&cfg, &args.run_id)?;
+    let training = cfg.mode == shared::config::RunMode::Train;
+    let policy = if training && args.connect.is_some() && classic_policy(cfg.policy).is_none() {
+        let net = joined.fetch(shared::zlink::NET)?;
+        training_policy(&cfg, &net).context("the server's network description")?
+    } else {
+        make_policy(&cfg, &args.run_id)?
+    };
     let timeout = Duration::from_millis(cfg.agent_timeout_ms);
     let link = zlink::ZenohAgent::open(joined, args.robot, n, timeout)?;
+    let train = if training {
+        Some(zlink::ZenohTrainer::open(
+            link.session(),
+            &args.run_id,
+            args.robot,
+        )?)
+    } else {
+        None
+    };
     let agent = Agent::new(args.robot, cfg, policy);
-    // A robot that joined from another host has no run directory, hence no recording.
     let recorder = match args.connect {
         Some(_) => None,
         None => record::AgentRecorder::for_run(&args.run_id, args.robot)?,
     };
-    serve_recorded(
-        agent,
-        &link,
-        None::<&ipc::TrainPorts>,
-        args.server_pid,
-        recorder,
-    )
+    serve_recorded(agent, &link, train.as_ref(), args.server_pid, recorder)
 }
 
 /// Runs a robot process until the server shuts the run down or goes away.

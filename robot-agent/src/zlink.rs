@@ -12,8 +12,7 @@
 
 use crate::agent::{Commit, PeerMsg};
 use crate::link::{LinkError, RobotLink};
-use anyhow::{Context, Result, bail};
-use shared::config::RunConfig;
+use anyhow::Result;
 use shared::msg::{IntentHeader, PeerHeader, RobotId, StartInfo, WakeHeader, WakeKind, services};
 use shared::wire;
 use shared::zlink::{self, ZenohError, key};
@@ -25,69 +24,14 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
 
-/// Longest wait for the server and every teammate to become reachable.
-const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
 /// Samples a subscriber's queue holds before Zenoh applies back-pressure.
 const QUEUE: usize = 4096;
 
 type Sub = Subscriber<FifoChannelHandler<Sample>>;
 
-/// A session joined to a run: connected to the server's endpoint, listening on its own.
-pub struct Joined {
-    session: zenoh::Session,
-    run_id: String,
-}
-
-impl Joined {
-    /// Connects to `connect` (the server's `tcp/HOST:PORT`) and listens on `listen`
-    /// (default: an ephemeral port on loopback when the server is on loopback, else on
-    /// every interface).
-    pub fn open(run_id: &str, connect: &str, listen: Option<&str>) -> Result<Self> {
-        zlink::check_endpoint(connect)?;
-        let listen = listen.map_or_else(
-            || {
-                if connect.starts_with("tcp/127.") || connect.starts_with("tcp/localhost:") {
-                    "tcp/127.0.0.1:0".to_string()
-                } else {
-                    "tcp/0.0.0.0:0".to_string()
-                }
-            },
-            str::to_string,
-        );
-        let session = zlink::open(&[listen], &[connect.to_string()])?;
-        Ok(Self {
-            session,
-            run_id: run_id.to_string(),
-        })
-    }
-
-    /// The run's configuration, asked of the world server (robots on another host have no
-    /// run directory).
-    pub fn fetch_config(&self) -> Result<RunConfig> {
-        let t0 = Instant::now();
-        let k = key(&self.run_id, zlink::CONFIG);
-        while t0.elapsed() < JOIN_TIMEOUT {
-            let replies = self
-                .session
-                .get(&k)
-                .timeout(Duration::from_secs(2))
-                .wait()
-                .map_err(ZenohError::with("asking for the run's configuration"))?;
-            while let Ok(reply) = replies.recv() {
-                if let Ok(sample) = reply.result() {
-                    let bytes = sample.payload().to_bytes();
-                    return serde_json::from_slice(&bytes)
-                        .context("the server's run configuration does not parse");
-                }
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        bail!(
-            "no world server of run {} answered within {JOIN_TIMEOUT:?}",
-            self.run_id
-        )
-    }
-}
+mod train;
+pub use shared::zlink::Joined;
+pub use train::ZenohTrainer;
 
 /// What the robot has received but not yet handed on.
 #[derive(Default)]
@@ -194,22 +138,10 @@ impl ZenohAgent {
             &zlink::probe_key(&run_id, &format!("robot/{robot}")),
         )?;
         let t0 = Instant::now();
-        for (what, p) in std::iter::once(("the world server".to_string(), &intent)).chain(
-            peers
-                .iter()
-                .enumerate()
-                .filter_map(|(j, p)| p.as_ref().map(|p| (format!("robot {j}"), p))),
-        ) {
-            while !p
-                .matching_status()
-                .wait()
-                .map_err(ZenohError::with("checking who is reachable"))?
-                .matching()
-            {
-                if t0.elapsed() > JOIN_TIMEOUT {
-                    bail!("{what} was not reachable within {JOIN_TIMEOUT:?}");
-                }
-                std::thread::sleep(Duration::from_millis(2));
+        zlink::wait_matching(&intent, "the world server", t0)?;
+        for (j, p) in peers.iter().enumerate() {
+            if let Some(p) = p {
+                zlink::wait_matching(p, &format!("robot {j}"), t0)?;
             }
         }
         Ok(Self {
@@ -227,6 +159,11 @@ impl ZenohAgent {
             silence: agent_timeout + 2 * Duration::from_millis(zlink::LEASE_MS),
             run_id,
         })
+    }
+
+    /// The session, which the robot's [`ZenohTrainer`] shares in training runs.
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
     }
 
     /// Moves the peer messages waiting in the subscriber into `held`, until `until` if it

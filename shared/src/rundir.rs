@@ -114,6 +114,9 @@ fn check_root(root: &str, uid: u32) -> Result<(), RunsRootError> {
     Ok(())
 }
 
+/// File, in the run directory of a training run, holding the actor's `NetConfig`.
+pub const NET_FILE: &str = "net.json";
+
 /// Directory that holds everything of a run outside `/dev/shm`.
 pub fn run_dir(run_id: &str) -> String {
     format!("{}{run_id}/", runs_root())

@@ -30,6 +30,21 @@ pub const CONFIG: &str = "config";
 pub const ALIVE_SERVER: &str = "alive/server";
 /// Liveliness tokens of the robots: `alive/robot/<i>`.
 pub const ALIVE_ROBOT: &str = "alive/robot";
+/// Liveliness token of the trainer (training runs).
+pub const ALIVE_TRAINER: &str = "alive/trainer";
+/// Key of the actor's network description (a queryable of the world server in training
+/// runs, for robots without the run directory).
+pub const NET: &str = "net";
+/// Prefix of what the trainer receives, in one ordered queue: `to-trainer/traj/<i>`
+/// (robot `i`'s trajectory segments) and `to-trainer/summary` (the server's episode
+/// summaries).
+pub const TO_TRAINER: &str = "to-trainer";
+/// Parameter of a weights query: the version the asking robot already holds (the trainer
+/// answers with an empty payload unless it has a newer one).
+pub const HAVE: &str = "have";
+
+mod join;
+pub use join::{JOIN_TIMEOUT, Joined, wait_matching};
 
 /// A Zenoh session could not be configured, opened or used.
 #[derive(Debug, thiserror::Error)]

@@ -455,9 +455,15 @@ impl TrainServerPorts {
         })
     }
 
-    /// Waits until the trainer has published weights for episode `episode`; returns the
-    /// version. Fails if the trainer stops or its process dies.
-    pub fn wait_ready(&mut self, episode: u32) -> Result<u32> {
+    /// Process id of the trainer, once it announced itself.
+    pub fn trainer_pid(&self) -> Option<u32> {
+        self.latest.map(|r| r.pid)
+    }
+}
+
+impl crate::link::TrainServer for TrainServerPorts {
+    /// Fails if the trainer stops or its process dies.
+    fn wait_ready(&mut self, episode: u32) -> Result<u32> {
         let t0 = Instant::now();
         loop {
             while let Some(s) = self
@@ -492,13 +498,7 @@ impl TrainServerPorts {
         }
     }
 
-    /// Process id of the trainer, once it announced itself.
-    pub fn trainer_pid(&self) -> Option<u32> {
-        self.latest.map(|r| r.pid)
-    }
-
-    /// Sends an episode summary to the trainer.
-    pub fn send_summary(&self, summary: EpisodeSummary) -> Result<()> {
+    fn send_summary(&mut self, summary: EpisodeSummary) -> Result<()> {
         self.summary
             .send_copy(summary)
             .context("sending an episode summary")?;

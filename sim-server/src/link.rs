@@ -1,10 +1,12 @@
 //! What the episode service and the training loop need from a transport beyond the
 //! world's [`Transport`]: the robots' hello before the first episode, and the goodbye after
-//! the last. [`crate::ipc::ServerPorts`] implements it over iceoryx2 on one host,
+//! the last ([`ServerLink`]); in training, the trainer's readiness and the episode
+//! summaries ([`TrainServer`]). [`crate::ipc::ServerPorts`] implements it over iceoryx2 on one host,
 //! [`crate::zlink::ZenohServer`] over Zenoh across hosts.
 
 use crate::world::{Transport, Wake};
 use anyhow::Result;
+use shared::msg::EpisodeSummary;
 use std::time::Duration;
 
 /// How long robots get to acknowledge the shutdown.
@@ -56,6 +58,42 @@ pub fn open(run_id: &str, cfg: &shared::config::RunConfig) -> Result<Box<dyn Ser
         )?),
         shared::config::TransportKind::Zenoh => {
             Box::new(crate::zlink::ZenohServer::create(run_id, cfg, timeout)?)
+        }
+    })
+}
+
+/// The server's side of the trainer (training runs).
+pub trait TrainServer {
+    /// Waits until the trainer has published weights for episode `episode`; returns the
+    /// version. Fails if the trainer stops or goes away.
+    fn wait_ready(&mut self, episode: u32) -> Result<u32>;
+
+    /// Sends an episode summary to the trainer.
+    fn send_summary(&mut self, summary: EpisodeSummary) -> Result<()>;
+}
+
+/// Opens the transport and the training ports the configuration names, for training run
+/// `run_id` (over Zenoh, robots that join from another host are served the run
+/// directory's network description `net`).
+pub fn open_training(
+    run_id: &str,
+    cfg: &shared::config::RunConfig,
+    net: Option<Vec<u8>>,
+) -> Result<(Box<dyn ServerLink>, Box<dyn TrainServer>)> {
+    let n = cfg.robots as usize;
+    let timeout = std::time::Duration::from_millis(cfg.agent_timeout_ms);
+    Ok(match cfg.transport {
+        shared::config::TransportKind::Iceoryx2 => {
+            let ports = crate::ipc::ServerPorts::create(run_id, n, timeout, cfg.spin())?;
+            let train =
+                crate::ipc::TrainServerPorts::create(ports.node(), run_id, n, cfg.max_rounds)?;
+            (Box::new(ports), Box::new(train))
+        }
+        shared::config::TransportKind::Zenoh => {
+            let ports = crate::zlink::ZenohServer::create(run_id, cfg, timeout)?;
+            let train =
+                crate::zlink::train::ZenohTrainServer::create(ports.session(), run_id, net)?;
+            (Box::new(ports), Box::new(train))
         }
     })
 }

@@ -3,13 +3,11 @@
 //! must use (so training is a deterministic function of the seed), with evaluations on
 //! held-out maps every few episodes.
 
-use crate::ipc::{ServerPorts, TrainServerPorts};
 use crate::link::ServerLink;
 use crate::world::World;
 use anyhow::{Context, Result, bail};
 use shared::config::{EVAL_EPISODE_BASE, RunConfig, RunMode, TrainPlan};
 use shared::msg::{EpisodeMode, EpisodeSummary};
-use std::time::Duration;
 
 /// Episode index of the end-of-run summary that tells the trainer to finish.
 pub const END_OF_RUN: u32 = u32::MAX;
@@ -40,7 +38,7 @@ fn summary(
 /// Plays one episode of `cfg` on `spec`; fails if a robot failed (training needs the whole
 /// team).
 fn play(
-    ports: &mut ServerPorts,
+    ports: &mut dyn ServerLink,
     cfg: RunConfig,
     spec: &str,
     recorder: Option<viz::Recorder>,
@@ -62,17 +60,15 @@ fn play(
 
 /// Runs the training episodes of `plan` with base configuration `cfg`.
 pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
-    if cfg.transport != shared::config::TransportKind::Iceoryx2 {
-        anyhow::bail!("training runs over iceoryx2 only (zenoh carries explore and eval runs)");
-    }
     let n = cfg.robots as usize;
-    let mut ports = ServerPorts::create(
-        run_id,
-        n,
-        Duration::from_millis(cfg.agent_timeout_ms),
-        cfg.spin(),
-    )?;
-    let mut train = TrainServerPorts::create(ports.node(), run_id, n, cfg.max_rounds)?;
+    // Learned policies only: robots that join from another host need it.
+    let net = std::fs::read(format!(
+        "{}{}",
+        shared::rundir::run_dir(run_id),
+        shared::rundir::NET_FILE
+    ))
+    .ok();
+    let (mut ports, mut train) = crate::link::open_training(run_id, cfg, net)?;
     let pids = ports.wait_hello()?;
     crate::mark_running(run_id, &pids)?;
     let recording = viz::VizConfig::read(run_id)?;
@@ -96,7 +92,7 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
             ..cfg.clone()
         };
         let rec = announce(&format!("train-{e}"), false)?;
-        let r = play(&mut ports, ep_cfg, &spec, rec)?;
+        let r = play(ports.as_mut(), ep_cfg, &spec, rec)?;
         train.send_summary(summary(e, EpisodeMode::Train, 0, map_seed, &r))?;
         let done = e + 1;
         let eval_due =
@@ -125,7 +121,7 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
                     ..cfg.clone()
                 };
                 let rec = announce(&format!("eval-after-{done}-map-{j}"), logged)?;
-                let r = play(&mut ports, ev_cfg, spec, rec)?;
+                let r = play(ports.as_mut(), ev_cfg, spec, rec)?;
                 train.send_summary(summary(done, EpisodeMode::Eval, j as u32, j as u64, &r))?;
             }
         }

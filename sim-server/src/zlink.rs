@@ -32,6 +32,8 @@ const QUEUE: usize = 4096;
 
 type Sub = Subscriber<FifoChannelHandler<Sample>>;
 
+pub mod train;
+
 /// The server's Zenoh session and ports for one run.
 pub struct ZenohServer {
     session: zenoh::Session,
@@ -131,6 +133,11 @@ impl ZenohServer {
             frame: Vec::new(),
             run_id: run_id.to_string(),
         })
+    }
+
+    /// The session, which the training ports share ([`train::ZenohTrainServer`]).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
     }
 
     /// Reads the liveliness changes received so far.

@@ -6,7 +6,7 @@ use crate::episode::{preflight, run_batch, run_episode};
 use anyhow::Result;
 use shared::config::{
     CommModel, DEFAULT_COMM_PERIOD, DEFAULT_D1, DEFAULT_D2, Fault, FaultSpec, MapEncoding,
-    PlanMode, PolicyKind, RunConfig, Schedule, TransportKind, WakeMode,
+    PlanMode, PolicyKind, RunConfig, Schedule, WakeMode,
 };
 use shared::metrics::EpisodeResult;
 use shared::sensor::SensorConfig;
@@ -90,20 +90,9 @@ pub struct EpisodeArgs {
     /// unchanged. Useful for batches of short episodes on a quiet machine.
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(..=i64::from(shared::config::MAX_SPIN_US)))]
     pub spin_us: u32,
-    /// What carries the run's messages: iceoryx2 (shared memory on this host) or zenoh
-    /// (TCP; robots may join from other hosts, see --remote-robots). Same results.
-    #[arg(long, value_parser = crate::choice_arg::choice::<TransportKind>(), default_value_t = TransportKind::Iceoryx2)]
-    pub transport: TransportKind,
-    /// Zenoh: the endpoint the world server listens on, `tcp/ADDR:PORT` (default: a free
-    /// port on 127.0.0.1, which only this host can reach; `tcp/0.0.0.0:7447` accepts robots
-    /// from other hosts).
-    #[arg(long, value_name = "ENDPOINT")]
-    pub listen: Option<String>,
-    /// Zenoh: robots (comma-separated indices) that this command does not start; each joins
-    /// from its host with `dme agent --connect ENDPOINT --run-id ID --robot I` (the
-    /// command prints them, with the run id) and the episode starts when all have joined.
-    #[arg(long, value_delimiter = ',', value_name = "LIST")]
-    pub remote_robots: Vec<u32>,
+    /// Transport: iceoryx2 or zenoh, and for zenoh where to listen and who joins by hand.
+    #[command(flatten)]
+    pub net: crate::transport_args::TransportArgs,
     /// Actor checkpoint directory for learned policies (default: the shipped one,
     /// assets/checkpoints/POLICY under the current directory, else in the source tree the
     /// binary was built from).
@@ -171,7 +160,7 @@ fn parse_fault(s: &str) -> Result<FaultSpec, String> {
 impl EpisodeArgs {
     /// The run configuration these arguments describe.
     pub fn to_config(&self) -> RunConfig {
-        RunConfig {
+        let mut cfg = RunConfig {
             map: self.map.clone(),
             robots: self.robots,
             policy: self.policy,
@@ -197,9 +186,6 @@ impl EpisodeArgs {
             plan: self.plan,
             agent_timeout_ms: self.agent_timeout_ms,
             spin_us: self.spin_us,
-            transport: self.transport,
-            listen: self.listen.clone(),
-            remote_robots: self.remote_robots.clone(),
             checkpoint: self
                 .checkpoint
                 .clone()
@@ -209,7 +195,9 @@ impl EpisodeArgs {
             fault: self.fault,
             episode: self.episode,
             ..RunConfig::default()
-        }
+        };
+        self.net.apply(&mut cfg);
+        cfg
     }
 }
 

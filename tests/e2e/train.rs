@@ -24,8 +24,22 @@ fn train(run: &TestRun, out: &Path, extra: &[&str]) {
 
 /// A tiny training run on the maps distribution `maps` with `eval_maps` validation maps.
 fn train_on(run: &TestRun, out: &Path, maps: &str, eval_maps: u32, extra: &[&str]) {
-    let status = dme()
-        .args(["train", "--quiet", "--run-id", &run.id, "--out"])
+    let status = train_command(run, out, maps, eval_maps, extra)
+        .status()
+        .expect("dme train runs");
+    assert!(status.success(), "dme train {extra:?} failed");
+}
+
+/// The command of a tiny training run (see [`train_on`]).
+pub fn train_command(
+    run: &TestRun,
+    out: &Path,
+    maps: &str,
+    eval_maps: u32,
+    extra: &[&str],
+) -> std::process::Command {
+    let mut cmd = dme();
+    cmd.args(["train", "--quiet", "--run-id", &run.id, "--out"])
         .arg(out)
         .args(["--maps", maps, "--max-rounds", "8", "--eval-every", "2"])
         .args(["--eval-maps", &eval_maps.to_string()])
@@ -40,14 +54,12 @@ fn train_on(run: &TestRun, out: &Path, maps: &str, eval_maps: u32, extra: &[&str
             "2",
         ])
         .args(SMALL_NET)
-        .args(extra)
-        .status()
-        .expect("dme train runs");
-    assert!(status.success(), "dme train {extra:?} failed");
+        .args(extra);
+    cmd
 }
 
 /// Every tensor of a safetensors file, by name.
-fn tensors(path: &Path) -> std::collections::BTreeMap<String, Vec<f32>> {
+pub fn tensors(path: &Path) -> std::collections::BTreeMap<String, Vec<f32>> {
     let map = candle_core::safetensors::load(path, &candle_core::Device::Cpu).expect("loads");
     map.into_iter()
         .map(|(k, v)| {
@@ -57,6 +69,24 @@ fn tensors(path: &Path) -> std::collections::BTreeMap<String, Vec<f32>> {
                     .and_then(|t| t.to_vec1::<f32>())
                     .expect("f32"),
             )
+        })
+        .collect()
+}
+
+/// The rows of `metrics.csv` in the training output `dir`, without the columns that time
+/// the run (updates per second, wall time).
+pub fn metrics_without_timings(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("metrics.csv"))
+        .expect("csv")
+        .lines()
+        .map(|l| {
+            let cols: Vec<&str> = l.split(',').collect();
+            cols.iter()
+                .enumerate()
+                .filter(|(i, _)| *i != 13 && *i != cols.len() - 1)
+                .map(|(_, c)| *c)
+                .collect::<Vec<_>>()
+                .join(",")
         })
         .collect()
 }
@@ -193,25 +223,9 @@ fn resuming_continues_bit_for_bit() {
         tensors(&split.join("best/actor.safetensors")),
         "the best actor differs after resume"
     );
-    let strip = |p: &Path| -> Vec<String> {
-        std::fs::read_to_string(p)
-            .expect("csv")
-            .lines()
-            .map(|l| {
-                // Drop timing columns (updates per second, wall time).
-                let cols: Vec<&str> = l.split(',').collect();
-                cols.iter()
-                    .enumerate()
-                    .filter(|(i, _)| *i != 13 && *i != cols.len() - 1)
-                    .map(|(_, c)| *c)
-                    .collect::<Vec<_>>()
-                    .join(",")
-            })
-            .collect()
-    };
     assert_eq!(
-        strip(&straight.join("metrics.csv")),
-        strip(&split.join("metrics.csv"))
+        metrics_without_timings(&straight),
+        metrics_without_timings(&split)
     );
     assert_eq!(
         std::fs::read_to_string(straight.join("eval.csv")).expect("eval"),

@@ -165,6 +165,64 @@ fn a_robot_started_by_hand_joins_with_dme_agent_connect() {
     );
 }
 
+/// See: issue 11. A training run over Zenoh, one of its robots started by hand (which
+/// asks the server for the actor's network description and the trainer for its weights),
+/// trains to the same weights, metrics and evaluations as over iceoryx2.
+#[test]
+fn training_over_zenoh_with_a_robot_joined_by_hand_matches_iceoryx2() {
+    use crate::train::{metrics_without_timings, tensors, train_command};
+    const MAPS: &str = "office:1-50:size=160x160";
+    let args = ["--episodes", "4"];
+    let run = TestRun::new("ztrs");
+    let shm = run.out.join("shm");
+    let status = train_command(&run, &shm, MAPS, 1, &args)
+        .status()
+        .expect("dme train runs");
+    assert!(status.success(), "dme train over iceoryx2 failed");
+    let zrun = TestRun::new("ztrz");
+    let z = zrun.out.join("zenoh");
+    let endpoint = shared::zlink::free_loopback_endpoint().expect("a free port");
+    let over_zenoh = [
+        "--transport",
+        "zenoh",
+        "--listen",
+        &endpoint,
+        "--remote-robots",
+        "1",
+    ];
+    let launcher = train_command(&zrun, &z, MAPS, 1, &[&args[..], &over_zenoh].concat())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("dme train starts");
+    let mut agent = dme();
+    agent.args(join_args(&endpoint, &zrun.id, "1"));
+    let agent = spawn_agent(agent).wait_with_output().expect("agent exits");
+    let out = launcher.wait_with_output().expect("launcher exits");
+    assert!(
+        out.status.success(),
+        "dme train over zenoh failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        agent.status.success(),
+        "the robot started by hand failed: {}",
+        String::from_utf8_lossy(&agent.stderr)
+    );
+    let updates: u64 = metrics_without_timings(&z)
+        .last()
+        .and_then(|l| l.split(',').nth(12)?.parse().ok())
+        .expect("updates_total");
+    assert!(updates > 0, "no MADDPG update ran over zenoh");
+    assert_eq!(metrics_without_timings(&shm), metrics_without_timings(&z));
+    for f in ["checkpoint/trainer.safetensors", "best/actor.safetensors"] {
+        assert_eq!(tensors(&shm.join(f)), tensors(&z.join(f)), "{f} differs");
+    }
+    assert_eq!(
+        std::fs::read_to_string(shm.join("eval.csv")).expect("eval"),
+        std::fs::read_to_string(z.join("eval.csv")).expect("eval")
+    );
+}
+
 /// The world server's host and three robot hosts, or `None` (with the reason printed)
 /// where network namespaces cannot be made.
 fn hosts() -> Option<Hosts> {

@@ -9,7 +9,6 @@
 
 use crate::checkpoint::{CheckpointExtra, read_meta};
 use crate::config::TrainConfig;
-use crate::ipc::TrainerPorts;
 use crate::link::{Segment, TeamLink};
 use crate::maddpg::{Maddpg, UpdateStats};
 use crate::replay::{EpisodeRecord, ReplayBuffer, ReplaySpec, StepRecord};
@@ -625,10 +624,9 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
         } else {
             1
         };
-    let ports = TrainerPorts::open(&args.run_id, n_params)?;
-    ports.wait_for_robots(n, ROBOTS_TIMEOUT)?;
+    let ports = crate::link::open(&args.run_id, &cfg, n_params, ROBOTS_TIMEOUT)?;
     let mut lp = Loop {
-        ports: Box::new(ports),
+        ports,
         maddpg,
         replay,
         state,

@@ -216,6 +216,11 @@ pub struct TrainArgs {
     /// channel).
     #[arg(long, value_enum, default_value_t = Ablation::None)]
     pub ablation: Ablation,
+    /// Transport: iceoryx2 or zenoh (the trainer and every robot over TCP; robots may
+    /// join from other hosts). With --resume, the run continues on the transport given
+    /// here. Same results either way.
+    #[command(flatten)]
+    pub net_args: crate::transport_args::TransportArgs,
     /// Run id (selects the iceoryx2 prefix); defaults to a fresh unique id.
     #[arg(long)]
     pub run_id: Option<String>,
@@ -354,7 +359,7 @@ impl TrainArgs {
     fn setup(&self, out: &Path) -> Result<TrainSetup> {
         let TrainSchedule::Rounds = self.schedule;
         let dist = parse_maps(&self.maps)?;
-        let run = RunConfig {
+        let mut run = RunConfig {
             map: dist.spec_for(self.seed, 0).0,
             robots: self.robots,
             policy: self.policy.policy(),
@@ -370,6 +375,7 @@ impl TrainArgs {
             reward_distance: self.w2,
             ..RunConfig::default()
         };
+        self.net_args.apply(&mut run);
         run.validate()?;
         let kind = self.policy;
         let mut net = NetConfig::new(kind);
@@ -549,7 +555,10 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         args.rerun_evals,
     )?;
     let setup = if let Some(dir) = &args.resume {
-        resume_setup(dir, args.episodes)?
+        let mut setup = resume_setup(dir, args.episodes)?;
+        args.net_args.apply(&mut setup.run);
+        setup.run.validate()?;
+        setup
     } else {
         let unix = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)

@@ -1,0 +1,105 @@
+//! A session joined to a run from outside the world server: a robot or the trainer, on
+//! this host or another. It connects to the server's endpoint, listens on one of its own
+//! (so that teammates, which learn its address by gossip, reach it directly), asks the
+//! server for what a process without the run directory needs, and waits until the ports
+//! it publishes on are reachable.
+
+use super::{ZenohError, check_endpoint, key, open};
+use crate::config::RunConfig;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// Longest wait for the server, and for the processes a publisher must reach.
+pub const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// A session joined to a run: connected to the server's endpoint, listening on its own.
+pub struct Joined {
+    /// The session.
+    pub session: zenoh::Session,
+    /// The run it joined.
+    pub run_id: String,
+}
+
+impl Joined {
+    /// Connects to `connect` (the server's `tcp/HOST:PORT`) and listens on `listen`
+    /// (default: an ephemeral port on loopback when the server is on loopback, else on
+    /// every interface).
+    pub fn open(run_id: &str, connect: &str, listen: Option<&str>) -> Result<Self, ZenohError> {
+        check_endpoint(connect)?;
+        let listen = listen.map_or_else(
+            || {
+                if connect.starts_with("tcp/127.") || connect.starts_with("tcp/localhost:") {
+                    "tcp/127.0.0.1:0".to_string()
+                } else {
+                    "tcp/0.0.0.0:0".to_string()
+                }
+            },
+            str::to_string,
+        );
+        let session = open(&[listen], &[connect.to_string()])?;
+        Ok(Self {
+            session,
+            run_id: run_id.to_string(),
+        })
+    }
+
+    /// The bytes the world server's queryable `name` answers with, asked until it answers
+    /// (the server may still be starting) or [`JOIN_TIMEOUT`] passes.
+    pub fn fetch(&self, name: &str) -> Result<Vec<u8>, ZenohError> {
+        let t0 = Instant::now();
+        let k = key(&self.run_id, name);
+        while t0.elapsed() < JOIN_TIMEOUT {
+            let replies = self
+                .session
+                .get(&k)
+                .timeout(Duration::from_secs(2))
+                .wait()
+                .map_err(|e| ZenohError::new(format!("asking for the run's {name}"), e))?;
+            while let Ok(reply) = replies.recv() {
+                if let Ok(sample) = reply.result() {
+                    return Ok(sample.payload().to_bytes().into_owned());
+                }
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Err(ZenohError::new(
+            format!("asking for the run's {name}"),
+            format!(
+                "no world server of run {} answered within {JOIN_TIMEOUT:?}",
+                self.run_id
+            ),
+        ))
+    }
+
+    /// The run's configuration, asked of the world server (processes on another host have
+    /// no run directory).
+    pub fn fetch_config(&self) -> Result<RunConfig, ZenohError> {
+        let bytes = self.fetch(super::CONFIG)?;
+        serde_json::from_slice(&bytes)
+            .map_err(|e| ZenohError::new("reading the server's run configuration", e))
+    }
+}
+
+/// Waits until `publisher` reaches a subscriber (`what`, for the error), since Zenoh keeps
+/// nothing for subscribers that come later; `t0` starts the [`JOIN_TIMEOUT`].
+pub fn wait_matching(
+    publisher: &zenoh::pubsub::Publisher<'_>,
+    what: &str,
+    t0: Instant,
+) -> Result<(), ZenohError> {
+    while !publisher
+        .matching_status()
+        .wait()
+        .map_err(|e| ZenohError::new("checking who is reachable", e))?
+        .matching()
+    {
+        if t0.elapsed() > JOIN_TIMEOUT {
+            return Err(ZenohError::new(
+                format!("reaching {what}"),
+                format!("not reachable within {JOIN_TIMEOUT:?}"),
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    Ok(())
+}
