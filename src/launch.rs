@@ -247,6 +247,21 @@ fn with_endpoint(cfg: &RunConfig) -> Result<RunConfig> {
     Ok(cfg)
 }
 
+/// The secret of a run over Zenoh, kept in its run directory `dir` for the processes the
+/// launcher starts: the one [`shared::zlink::SECRET_ENV`] gives (then `true`), else a new
+/// one. `None` for runs over iceoryx2.
+fn run_secret(cfg: &RunConfig, dir: &Path) -> Result<Option<(shared::zlink::Secret, bool)>> {
+    if cfg.transport != shared::config::TransportKind::Zenoh {
+        return Ok(None);
+    }
+    let (secret, given) = match shared::zlink::Secret::from_env()? {
+        Some(s) => (s, true),
+        None => (shared::zlink::Secret::generate()?, false),
+    };
+    secret.write_into(dir)?;
+    Ok(Some((secret, given)))
+}
+
 fn role_command(exe: &Path, role: &str, run_id: &str) -> Command {
     let mut cmd = Command::new(exe);
     cmd.arg(role).arg("--run-id").arg(run_id);
@@ -277,6 +292,7 @@ impl Run {
         let started = (|| -> Result<Self> {
             let cfg = &with_endpoint(cfg)?;
             cfg.write(&config_path(run_id))?;
+            let secret = run_secret(cfg, &dir)?;
             extra_files(&dir)?;
             let exe = role_executable()?;
             let server = role_command(&exe, "__server", run_id)
@@ -302,8 +318,14 @@ impl Run {
                         Some(port) => format!("tcp/THIS-HOST-ADDRESS:{port}"),
                         None => endpoint.to_string(),
                     };
+                    let secret = match &secret {
+                        Some((_, true)) => format!("\"${}\"", shared::zlink::SECRET_ENV),
+                        Some((s, false)) => s.reveal().to_string(),
+                        None => String::new(),
+                    };
                     eprintln!(
-                        "dme: robot {i} joins from its host with: dme agent --connect {endpoint} --run-id {run_id} --robot {i}"
+                        "dme: robot {i} joins from its host with: {}={secret} dme agent --connect {endpoint} --run-id {run_id} --robot {i}",
+                        shared::zlink::SECRET_ENV
                     );
                     continue;
                 }

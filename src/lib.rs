@@ -93,6 +93,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     // iceoryx2 warns on stderr when it cleans up a node that died before writing its
     // details; keep such noise off the terminal unless IOX2_LOG_LEVEL asks for it.
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    // Zenoh logs nothing unless RUST_LOG asks for it (`RUST_LOG=zenoh=debug dme agent ...`
+    // shows on stdout why a link across hosts does not come up; it also shows the secret).
+    zenoh::try_init_log_from_env();
     match cli.command {
         Command::Explore(args) => cmd::explore::run(&args),
         Command::Train(args) => cmd::train::run(&args),

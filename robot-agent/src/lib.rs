@@ -36,9 +36,14 @@ pub struct AgentArgs {
     pub server_pid: Option<u32>,
     /// Join a run over Zenoh whose world server listens on this endpoint
     /// (`tcp/ADDR:PORT`, the server's `--listen`); the configuration comes from the server,
-    /// so no run directory is needed on this host.
+    /// so no run directory is needed on this host. The run's secret comes from the
+    /// environment variable DME_RUN_SECRET (the launcher prints it with the join command).
     #[arg(long, value_name = "ENDPOINT")]
     pub connect: Option<String>,
+    /// With `--connect`: seconds to wait for the world server to answer (it may still be
+    /// starting).
+    #[arg(long, value_name = "SECONDS", default_value_t = shared::zlink::JOIN_TIMEOUT.as_secs(), requires = "connect")]
+    pub join_timeout_s: u64,
     /// With `--connect`: the endpoint this robot listens on for its teammates' messages
     /// (default: an ephemeral port on every interface, or on loopback when the server is on
     /// loopback).
@@ -180,7 +185,19 @@ fn serve_zenoh(args: &AgentArgs, cfg: RunConfig, joined: zlink::Joined) -> Resul
 /// Runs a robot process until the server shuts the run down or goes away.
 pub fn run(args: &AgentArgs) -> Result<()> {
     if let Some(connect) = &args.connect {
-        let joined = zlink::Joined::open(&args.run_id, connect, args.listen.as_deref())?;
+        let secret = shared::zlink::Secret::from_env()?.with_context(|| {
+            format!(
+                "a robot that joins a run needs the run's secret in {} (the launcher prints it with the join command)",
+                shared::zlink::SECRET_ENV
+            )
+        })?;
+        let joined = zlink::Joined::open(
+            &args.run_id,
+            connect,
+            args.listen.as_deref(),
+            &secret,
+            Duration::from_secs(args.join_timeout_s),
+        )?;
         let cfg = joined.fetch_config()?;
         cfg.validate()
             .context("the world server's run configuration")?;
@@ -199,7 +216,16 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             .listen
             .clone()
             .context("a run over zenoh names the server's endpoint (listen)")?;
-        let joined = zlink::Joined::open(&args.run_id, &connect, None)?;
+        let secret = shared::zlink::Secret::read_from(std::path::Path::new(
+            &shared::rundir::run_dir(&args.run_id),
+        ))?;
+        let joined = zlink::Joined::open(
+            &args.run_id,
+            &connect,
+            None,
+            &secret,
+            shared::zlink::JOIN_TIMEOUT,
+        )?;
         return serve_zenoh(args, cfg, joined);
     }
     let n = check_robot(args, &cfg)?;

@@ -87,7 +87,9 @@ impl ZenohAgent {
         n_robots: usize,
         agent_timeout: Duration,
     ) -> Result<Self> {
-        let Joined { session, run_id } = joined;
+        let Joined {
+            session, run_id, ..
+        } = joined;
         let publisher = |name: String| {
             session
                 .declare_publisher(key(&run_id, &name))

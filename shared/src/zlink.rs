@@ -44,7 +44,9 @@ pub const TO_TRAINER: &str = "to-trainer";
 pub const HAVE: &str = "have";
 
 mod join;
+mod secret;
 pub use join::{JOIN_TIMEOUT, Joined, wait_matching};
+pub use secret::{MIN_SECRET_LEN, SECRET_ENV, SECRET_FILE, Secret};
 
 /// A Zenoh session could not be configured, opened or used.
 #[derive(Debug, thiserror::Error)]
@@ -114,15 +116,22 @@ pub const DROP_WAIT_US: u64 = 250_000;
 
 /// Opens a peer session that listens on `listen` and connects to `connect` (each a
 /// `tcp/HOST:PORT` endpoint): no multicast scouting, gossip to find teammates, frames
-/// bounded by [`MAX_FRAME_BYTES`], quick reconnection attempts while the server starts, and
-/// [`LEASE_MS`] and [`BLOCK_CLOSE_US`] to notice a host that went away.
-pub fn open(listen: &[String], connect: &[String]) -> Result<zenoh::Session, ZenohError> {
+/// bounded by [`MAX_FRAME_BYTES`], quick reconnection attempts while the server starts,
+/// [`LEASE_MS`] and [`BLOCK_CLOSE_US`] to notice a host that went away, and links only
+/// with processes that present the run's `secret`.
+pub fn open(
+    listen: &[String],
+    connect: &[String],
+    secret: &Secret,
+) -> Result<zenoh::Session, ZenohError> {
     for e in listen.iter().chain(connect) {
         check_endpoint(e)?;
     }
     let list = |v: &[String]| {
         serde_json::to_string(v).map_err(|e| ZenohError::new("writing endpoints", e))
     };
+    // Zenoh reads the accepted secret from a file, while the session opens.
+    let dictionary = secret::Dictionary::write(secret)?;
     let json = format!(
         r#"{{
             mode: "peer",
@@ -133,9 +142,10 @@ pub fn open(listen: &[String], connect: &[String]) -> Result<zenoh::Session, Zen
             }},
             scouting: {{
                 multicast: {{ enabled: false }},
-                gossip: {{ enabled: true, multihop: false }},
+                gossip: {{ enabled: true, multihop: false, autoconnect_strategy: "greater-zid" }},
             }},
             transport: {{
+                auth: {auth},
                 link: {{
                     tx: {{
                         lease: {LEASE_MS},
@@ -153,6 +163,7 @@ pub fn open(listen: &[String], connect: &[String]) -> Result<zenoh::Session, Zen
         }}"#,
         listen = list(listen)?,
         connect = list(connect)?,
+        auth = secret.auth_json(dictionary.path())?,
     );
     let cfg = zenoh::Config::from_json5(&json)
         .map_err(|e| ZenohError::new("configuring a session", e))?;
@@ -290,6 +301,49 @@ mod tests {
     use crate::msg::WakeFlags;
     use crate::testing::fuzz_cases;
     use proptest::prelude::*;
+
+    /// See: issue 11. Only a process that presents the run's secret gets a link: one with
+    /// another secret, or with none at all, reaches nothing of the run.
+    #[test]
+    fn only_processes_with_the_run_secret_are_linked() {
+        let endpoint = free_loopback_endpoint().expect("a free port");
+        let secret = Secret::generate().expect("random");
+        let server = open(std::slice::from_ref(&endpoint), &[], &secret).expect("server");
+        let _probe = declare_probe(&server, "dme/t/probe/server").expect("probe");
+        let joiner = |s: &Secret| open(&[], std::slice::from_ref(&endpoint), s).expect("joins");
+        let reached = |session: &zenoh::Session| {
+            let t0 = std::time::Instant::now();
+            while t0.elapsed() < std::time::Duration::from_secs(3) {
+                if answers(session, "dme/t/probe/server") {
+                    return true;
+                }
+            }
+            false
+        };
+        let other = joiner(&Secret::generate().expect("random"));
+        assert!(
+            !reached(&other),
+            "a process with another secret reached the run"
+        );
+        let mut cfg = zenoh::Config::default();
+        cfg.insert_json5("mode", r#""peer""#).expect("mode");
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+            .expect("scouting");
+        cfg.insert_json5(
+            "connect/endpoints",
+            &serde_json::to_string(&[&endpoint]).expect("json"),
+        )
+        .expect("endpoints");
+        let bare = zenoh::open(cfg).wait().expect("a session without a secret");
+        assert!(
+            !reached(&bare),
+            "a process without a secret reached the run"
+        );
+        assert!(
+            reached(&joiner(&secret)),
+            "a process with the secret did not"
+        );
+    }
 
     #[test]
     fn endpoints_must_be_tcp_host_port() {

@@ -74,7 +74,9 @@ impl ZenohServer {
             .listen
             .clone()
             .context("a run over zenoh needs the endpoint the server listens on")?;
-        let session = zlink::open(std::slice::from_ref(&listen), &[])?;
+        let secret =
+            zlink::Secret::read_from(std::path::Path::new(&shared::rundir::run_dir(run_id)))?;
+        let session = zlink::open(std::slice::from_ref(&listen), &[], &secret)?;
         let mut wake = Vec::with_capacity(n);
         for i in 0..n {
             wake.push(

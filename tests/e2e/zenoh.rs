@@ -13,6 +13,9 @@ use std::time::{Duration, Instant};
 /// A small generated map so the runs stay quick.
 const SMALL: &str = "gen:office:seed=3:size=120x120";
 
+/// The run secret of the tests whose launcher and robots get it from the environment.
+const SECRET: &str = "e2e-test-secret-0123456789";
+
 fn same(a: &EpisodeResult, b: &EpisodeResult, what: &str) {
     assert_eq!(
         comparable(a).expect("serialises"),
@@ -108,13 +111,35 @@ fn spawn_agent(mut cmd: std::process::Command) -> Child {
         .expect("dme agent starts")
 }
 
+/// The secret in the join command a launcher printed on `stderr`, and the lines it read.
+fn printed_secret(stderr: &mut impl std::io::BufRead) -> (String, String) {
+    let mut seen = String::new();
+    let mut line = String::new();
+    while stderr.read_line(&mut line).expect("launcher's stderr") > 0 {
+        seen.push_str(&line);
+        if let Some(rest) = line
+            .split(&format!("{}=", shared::zlink::SECRET_ENV))
+            .nth(1)
+        {
+            let secret = rest
+                .split_whitespace()
+                .next()
+                .expect("a secret")
+                .to_string();
+            return (secret, seen);
+        }
+        line.clear();
+    }
+    panic!("the launcher printed no join command: {seen}");
+}
+
 #[test]
 fn a_robot_started_by_hand_joins_with_dme_agent_connect() {
     let base = ["--map", SMALL, "--policy", "nf", "--seed", "8"];
     let shm = TestRun::new("zhi").explore_ok(&base);
     let run = TestRun::new("zhand");
     let endpoint = shared::zlink::free_loopback_endpoint().expect("a free port");
-    let launcher = run
+    let mut launcher = run
         .explore_command(
             &[
                 &base[..],
@@ -129,34 +154,62 @@ fn a_robot_started_by_hand_joins_with_dme_agent_connect() {
             ]
             .concat(),
         )
+        .env_remove(shared::zlink::SECRET_ENV)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("dme explore starts");
-    // Robot 0 is the launcher's: a second robot 0 is refused, and the run is unharmed.
-    let twin = dme()
-        .args(join_args(&endpoint, &run.id, "0"))
-        .output()
-        .expect("dme agent runs");
-    assert!(!twin.status.success());
-    let said = String::from_utf8_lossy(&twin.stderr);
+    let mut stderr = std::io::BufReader::new(launcher.stderr.take().expect("piped"));
+    let (secret, mut said_by_launcher) = printed_secret(&mut stderr);
+    assert!(
+        said_by_launcher.contains(&format!(
+            "{}={secret} dme agent --connect {endpoint} --run-id {} --robot 1",
+            shared::zlink::SECRET_ENV,
+            run.id
+        )),
+        "the launcher prints the command that joins: {said_by_launcher}"
+    );
+    let refused = |secret: Option<&str>, robot: &str, extra: &[&str]| -> String {
+        let mut cmd = dme();
+        cmd.args(join_args(&endpoint, &run.id, robot)).args(extra);
+        match secret {
+            Some(s) => cmd.env(shared::zlink::SECRET_ENV, s),
+            None => cmd.env_remove(shared::zlink::SECRET_ENV),
+        };
+        let out = cmd.output().expect("dme agent runs");
+        assert!(
+            !out.status.success(),
+            "robot {robot} with secret {secret:?} joined"
+        );
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    // Without the secret, or with another one, nobody joins, and the run is unharmed.
+    let said = refused(None, "1", &[]);
+    assert!(said.contains(shared::zlink::SECRET_ENV), "{said}");
+    let said = refused(
+        Some("not-the-run-secret-at-all"),
+        "1",
+        &["--join-timeout-s", "3"],
+    );
+    assert!(said.contains("answered within 3s"), "{said}");
+    // Robot 0 is the launcher's: a second robot 0 is refused.
+    let said = refused(Some(&secret), "0", &[]);
     assert!(said.contains("started by the run's launcher"), "{said}");
     let mut agent = dme();
-    agent.args(join_args(&endpoint, &run.id, "1"));
+    agent
+        .args(join_args(&endpoint, &run.id, "1"))
+        .env(shared::zlink::SECRET_ENV, &secret);
     let agent = spawn_agent(agent).wait_with_output().expect("agent exits");
+    std::io::Read::read_to_string(&mut stderr, &mut said_by_launcher).expect("stderr");
     let out = launcher.wait_with_output().expect("launcher exits");
     assert!(
         agent.status.success(),
         "the robot started by hand failed: {}",
         String::from_utf8_lossy(&agent.stderr)
     );
-    let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
-        stderr.contains(&format!(
-            "dme agent --connect {endpoint} --run-id {} --robot 1",
-            run.id
-        )),
-        "the launcher prints the command that joins: {stderr}"
+        out.status.success(),
+        "the launcher failed: {said_by_launcher}"
     );
     same(
         &shm,
@@ -191,11 +244,14 @@ fn training_over_zenoh_with_a_robot_joined_by_hand_matches_iceoryx2() {
         "1",
     ];
     let launcher = train_command(&zrun, &z, MAPS, 1, &[&args[..], &over_zenoh].concat())
+        .env(shared::zlink::SECRET_ENV, SECRET)
         .stderr(Stdio::piped())
         .spawn()
         .expect("dme train starts");
     let mut agent = dme();
-    agent.args(join_args(&endpoint, &zrun.id, "1"));
+    agent
+        .args(join_args(&endpoint, &zrun.id, "1"))
+        .env(shared::zlink::SECRET_ENV, SECRET);
     let agent = spawn_agent(agent).wait_with_output().expect("agent exits");
     let out = launcher.wait_with_output().expect("launcher exits");
     assert!(
@@ -259,6 +315,7 @@ fn start_across(h: &Hosts, run: &TestRun, args: &[&str]) -> (Child, Vec<Child>) 
     );
     launcher
         .args(args)
+        .env(shared::zlink::SECRET_ENV, SECRET)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     let launcher = launcher.spawn().expect("dme explore starts");
@@ -267,7 +324,9 @@ fn start_across(h: &Hosts, run: &TestRun, args: &[&str]) -> (Child, Vec<Child>) 
         .enumerate()
         .map(|(i, node)| {
             let robot = i.to_string();
-            spawn_agent(h.dme(node, &join_args(&endpoint, &run.id, &robot)))
+            let mut agent = h.dme(node, &join_args(&endpoint, &run.id, &robot));
+            agent.env(shared::zlink::SECRET_ENV, SECRET);
+            spawn_agent(agent)
         })
         .collect();
     (launcher, agents)

@@ -60,7 +60,9 @@ impl ZenohTeam {
     /// `max_rounds` rounds) in the joined session, and waits until the server hears its
     /// readiness.
     pub fn open(joined: Joined, n: usize, max_rounds: u32) -> Result<Self, ZenohError> {
-        let Joined { session, run_id } = joined;
+        let Joined {
+            session, run_id, ..
+        } = joined;
         let prefix = key(&run_id, &format!("{}/", zlink::TO_TRAINER));
         let inbox = session
             .declare_subscriber(format!("{prefix}**"))

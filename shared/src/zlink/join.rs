@@ -4,7 +4,7 @@
 //! server for what a process without the run directory needs, and waits until the ports
 //! it publishes on are reachable.
 
-use super::{ZenohError, check_endpoint, key, open};
+use super::{Secret, ZenohError, check_endpoint, key, open};
 use crate::config::RunConfig;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
@@ -18,13 +18,22 @@ pub struct Joined {
     pub session: zenoh::Session,
     /// The run it joined.
     pub run_id: String,
+    /// Longest wait for the server's answers.
+    pub timeout: Duration,
 }
 
 impl Joined {
     /// Connects to `connect` (the server's `tcp/HOST:PORT`) and listens on `listen`
     /// (default: an ephemeral port on loopback when the server is on loopback, else on
-    /// every interface).
-    pub fn open(run_id: &str, connect: &str, listen: Option<&str>) -> Result<Self, ZenohError> {
+    /// every interface), with the run's `secret`; waits at most `timeout` for the server's
+    /// answers.
+    pub fn open(
+        run_id: &str,
+        connect: &str,
+        listen: Option<&str>,
+        secret: &Secret,
+        timeout: Duration,
+    ) -> Result<Self, ZenohError> {
         check_endpoint(connect)?;
         let listen = listen.map_or_else(
             || {
@@ -36,19 +45,20 @@ impl Joined {
             },
             str::to_string,
         );
-        let session = open(&[listen], &[connect.to_string()])?;
+        let session = open(&[listen], &[connect.to_string()], secret)?;
         Ok(Self {
             session,
             run_id: run_id.to_string(),
+            timeout,
         })
     }
 
     /// The bytes the world server's queryable `name` answers with, asked until it answers
-    /// (the server may still be starting) or [`JOIN_TIMEOUT`] passes.
+    /// (the server may still be starting) or the join's timeout passes.
     pub fn fetch(&self, name: &str) -> Result<Vec<u8>, ZenohError> {
         let t0 = Instant::now();
         let k = key(&self.run_id, name);
-        while t0.elapsed() < JOIN_TIMEOUT {
+        while t0.elapsed() < self.timeout {
             let replies = self
                 .session
                 .get(&k)
@@ -65,8 +75,10 @@ impl Joined {
         Err(ZenohError::new(
             format!("asking for the run's {name}"),
             format!(
-                "no world server of run {} answered within {JOIN_TIMEOUT:?}",
-                self.run_id
+                "no world server of run {} answered within {:?} (is it running, listening on an address this host reaches, and is {} the run's secret?)",
+                self.run_id,
+                self.timeout,
+                super::SECRET_ENV
             ),
         ))
     }

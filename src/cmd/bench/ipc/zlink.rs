@@ -54,19 +54,26 @@ fn subscriber(s: &::zenoh::Session, k: String) -> Result<Sub> {
 /// peers of row `spec`.
 fn listen(spec: &RowSpec<'_>) -> Result<::zenoh::Session> {
     let endpoint = shared::zlink::free_loopback_endpoint()?;
-    let session = shared::zlink::open(std::slice::from_ref(&endpoint), &[])?;
+    let secret = shared::zlink::Secret::generate()?;
+    let session = shared::zlink::open(std::slice::from_ref(&endpoint), &[], &secret)?;
     let file = endpoint_file(spec.run_id, &spec.group);
-    std::fs::write(&file, &endpoint).with_context(|| format!("writing {file}"))?;
+    // The endpoint, then the secret (the run directory is its user's only).
+    std::fs::write(&file, format!("{endpoint}\n{}", secret.reveal()))
+        .with_context(|| format!("writing {file}"))?;
     Ok(session)
 }
 
 /// A peer's session, connected to the benchmark process of its row.
 fn connect(args: &BenchPeerArgs) -> Result<::zenoh::Session> {
     let file = endpoint_file(&args.run_id, &args.group);
-    let endpoint = std::fs::read_to_string(&file).with_context(|| format!("reading {file}"))?;
+    let text = std::fs::read_to_string(&file).with_context(|| format!("reading {file}"))?;
+    let (endpoint, secret) = text
+        .split_once('\n')
+        .with_context(|| format!("{file}: expected the endpoint, then the secret"))?;
     Ok(shared::zlink::open(
         &["tcp/127.0.0.1:0".to_string()],
-        &[endpoint],
+        &[endpoint.to_string()],
+        &shared::zlink::Secret::new(secret)?,
     )?)
 }
 
