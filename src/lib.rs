@@ -8,6 +8,7 @@ pub mod cmd;
 pub mod episode;
 pub mod launch;
 pub mod loopback;
+pub mod netns;
 pub mod plot;
 pub mod recording;
 pub mod stats;

@@ -6,7 +6,6 @@
 mod comm;
 mod explore;
 mod faults;
-mod netns;
 #[cfg(feature = "rerun")]
 mod rerun;
 mod smoke;

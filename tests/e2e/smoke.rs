@@ -209,4 +209,29 @@ fn benches_run_quick_and_write_json() {
         .filter_map(|r| r["transport"].as_str())
         .collect();
     assert!(transports.contains(&"iceoryx2") && transports.contains(&"uds-bincode"));
+    // Across namespaces, the link carried at least the frames themselves, per round trip
+    // (or the rows say why they were skipped).
+    let across: Vec<&serde_json::Value> = ipc["tick"]
+        .as_array()
+        .expect("rows")
+        .iter()
+        .filter(|r| r["transport"] == "zenoh-netns")
+        .collect();
+    if across.is_empty() {
+        let skipped = ipc["skipped"].to_string();
+        assert!(skipped.contains("zenoh-netns"), "{skipped}");
+    }
+    for r in across {
+        let n = r["robots"].as_f64().expect("N");
+        let out = r["link"]["out_per_round"].as_f64().expect("link bytes out");
+        let back = r["link"]["in_per_round"].as_f64().expect("link bytes in");
+        assert!(
+            out >= n * r["wake_bytes"].as_f64().expect("wake bytes"),
+            "{r}"
+        );
+        assert!(
+            back >= n * r["intent_bytes"].as_f64().expect("intent bytes"),
+            "{r}"
+        );
+    }
 }

@@ -2,9 +2,9 @@
 //! hand with `dme agent --connect`, hosts in their own network namespaces, packet loss, and
 //! a host that goes away mid-episode.
 
-use crate::netns::Hosts;
 use crate::util::{TestRun, dme, parse_result};
 use dme::loopback::comparable;
+use dme::netns::Hosts;
 use shared::metrics::EpisodeResult;
 use shared::msg::RobotId;
 use std::process::{Child, Stdio};
@@ -291,10 +291,18 @@ fn hosts() -> Option<Hosts> {
     }
 }
 
+/// `dme ARGS` run on host `node`.
+fn dme_on(h: &Hosts, node: &str, args: &[&str]) -> std::process::Command {
+    let mut cmd = h.command(node, std::path::Path::new(env!("CARGO_BIN_EXE_dme")));
+    cmd.args(args).env_remove("IOX2_LOG_LEVEL");
+    cmd
+}
+
 /// Starts a 3-robot run on host `server` whose robots each join from their own host.
 fn start_across(h: &Hosts, run: &TestRun, args: &[&str]) -> (Child, Vec<Child>) {
-    let endpoint = format!("tcp/{}:7447", h.addr("server"));
-    let mut launcher = h.dme(
+    let endpoint = format!("tcp/{}:7447", h.addr("server").expect("a host"));
+    let mut launcher = dme_on(
+        h,
         "server",
         &[
             "explore",
@@ -324,7 +332,7 @@ fn start_across(h: &Hosts, run: &TestRun, args: &[&str]) -> (Child, Vec<Child>) 
         .enumerate()
         .map(|(i, node)| {
             let robot = i.to_string();
-            let mut agent = h.dme(node, &join_args(&endpoint, &run.id, &robot));
+            let mut agent = dme_on(h, node, &join_args(&endpoint, &run.id, &robot));
             agent.env(shared::zlink::SECRET_ENV, SECRET);
             spawn_agent(agent)
         })
@@ -353,8 +361,11 @@ fn robots_on_their_own_hosts_reach_95_percent_with_the_iceoryx2_result() {
     same(&shm, &r, "across hosts");
     // Maps go from robot to robot: the server's host sends and receives far less than the
     // robots' map messages, which all crossed the bridge between robot hosts.
-    let server = h.sent_bytes("server");
-    let robots: u64 = ["r0", "r1", "r2"].iter().map(|n| h.sent_bytes(n)).sum();
+    let server = h.sent_bytes("server").expect("counter");
+    let robots: u64 = ["r0", "r1", "r2"]
+        .iter()
+        .map(|n| h.sent_bytes(n).expect("counter"))
+        .sum();
     assert!(r.bytes_map > 1_000_000, "maps exchanged: {}", r.bytes_map);
     assert!(
         robots >= r.bytes_map,
@@ -386,7 +397,7 @@ fn lost_packets_change_nothing_and_a_host_that_goes_away_is_a_failed_robot() {
     for a in agents {
         a.wait_with_output().expect("agent exits");
     }
-    let dropped = h.dropped_packets();
+    let dropped = h.dropped_packets().expect("counters");
     // 2 % of some thousand packets: none dropped would mean the rule did nothing.
     assert!(!lossy || dropped > 0, "the fault dropped no packet");
     eprintln!("packets dropped on the bridge: {dropped}");
@@ -416,7 +427,7 @@ fn lost_packets_change_nothing_and_a_host_that_goes_away_is_a_failed_robot() {
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(500));
-    h.cut("r2");
+    h.cut("r2").expect("link down");
     let r = parse_result(
         &launcher.wait_with_output().expect("exits"),
         "the run that lost a host",

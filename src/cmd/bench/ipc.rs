@@ -15,6 +15,7 @@
 //! `report` turns histograms into rows, tables and JSON.
 
 mod content;
+mod hosts;
 mod iox;
 mod procs;
 pub(crate) mod report;
@@ -87,6 +88,9 @@ pub enum Transport {
     UdsBincode,
     /// Zenoh peer sessions over TCP loopback, with the run's byte frames.
     Zenoh,
+    /// The same, with the peers on a host of their own (a network namespace joined by a
+    /// bridge; root and `ip netns` only).
+    ZenohNetns,
 }
 
 impl Transport {
@@ -96,6 +100,7 @@ impl Transport {
             Transport::Iceoryx2 => "iceoryx2",
             Transport::UdsBincode => "uds-bincode",
             Transport::Zenoh => "zenoh",
+            Transport::ZenohNetns => "zenoh-netns",
         }
     }
 }
@@ -184,6 +189,10 @@ pub struct BenchIpcArgs {
     /// Skip the iceoryx2 busy-polling rows (each busy-polling process burns a core)
     #[arg(long)]
     pub no_busy_poll: bool,
+    /// Skip the rows across hosts (zenoh-netns: the peers in a network namespace of their
+    /// own, which needs root and `ip netns`; skipped with the reason where unavailable)
+    #[arg(long)]
+    pub no_netns: bool,
 }
 
 /// Arguments of the hidden peer role of the IPC benchmark (`dme __bench-peer`), started by
@@ -271,6 +280,8 @@ struct RowSpec<'a> {
     n_peers: usize,
     /// Peer message size (peer rows).
     bytes: usize,
+    /// The peers' host (rows across hosts).
+    hosts: Option<&'a hosts::BenchHosts>,
 }
 
 impl RowSpec<'_> {
@@ -288,6 +299,15 @@ impl RowSpec<'_> {
 
     fn socket_path(&self) -> PathBuf {
         socket_path(self.run_id, &self.group)
+    }
+
+    /// The command that starts a peer: this executable, on the peers' host if the row has
+    /// one.
+    fn peer_command(&self) -> Result<std::process::Command> {
+        match self.hosts {
+            Some(h) => h.command(self.exe),
+            None => Ok(std::process::Command::new(self.exe)),
+        }
     }
 }
 
@@ -318,6 +338,8 @@ struct Plan {
     quick: bool,
     busy_poll: bool,
     cores: usize,
+    /// Why the rows across hosts are not measured (`None`: they are).
+    no_netns: Option<String>,
 }
 
 /// Whether busy-polling with N agents fits the machine: the server and every agent spin, so
@@ -362,6 +384,7 @@ impl Plan {
             quick: args.quick,
             busy_poll: !args.no_busy_poll,
             cores,
+            no_netns: args.no_netns.then(|| "skipped (--no-netns)".to_string()),
         })
     }
 
@@ -417,8 +440,15 @@ impl Plan {
                 wake: Wake::Blocking,
                 size: n,
             });
+            if self.no_netns.is_none() {
+                cases.push(Case {
+                    transport: Transport::ZenohNetns,
+                    wake: Wake::Blocking,
+                    size: n,
+                });
+            }
         }
-        let mut skipped = Vec::new();
+        let mut skipped = self.netns_note("tick");
         if !self.busy_poll {
             skipped.push("tick: iceoryx2 busy-poll skipped (--no-busy-poll)".to_string());
         } else if !too_many.is_empty() {
@@ -462,8 +492,15 @@ impl Plan {
                 wake: Wake::Blocking,
                 size: bytes,
             });
+            if self.no_netns.is_none() {
+                cases.push(Case {
+                    transport: Transport::ZenohNetns,
+                    wake: Wake::Blocking,
+                    size: bytes,
+                });
+            }
         }
-        let mut skipped = Vec::new();
+        let mut skipped = self.netns_note("peer");
         if !self.busy_poll {
             skipped.push("peer: iceoryx2 busy-poll skipped (--no-busy-poll)".to_string());
         } else if !busy {
@@ -474,6 +511,14 @@ impl Plan {
             ));
         }
         (cases, skipped)
+    }
+
+    /// Why `part`'s rows across hosts are not measured, if they are not.
+    fn netns_note(&self, part: &str) -> Vec<String> {
+        self.no_netns
+            .iter()
+            .map(|why| format!("{part}: zenoh-netns {why}"))
+            .collect()
     }
 
     /// The method notes printed with the tables and stored in the JSON.
@@ -533,6 +578,15 @@ impl Plan {
              header's fields, the slice), encoded and decoded inside the timed region; the \
              bytes columns count those frames, not Zenoh's own headers or TCP's."
                 .to_string(),
+            "zenoh-netns: the same, with the peers on a host of their own: a network \
+             namespace joined to this process's by a Linux bridge (veth pairs, no shaping). \
+             link out / link in: bytes the bridge carried per round trip towards the peers \
+             and back, over the measured iterations (Ethernet, IP, TCP and Zenoh headers, \
+             acknowledgements and keep-alives included). The bridge counts packets as the \
+             kernel hands them over, before segmentation (up to 64 kB each), so a physical \
+             1500-byte MTU link would add about 66 B of headers per 1448 B of payload to the \
+             large rows."
+                .to_string(),
             "ratio = uds-bincode p50 / this row's p50 within the same N or size (above 1: \
              faster than the baseline)."
                 .to_string(),
@@ -559,12 +613,23 @@ fn nanos(d: Duration) -> u64 {
 }
 
 /// Runs the warm-up and the measured rounds of `driver`, then finishes it.
-fn drive<D: Driver>(mut driver: D, counts: Counts) -> Result<(Measured, WireBytes)> {
+/// With `hosts`, also counts the bytes the bridge carried over the measured rounds.
+fn drive<D: Driver>(
+    mut driver: D,
+    counts: Counts,
+    hosts: Option<&hosts::BenchHosts>,
+) -> Result<(Measured, WireBytes, Option<hosts::LinkBytes>)> {
     let mut rtt = new_histogram()?;
     let mut one_way = new_histogram()?;
+    let mut first = None;
     for k in 0..counts.warmup + counts.iters {
         if crate::launch::interrupted() {
             bail!("interrupted");
+        }
+        if k == counts.warmup
+            && let Some(h) = hosts
+        {
+            first = Some(h.counters()?);
         }
         let seq = k + 1;
         driver.settle()?;
@@ -578,9 +643,13 @@ fn drive<D: Driver>(mut driver: D, counts: Counts) -> Result<(Measured, WireByte
             }
         }
     }
+    let link = match (hosts, first) {
+        (Some(h), Some(a)) => Some(hosts::BenchHosts::per_round(a, h.counters()?, counts.iters)),
+        _ => None,
+    };
     let wire = driver.wire_bytes();
     driver.finish()?;
-    Ok((Measured { rtt, one_way }, wire))
+    Ok((Measured { rtt, one_way }, wire, link))
 }
 
 /// What every row of a run shares.
@@ -589,6 +658,8 @@ struct Bench {
     exe: PathBuf,
     endpoint: iox::Endpoint,
     rows: usize,
+    /// The peers' host of the rows across hosts.
+    hosts: Option<hosts::BenchHosts>,
 }
 
 impl Bench {
@@ -606,6 +677,14 @@ impl Bench {
             wake: case.wake,
             n_peers,
             bytes: case.size,
+            hosts: match case.transport {
+                Transport::ZenohNetns => Some(
+                    self.hosts
+                        .as_ref()
+                        .context("a row across hosts without the peers' host")?,
+                ),
+                _ => None,
+            },
         };
         let socket = spec.socket_path();
         if socket.as_os_str().len() >= SUN_PATH_MAX {
@@ -617,10 +696,17 @@ impl Bench {
     fn tick_row(&mut self, case: Case, counts: Counts) -> Result<TickRow> {
         let group = self.next_group("t");
         let spec = self.spec(group, case, case.size)?;
-        let (measured, wire) = match case.transport {
-            Transport::Iceoryx2 => drive(iox::TickServer::start(&self.endpoint, &spec)?, counts)?,
-            Transport::UdsBincode => drive(uds::TickServer::start(&spec)?, counts)?,
-            Transport::Zenoh => drive(zlink::TickServer::start(&spec)?, counts)?,
+        let hosts = spec.hosts;
+        let (measured, wire, link) = match case.transport {
+            Transport::Iceoryx2 => drive(
+                iox::TickServer::start(&self.endpoint, &spec)?,
+                counts,
+                hosts,
+            )?,
+            Transport::UdsBincode => drive(uds::TickServer::start(&spec)?, counts, hosts)?,
+            Transport::Zenoh | Transport::ZenohNetns => {
+                drive(zlink::TickServer::start(&spec)?, counts, hosts)?
+            }
         };
         Ok(TickRow {
             transport: case.transport,
@@ -631,6 +717,7 @@ impl Bench {
             rtt: Latency::from_histogram(&measured.rtt),
             wake_bytes: wire.request,
             intent_bytes: wire.reply,
+            link,
             ratio_vs_baseline: None,
         })
     }
@@ -638,10 +725,15 @@ impl Bench {
     fn peer_row(&mut self, case: Case, counts: Counts) -> Result<PeerRow> {
         let group = self.next_group("p");
         let spec = self.spec(group, case, 1)?;
-        let (measured, wire) = match case.transport {
-            Transport::Iceoryx2 => drive(iox::MapSender::start(&self.endpoint, &spec)?, counts)?,
-            Transport::UdsBincode => drive(uds::MapSender::start(&spec)?, counts)?,
-            Transport::Zenoh => drive(zlink::MapSender::start(&spec)?, counts)?,
+        let hosts = spec.hosts;
+        let (measured, wire, link) = match case.transport {
+            Transport::Iceoryx2 => {
+                drive(iox::MapSender::start(&self.endpoint, &spec)?, counts, hosts)?
+            }
+            Transport::UdsBincode => drive(uds::MapSender::start(&spec)?, counts, hosts)?,
+            Transport::Zenoh | Transport::ZenohNetns => {
+                drive(zlink::MapSender::start(&spec)?, counts, hosts)?
+            }
         };
         let message_bytes = content::peer_message_bytes(case.size);
         let one_way = Latency::from_histogram(&measured.one_way);
@@ -651,6 +743,7 @@ impl Bench {
             bytes: case.size,
             message_bytes,
             wire_bytes: wire.request,
+            link,
             iterations: counts.iters,
             warmup: counts.warmup,
             rtt: Latency::from_histogram(&measured.rtt),
@@ -669,12 +762,13 @@ struct Results {
 }
 
 /// Measures every row of `plan`; everything it starts is stopped before it returns.
-fn measure(run_id: &str, plan: &Plan) -> Result<Results> {
+fn measure(run_id: &str, plan: &Plan, hosts: Option<hosts::BenchHosts>) -> Result<Results> {
     let mut bench = Bench {
         run_id: run_id.to_string(),
         exe: crate::launch::role_executable()?,
         endpoint: iox::Endpoint::create(run_id)?,
         rows: 0,
+        hosts,
     };
     let mut results = Results::default();
     if plan.tick {
@@ -735,10 +829,19 @@ pub fn run(args: &BenchIpcArgs) -> Result<()> {
     crate::launch::install_interrupt_handler()?;
     let started = Instant::now();
     let machine = report::describe_machine();
-    let plan = Plan::new(args, machine.nproc)?;
+    let mut plan = Plan::new(args, machine.nproc)?;
+    let hosts = if plan.no_netns.is_none() {
+        hosts::BenchHosts::create()
+            .inspect_err(|e| {
+                plan.no_netns = Some(format!("skipped: no network namespaces here ({e:#})"))
+            })
+            .ok()
+    } else {
+        None
+    };
     let run_id = crate::launch::new_run_id();
     crate::launch::claim_run_dir(&run_id)?;
-    let measured = measure(&run_id, &plan);
+    let measured = measure(&run_id, &plan, hosts);
     let measured = measured.map_err(|e| {
         // Ctrl-C also kills the peers, so the first error seen may be their loss; the
         // handler thread sets the flag a moment later.
@@ -832,7 +935,7 @@ pub fn peer(args: &BenchPeerArgs) -> Result<()> {
             PeerRole::TickAgent => uds::tick_agent(args),
             PeerRole::MapReceiver => uds::map_receiver(args),
         },
-        (Transport::Zenoh, Wake::Blocking) => match args.role {
+        (Transport::Zenoh | Transport::ZenohNetns, Wake::Blocking) => match args.role {
             PeerRole::TickAgent => zlink::tick_agent(args),
             PeerRole::MapReceiver => zlink::map_receiver(args),
         },

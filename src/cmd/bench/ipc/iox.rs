@@ -220,7 +220,7 @@ impl TickServer {
         let mut peers = Peers::default();
         for i in 0..n {
             peers.spawn(
-                spec.exe,
+                spec.peer_command()?,
                 &spec.peer_args(PeerRole::TickAgent, Transport::Iceoryx2, i),
                 format!("agent {i} (iceoryx2 {})", spec.wake.as_str()),
             )?;
@@ -510,7 +510,7 @@ impl MapSender {
             .context("creating listener ack-evt")?;
         let mut peers = Peers::default();
         peers.spawn(
-            spec.exe,
+            spec.peer_command()?,
             &spec.peer_args(PeerRole::MapReceiver, Transport::Iceoryx2, 0),
             format!("map receiver (iceoryx2 {})", spec.wake.as_str()),
         )?;

@@ -7,7 +7,6 @@
 
 use super::BenchPeerArgs;
 use anyhow::{Context, Result, bail};
-use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
@@ -94,9 +93,9 @@ pub struct Peers {
 }
 
 impl Peers {
-    /// Starts `exe __bench-peer <args>`; `label` names it in messages.
-    pub fn spawn(&mut self, exe: &Path, args: &BenchPeerArgs, label: String) -> Result<()> {
-        let mut cmd = Command::new(exe);
+    /// Starts `cmd __bench-peer <args>` (`cmd` runs the benchmark's executable); `label`
+    /// names it in messages.
+    pub fn spawn(&mut self, mut cmd: Command, args: &BenchPeerArgs, label: String) -> Result<()> {
         cmd.arg("__bench-peer").args(args.to_cli());
         if std::env::var_os("IOX2_LOG_LEVEL").is_none() {
             cmd.env("IOX2_LOG_LEVEL", "Error");

@@ -1,5 +1,6 @@
 //! Rows, latency statistics, ratios, tables and the JSON document of `dme bench ipc`.
 
+use super::hosts::LinkBytes;
 use super::{Transport, Wake};
 use hdrhistogram::Histogram;
 use serde::Serialize;
@@ -57,6 +58,8 @@ pub struct TickRow {
     pub wake_bytes: usize,
     /// Bytes of one intent on the wire.
     pub intent_bytes: usize,
+    /// Bytes the link carried per round trip (rows across hosts).
+    pub link: Option<LinkBytes>,
     /// Baseline p50 / this row's p50 (iceoryx2 rows only).
     pub ratio_vs_baseline: Option<f64>,
 }
@@ -74,6 +77,8 @@ pub struct PeerRow {
     pub message_bytes: usize,
     /// Bytes of one message on the wire (iceoryx2: header + slice; uds: whole frame).
     pub wire_bytes: usize,
+    /// Bytes the link carried per round trip (rows across hosts).
+    pub link: Option<LinkBytes>,
     /// Measured iterations.
     pub iterations: u64,
     /// Warm-up iterations (not recorded).
@@ -233,7 +238,9 @@ pub fn fill_ratios<R: Grouped>(rows: &mut [R]) {
             .find(|(g, _)| *g == row.group())
             .map(|&(_, p50)| p50);
         let r = match (row.transport(), base) {
-            (Transport::Iceoryx2 | Transport::Zenoh, Some(base)) => ratio(base, row.p50()),
+            (Transport::Iceoryx2 | Transport::Zenoh | Transport::ZenohNetns, Some(base)) => {
+                ratio(base, row.p50())
+            }
             _ => None,
         };
         row.set_ratio(r);
@@ -251,6 +258,14 @@ pub fn fmt_us(v: f64) -> String {
     }
 }
 
+/// Bytes the link carried per round trip, out/in (`-` on one host).
+fn fmt_link(l: Option<LinkBytes>) -> String {
+    l.map_or_else(
+        || "-".to_string(),
+        |l| format!("{:.0}/{:.0}", l.out_per_round, l.in_per_round),
+    )
+}
+
 fn fmt_ratio(r: Option<f64>) -> String {
     r.map_or_else(|| "-".to_string(), |r| format!("{r:.2}x"))
 }
@@ -260,13 +275,22 @@ pub fn tick_table(rows: &[TickRow]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<12} {:<10} {:>3} {:>6} {:>9} {:>9} {:>9} {:>9} {:>8}",
-        "transport", "wake", "N", "iters", "p50 us", "p99 us", "p99.9 us", "max us", "ratio"
+        "{:<12} {:<10} {:>3} {:>6} {:>9} {:>9} {:>9} {:>9} {:>8} {:>15}",
+        "transport",
+        "wake",
+        "N",
+        "iters",
+        "p50 us",
+        "p99 us",
+        "p99.9 us",
+        "max us",
+        "ratio",
+        "link B out/in"
     );
     for r in rows {
         let _ = writeln!(
             out,
-            "{:<12} {:<10} {:>3} {:>6} {:>9} {:>9} {:>9} {:>9} {:>8}",
+            "{:<12} {:<10} {:>3} {:>6} {:>9} {:>9} {:>9} {:>9} {:>8} {:>15}",
             r.transport.as_str(),
             r.wake.as_str(),
             r.robots,
@@ -276,6 +300,7 @@ pub fn tick_table(rows: &[TickRow]) -> String {
             fmt_us(r.rtt.p999_us),
             fmt_us(r.rtt.max_us),
             fmt_ratio(r.ratio_vs_baseline),
+            fmt_link(r.link),
         );
     }
     out
@@ -286,7 +311,7 @@ pub fn peer_table(rows: &[PeerRow]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<12} {:<10} {:>8} {:>6} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>8}",
+        "{:<12} {:<10} {:>8} {:>6} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>8} {:>15}",
         "transport",
         "wake",
         "bytes",
@@ -297,12 +322,13 @@ pub fn peer_table(rows: &[PeerRow]) -> String {
         "max us",
         "1-way p50",
         "MB/s",
-        "ratio"
+        "ratio",
+        "link B out/in"
     );
     for r in rows {
         let _ = writeln!(
             out,
-            "{:<12} {:<10} {:>8} {:>6} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8.1} {:>8}",
+            "{:<12} {:<10} {:>8} {:>6} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8.1} {:>8} {:>15}",
             r.transport.as_str(),
             r.wake.as_str(),
             r.bytes,
@@ -314,6 +340,7 @@ pub fn peer_table(rows: &[PeerRow]) -> String {
             fmt_us(r.one_way_p50_us),
             r.mb_per_s,
             fmt_ratio(r.ratio_vs_baseline),
+            fmt_link(r.link),
         );
     }
     out

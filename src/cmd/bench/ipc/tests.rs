@@ -147,6 +147,7 @@ fn tick_row(transport: Transport, wake: Wake, robots: usize, p50: f64) -> TickRo
         rtt: latency(p50),
         wake_bytes: 832,
         intent_bytes: 480,
+        link: None,
         ratio_vs_baseline: None,
     }
 }
@@ -183,7 +184,7 @@ fn tick_table_has_a_header_and_one_line_per_row() {
     assert!(lines[0].contains("p99.9 us"));
     assert!(lines[1].starts_with("iceoryx2     event"), "{}", lines[1]);
     assert!(lines[1].contains("81.23"));
-    assert!(lines[1].ends_with("15.20x"), "{}", lines[1]);
+    assert!(lines[1].ends_with("15.20x               -"), "{}", lines[1]);
     assert!(lines[2].starts_with("uds-bincode  blocking"));
     assert!(lines[2].contains("1234"));
     assert!(lines[2].ends_with('-'));
@@ -197,6 +198,10 @@ fn peer_table_shows_bandwidth() {
         bytes: 1_000_000,
         message_bytes: 1_000_056,
         wire_bytes: 1_000_056,
+        link: Some(super::hosts::LinkBytes {
+            out_per_round: 1_001_238.4,
+            in_per_round: 841.0,
+        }),
         iterations: 10,
         warmup: 1,
         rtt: latency(200.0),
@@ -208,7 +213,11 @@ fn peer_table_shows_bandwidth() {
     let line = table.lines().nth(1).expect("one row");
     assert!(line.contains("busy-poll"));
     assert!(line.contains("10000.6"), "{line}");
-    assert!(line.ends_with("4.00x"));
+    assert!(line.contains(" 4.00x "), "{line}");
+    assert!(
+        line.ends_with(" 1001238/841"),
+        "the link's bytes out/in: {line}"
+    );
 }
 
 #[test]

@@ -333,7 +333,7 @@ fn accept_peers<H: bincode::Decode<()>>(
     let mut peers = Peers::default();
     for i in 0..spec.n_peers {
         peers.spawn(
-            spec.exe,
+            spec.peer_command()?,
             &spec.peer_args(role, Transport::UdsBincode, i),
             format!("{} {i} (uds-bincode)", role.label()),
         )?;

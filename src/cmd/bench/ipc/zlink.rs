@@ -50,10 +50,28 @@ fn subscriber(s: &::zenoh::Session, k: String) -> Result<Sub> {
         .map_err(|e| anyhow::anyhow!("declaring a subscriber: {e}"))
 }
 
-/// The benchmark side's session, listening on a free loopback port it records for the
-/// peers of row `spec`.
+/// The row's transport: across hosts if it has a peers' host.
+fn transport(spec: &RowSpec<'_>) -> Transport {
+    if spec.hosts.is_some() {
+        Transport::ZenohNetns
+    } else {
+        Transport::Zenoh
+    }
+}
+
+/// The benchmark side's session, listening on a free port (on loopback, or on the
+/// bridge for a row across hosts) that it records for the peers of row `spec`.
 fn listen(spec: &RowSpec<'_>) -> Result<::zenoh::Session> {
-    let endpoint = shared::zlink::free_loopback_endpoint()?;
+    let endpoint = match spec.hosts {
+        Some(h) => {
+            let port = std::net::TcpListener::bind((h.here(), 0))
+                .and_then(|l| l.local_addr())
+                .with_context(|| format!("choosing a free port on {}", h.here()))?
+                .port();
+            format!("tcp/{}:{port}", h.here())
+        }
+        None => shared::zlink::free_loopback_endpoint()?,
+    };
     let secret = shared::zlink::Secret::generate()?;
     let session = shared::zlink::open(std::slice::from_ref(&endpoint), &[], &secret)?;
     let file = endpoint_file(spec.run_id, &spec.group);
@@ -141,9 +159,9 @@ impl TickServer {
         let mut peers = Peers::default();
         for i in 0..spec.n_peers {
             peers.spawn(
-                spec.exe,
-                &spec.peer_args(PeerRole::TickAgent, Transport::Zenoh, i),
-                format!("agent {i} (zenoh)"),
+                spec.peer_command()?,
+                &spec.peer_args(PeerRole::TickAgent, transport(spec), i),
+                format!("agent {i} ({})", transport(spec).as_str()),
             )?;
         }
         let deadline = Instant::now() + START_TIMEOUT;
@@ -313,8 +331,8 @@ impl MapSender {
         let ack = subscriber(&session, key(spec.run_id, &spec.group, "ack"))?;
         let mut peers = Peers::default();
         peers.spawn(
-            spec.exe,
-            &spec.peer_args(PeerRole::MapReceiver, Transport::Zenoh, 0),
+            spec.peer_command()?,
+            &spec.peer_args(PeerRole::MapReceiver, transport(spec), 0),
             "map receiver 0 (zenoh)".to_string(),
         )?;
         let deadline = Instant::now() + START_TIMEOUT;

@@ -1,9 +1,13 @@
-//! Hosts on one machine for the Zenoh tests: one network namespace per host, each joined by
-//! a veth pair to a bridge that lives in a namespace of its own, so no traffic touches the
-//! machine's own network. Faults are injected on the bridge's ports: packets dropped at
-//! random (nftables `numgen`, where `nft` is installed) and a rate limit whose queue drops
-//! what overflows (`tc tbf`; this kernel has no `netem`), or a host's port taken down.
+//! Hosts on one machine, for the Zenoh tests and `dme bench ipc`'s rows across hosts: one
+//! network namespace per host, each joined by a veth pair to a bridge that lives in a
+//! namespace of its own, so no traffic touches the machine's own network (the benchmark
+//! also joins its own namespace to the bridge, on an address of its own). Faults are
+//! injected on the bridge's ports: packets dropped at random (nftables `numgen`, where
+//! `nft` is installed) and a rate limit whose queue drops what overflows (`tc tbf`; this
+//! kernel has no `netem`), or a host's port taken down. Needs root and `ip netns`.
 
+use anyhow::{Context, Result, bail};
+use std::path::Path;
 use std::process::Command;
 use std::sync::atomic::{AtomicU32, Ordering};
 
@@ -14,32 +18,50 @@ static COUNTER: AtomicU32 = AtomicU32::new(0);
 pub struct Hosts {
     prefix: String,
     nodes: Vec<String>,
+    /// The first three bytes of the hosts' addresses, `A.B.C`.
+    subnet: String,
+    /// This process's namespace is on the bridge too (its port is `vhere`).
+    attached: bool,
 }
 
-fn ip(args: &[&str]) -> Result<(), String> {
+/// The subnet of [`Hosts::new`].
+pub const TEST_SUBNET: &str = "10.77.0";
+/// Host byte of the address [`Hosts::attach_here`] gives this process's namespace.
+const HERE: u32 = 254;
+
+fn ip(args: &[&str]) -> Result<()> {
     let out = Command::new("ip")
         .args(args)
         .output()
-        .map_err(|e| format!("ip {args:?}: {e}"))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
+        .with_context(|| format!("ip {}", args.join(" ")))?;
+    if !out.status.success() {
+        bail!(
             "ip {}: {}",
             args.join(" "),
             String::from_utf8_lossy(&out.stderr).trim()
-        ))
+        );
     }
+    Ok(())
 }
 
 impl Hosts {
     /// One namespace per name in `nodes` (host `k` has address `10.77.0.(k+1)`), or the
     /// reason they cannot be made here (not root, no `ip netns`).
-    pub fn new(nodes: &[&str]) -> Result<Self, String> {
+    pub fn new(nodes: &[&str]) -> Result<Self> {
+        Self::on(TEST_SUBNET, nodes)
+    }
+
+    /// [`Hosts::new`] with addresses `subnet.(k+1)`.
+    pub fn on(subnet: &str, nodes: &[&str]) -> Result<Self> {
+        if nodes.len() >= HERE as usize {
+            bail!("at most {} hosts", HERE - 1);
+        }
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let hosts = Self {
             prefix: format!("dme{}n{n}", std::process::id()),
             nodes: nodes.iter().map(|s| s.to_string()).collect(),
+            subnet: subnet.to_string(),
+            attached: false,
         };
         let br = hosts.ns("br");
         ip(&["netns", "add", &br])?;
@@ -47,7 +69,7 @@ impl Hosts {
         ip(&["-n", &br, "link", "set", "br0", "up"])?;
         for (k, node) in nodes.iter().enumerate() {
             let ns = hosts.ns(node);
-            let port = format!("v{node}");
+            let port = hosts.port(node);
             ip(&["netns", "add", &ns])?;
             ip(&[
                 "-n", &ns, "link", "add", "eth0", "type", "veth", "peer", "name", &port, "netns",
@@ -59,7 +81,7 @@ impl Hosts {
                 &ns,
                 "addr",
                 "add",
-                &format!("10.77.0.{}/24", k + 1),
+                &format!("{}.{}/24", hosts.subnet, k + 1),
                 "dev",
                 "eth0",
             ])?;
@@ -69,22 +91,43 @@ impl Hosts {
         Ok(hosts)
     }
 
+    /// Joins this process's own namespace to the bridge, at address `subnet.254` (which it
+    /// returns), so that it reaches the hosts (a route to the subnet is added; it fails if
+    /// another one exists).
+    pub fn attach_here(&mut self) -> Result<String> {
+        let br = self.ns("br");
+        let port = self.port("here");
+        let local = format!("{}h", self.prefix);
+        ip(&[
+            "link", "add", &local, "type", "veth", "peer", "name", &port, "netns", &br,
+        ])?;
+        self.attached = true;
+        ip(&["-n", &br, "link", "set", &port, "master", "br0", "up"])?;
+        let addr = format!("{}.{HERE}", self.subnet);
+        ip(&["addr", "add", &format!("{addr}/24"), "dev", &local])?;
+        ip(&["link", "set", &local, "up"])?;
+        Ok(addr)
+    }
+
+    /// The bridge's port of host `node`.
+    fn port(&self, node: &str) -> String {
+        format!("v{node}")
+    }
+
     fn ns(&self, node: &str) -> String {
         format!("{}-{node}", self.prefix)
     }
 
-    /// The address of host `node`.
-    pub fn addr(&self, node: &str) -> String {
-        let k = self.nodes.iter().position(|n| n == node).expect("a host");
-        format!("10.77.0.{}", k + 1)
+    /// The address of host `node` (`None` if there is no such host).
+    pub fn addr(&self, node: &str) -> Option<String> {
+        let k = self.nodes.iter().position(|n| n == node)?;
+        Some(format!("{}.{}", self.subnet, k + 1))
     }
 
-    /// `dme ARGS` run on host `node`.
-    pub fn dme(&self, node: &str, args: &[&str]) -> Command {
+    /// `program` run on host `node`.
+    pub fn command(&self, node: &str, program: &Path) -> Command {
         let mut cmd = Command::new("ip");
-        cmd.args(["netns", "exec", &self.ns(node), env!("CARGO_BIN_EXE_dme")])
-            .args(args)
-            .env_remove("IOX2_LOG_LEVEL");
+        cmd.args(["netns", "exec", &self.ns(node)]).arg(program);
         cmd
     }
 
@@ -107,7 +150,7 @@ impl Hosts {
 
     /// Limits what the bridge sends to every host to `rate` (a `tc` rate), with a short
     /// queue that drops what overflows.
-    pub fn rate_limit(&self, rate: &str) -> Result<(), String> {
+    pub fn rate_limit(&self, rate: &str) -> Result<()> {
         let br = self.ns("br");
         for node in &self.nodes {
             ip(&[
@@ -118,7 +161,7 @@ impl Hosts {
                 "qdisc",
                 "add",
                 "dev",
-                &format!("v{node}"),
+                &self.port(node),
                 "root",
                 "tbf",
                 "rate",
@@ -133,15 +176,15 @@ impl Hosts {
     }
 
     /// Packets the bridge dropped so far: the random drops and the rate limits' overflows.
-    pub fn dropped_packets(&self) -> u64 {
+    pub fn dropped_packets(&self) -> Result<u64> {
         let br = self.ns("br");
         let mut total = 0;
         for node in &self.nodes {
             let out = Command::new("ip")
                 .args(["netns", "exec", &br, "tc", "-s", "qdisc", "show", "dev"])
-                .arg(format!("v{node}"))
+                .arg(self.port(node))
                 .output()
-                .expect("tc runs");
+                .context("tc -s qdisc show")?;
             total += number_after(&String::from_utf8_lossy(&out.stdout), "dropped ");
         }
         let out = Command::new("ip")
@@ -152,33 +195,43 @@ impl Hosts {
         if let Ok(out) = out {
             total += number_after(&String::from_utf8_lossy(&out.stdout), "packets ");
         }
-        total
+        Ok(total)
     }
 
-    /// Bytes host `node` sent into the bridge so far.
-    pub fn sent_bytes(&self, node: &str) -> u64 {
-        let path = format!("/sys/class/net/v{node}/statistics/rx_bytes");
+    /// A counter of the bridge's port of host `node` (`here`: this process's, after
+    /// [`Hosts::attach_here`]).
+    fn counter(&self, node: &str, name: &str) -> Result<u64> {
+        let path = format!("/sys/class/net/{}/statistics/{name}", self.port(node));
         let out = Command::new("ip")
             .args(["netns", "exec", &self.ns("br"), "cat", &path])
             .output()
-            .expect("cat runs");
+            .with_context(|| format!("reading {path}"))?;
         String::from_utf8_lossy(&out.stdout)
             .trim()
             .parse()
-            .expect("a byte count")
+            .with_context(|| format!("{path} of host {node}: not a byte count"))
+    }
+
+    /// Bytes host `node` sent into the bridge so far (Ethernet frames, headers included).
+    pub fn sent_bytes(&self, node: &str) -> Result<u64> {
+        self.counter(node, "rx_bytes")
+    }
+
+    /// Bytes the bridge sent to host `node` so far.
+    pub fn received_bytes(&self, node: &str) -> Result<u64> {
+        self.counter(node, "tx_bytes")
     }
 
     /// Takes host `node`'s port down: the host is gone for everyone else, without a word.
-    pub fn cut(&self, node: &str) {
+    pub fn cut(&self, node: &str) -> Result<()> {
         ip(&[
             "-n",
             &self.ns("br"),
             "link",
             "set",
-            &format!("v{node}"),
+            &self.port(node),
             "down",
         ])
-        .expect("link down");
     }
 }
 
@@ -193,6 +246,9 @@ fn number_after(text: &str, key: &str) -> u64 {
 
 impl Drop for Hosts {
     fn drop(&mut self) {
+        if self.attached {
+            let _ = ip(&["link", "del", &format!("{}h", self.prefix)]);
+        }
         for node in self.nodes.iter().map(String::as_str).chain(["br"]) {
             let _ = ip(&["netns", "del", &self.ns(node)]);
         }
