@@ -230,13 +230,18 @@ pub fn run_batch(
         let plan = ServicePlan {
             episodes: episodes[state.first..].to_vec(),
         };
-        let mut run = Run::start_with(&run_id, &episodes[state.first], false, |dir| {
-            plan.write(&ServicePlan::path(&run_id))?;
-            if let Some(v) = recording {
-                v.write_into(dir)?;
-            }
-            Ok(())
-        })?;
+        let mut run = Run::start_with(
+            &run_id,
+            &episodes[state.first],
+            crate::launch::TrainerAt::Nowhere,
+            |dir| {
+                plan.write(&ServicePlan::path(&run_id))?;
+                if let Some(v) = recording {
+                    v.write_into(dir)?;
+                }
+                Ok(())
+            },
+        )?;
         state.pids = run.pids();
         let end = run.supervise_with(|| state.poll(&run_id));
         state.poll(&run_id);

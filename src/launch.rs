@@ -247,6 +247,43 @@ fn with_endpoint(cfg: &RunConfig) -> Result<RunConfig> {
     Ok(cfg)
 }
 
+/// Where the trainer of a run runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrainerAt {
+    /// No trainer (exploration and evaluation runs).
+    Nowhere,
+    /// A process the launcher starts.
+    Here,
+    /// On another host, started by hand (`dme trainer --connect`).
+    Remote,
+}
+
+/// The command that joins role `role` (`agent --robot I`, `trainer --out DIR`) to run
+/// `run_id` over Zenoh from another host, with the run's secret.
+fn join_command(
+    cfg: &RunConfig,
+    run_id: &str,
+    secret: Option<&(shared::zlink::Secret, bool)>,
+    role: &str,
+) -> String {
+    // A wildcard address is where the server listens, not where to reach it.
+    let endpoint = cfg.listen.as_deref().unwrap_or("?");
+    let endpoint = match endpoint.strip_prefix("tcp/0.0.0.0:") {
+        Some(port) => format!("tcp/THIS-HOST-ADDRESS:{port}"),
+        None => endpoint.to_string(),
+    };
+    let secret = match secret {
+        Some((_, true)) => format!("\"${}\"", shared::zlink::SECRET_ENV),
+        Some((s, false)) => s.reveal().to_string(),
+        None => String::new(),
+    };
+    let (verb, rest) = role.split_once(' ').unwrap_or((role, ""));
+    format!(
+        "{}={secret} dme {verb} --connect {endpoint} --run-id {run_id} {rest}",
+        shared::zlink::SECRET_ENV
+    )
+}
+
 /// The secret of a run over Zenoh, kept in its run directory `dir` for the processes the
 /// launcher starts: the one [`shared::zlink::SECRET_ENV`] gives (then `true`), else a new
 /// one. `None` for runs over iceoryx2.
@@ -276,7 +313,7 @@ fn role_command(exe: &Path, role: &str, run_id: &str) -> Command {
 
 impl Run {
     /// Prepares the run directory, writes `cfg`, and starts the server and the robots.
-    pub fn start(run_id: &str, cfg: &RunConfig, with_trainer: bool) -> Result<Self> {
+    pub fn start(run_id: &str, cfg: &RunConfig, with_trainer: TrainerAt) -> Result<Self> {
         Self::start_with(run_id, cfg, with_trainer, |_| Ok(()))
     }
 
@@ -285,7 +322,7 @@ impl Run {
     pub fn start_with(
         run_id: &str,
         cfg: &RunConfig,
-        with_trainer: bool,
+        with_trainer: TrainerAt,
         extra_files: impl FnOnce(&Path) -> Result<()>,
     ) -> Result<Self> {
         let dir = claim_run_dir(run_id)?;
@@ -312,20 +349,9 @@ impl Run {
             };
             for i in 0..cfg.robots {
                 if cfg.remote_robots.contains(&i) {
-                    // A wildcard address is where the server listens, not where to reach it.
-                    let endpoint = cfg.listen.as_deref().unwrap_or("?");
-                    let endpoint = match endpoint.strip_prefix("tcp/0.0.0.0:") {
-                        Some(port) => format!("tcp/THIS-HOST-ADDRESS:{port}"),
-                        None => endpoint.to_string(),
-                    };
-                    let secret = match &secret {
-                        Some((_, true)) => format!("\"${}\"", shared::zlink::SECRET_ENV),
-                        Some((s, false)) => s.reveal().to_string(),
-                        None => String::new(),
-                    };
                     eprintln!(
-                        "dme: robot {i} joins from its host with: {}={secret} dme agent --connect {endpoint} --run-id {run_id} --robot {i}",
-                        shared::zlink::SECRET_ENV
+                        "dme: robot {i} joins from its host with: {}",
+                        join_command(cfg, run_id, secret.as_ref(), &format!("agent --robot {i}"))
                     );
                     continue;
                 }
@@ -342,7 +368,14 @@ impl Run {
                     status: None,
                 });
             }
-            if with_trainer {
+            if with_trainer == TrainerAt::Remote {
+                // The malloc thresholds of a trainer the launcher starts (read at start).
+                eprintln!(
+                    "dme: the trainer joins from its host with: GLIBC_TUNABLES={TRAINER_MALLOC_TUNABLES} {}",
+                    join_command(cfg, run_id, secret.as_ref(), "trainer --out DIR")
+                );
+            }
+            if with_trainer == TrainerAt::Here {
                 let mut cmd = role_command(&exe, "__trainer", run_id);
                 // candle on CPU spends 20-35 % in malloc's mmap/munmap of large temporaries
                 // unless these thresholds are raised (read at process start).

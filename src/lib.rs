@@ -52,6 +52,11 @@ pub enum Command {
     /// command).
     #[command(name = "agent")]
     Join(robot_agent::AgentArgs),
+    /// Join a training run over Zenoh as its trainer, from this host: `dme trainer
+    /// --connect tcp/ADDR:PORT --run-id ID --out DIR` (the run was started with `dme train
+    /// --transport zenoh --listen tcp/ADDR:PORT --remote-trainer`, which prints this command).
+    #[command(name = "trainer")]
+    JoinTrainer(trainer::TrainerArgs),
     /// Role: the world server of a run (started by the launcher).
     #[command(name = "__server", hide = true)]
     Server(sim_server::ServerArgs),
@@ -115,6 +120,15 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Agent(args) => {
             launch::die_with_parent();
             robot_agent::run(&args)
+        }
+        Command::JoinTrainer(args) => {
+            launch::check_run_id(&args.run_id)?;
+            if args.connect.is_none() {
+                anyhow::bail!(
+                    "dme trainer joins a training run over zenoh: give the world server's endpoint with --connect tcp/ADDR:PORT and the output directory with --out DIR"
+                );
+            }
+            trainer::run(&args)
         }
         Command::Join(args) => {
             launch::check_run_id(&args.run_id)?;

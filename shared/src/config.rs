@@ -451,7 +451,11 @@ impl TrainPlan {
 
     /// The plan file of run `run_id`.
     pub fn path(run_id: &str) -> String {
-        format!("{}plan.json", crate::rundir::run_dir(run_id))
+        format!(
+            "{}{}",
+            crate::rundir::run_dir(run_id),
+            crate::rundir::PLAN_FILE
+        )
     }
 
     /// Reads a plan file.

@@ -116,6 +116,10 @@ fn check_root(root: &str, uid: u32) -> Result<(), RunsRootError> {
 
 /// File, in the run directory of a training run, holding the actor's `NetConfig`.
 pub const NET_FILE: &str = "net.json";
+/// File, in the run directory of a training run, holding the trainer's `TrainConfig`.
+pub const TRAIN_FILE: &str = "trainer.json";
+/// File, in the run directory of a training run, holding its `TrainPlan`.
+pub const PLAN_FILE: &str = "plan.json";
 
 /// Directory that holds everything of a run outside `/dev/shm`.
 pub fn run_dir(run_id: &str) -> String {

@@ -32,9 +32,20 @@ pub const ALIVE_SERVER: &str = "alive/server";
 pub const ALIVE_ROBOT: &str = "alive/robot";
 /// Liveliness token of the trainer (training runs).
 pub const ALIVE_TRAINER: &str = "alive/trainer";
-/// Key of the actor's network description (a queryable of the world server in training
-/// runs, for robots without the run directory).
+/// Keys of the files of a training run's directory that the world server serves to the
+/// processes that join from another host: the actor's network description (robots and the
+/// trainer), the trainer's configuration and the run's plan (the trainer).
 pub const NET: &str = "net";
+/// See [`NET`].
+pub const TRAIN_CONFIG: &str = "train-config";
+/// See [`NET`].
+pub const PLAN: &str = "plan";
+/// The run-directory file each key of [`NET`] serves.
+pub const SERVED_FILES: [(&str, &str); 3] = [
+    (NET, crate::rundir::NET_FILE),
+    (TRAIN_CONFIG, crate::rundir::TRAIN_FILE),
+    (PLAN, crate::rundir::PLAN_FILE),
+];
 /// Prefix of what the trainer receives, in one ordered queue: `to-trainer/traj/<i>`
 /// (robot `i`'s trajectory segments) and `to-trainer/summary` (the server's episode
 /// summaries).

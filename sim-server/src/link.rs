@@ -73,12 +73,12 @@ pub trait TrainServer {
 }
 
 /// Opens the transport and the training ports the configuration names, for training run
-/// `run_id` (over Zenoh, robots that join from another host are served the run
-/// directory's network description `net`).
+/// `run_id` (over Zenoh, processes that join from another host are served `files`, see
+/// `shared::zlink::SERVED_FILES`).
 pub fn open_training(
     run_id: &str,
     cfg: &shared::config::RunConfig,
-    net: Option<Vec<u8>>,
+    files: Vec<(&'static str, Vec<u8>)>,
 ) -> Result<(Box<dyn ServerLink>, Box<dyn TrainServer>)> {
     let n = cfg.robots as usize;
     let timeout = std::time::Duration::from_millis(cfg.agent_timeout_ms);
@@ -92,7 +92,7 @@ pub fn open_training(
         shared::config::TransportKind::Zenoh => {
             let ports = crate::zlink::ZenohServer::create(run_id, cfg, timeout)?;
             let train =
-                crate::zlink::train::ZenohTrainServer::create(ports.session(), run_id, net)?;
+                crate::zlink::train::ZenohTrainServer::create(ports.session(), run_id, files)?;
             (Box::new(ports), Box::new(train))
         }
     })

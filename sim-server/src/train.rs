@@ -61,14 +61,16 @@ fn play(
 /// Runs the training episodes of `plan` with base configuration `cfg`.
 pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
     let n = cfg.robots as usize;
-    // Learned policies only: robots that join from another host need it.
-    let net = std::fs::read(format!(
-        "{}{}",
-        shared::rundir::run_dir(run_id),
-        shared::rundir::NET_FILE
-    ))
-    .ok();
-    let (mut ports, mut train) = crate::link::open_training(run_id, cfg, net)?;
+    // What a process that joins from another host needs of the run directory (the files
+    // that exist: the network only for learned policies).
+    let files = shared::zlink::SERVED_FILES
+        .iter()
+        .filter_map(|&(name, file)| {
+            let path = format!("{}{file}", shared::rundir::run_dir(run_id));
+            std::fs::read(path).ok().map(|bytes| (name, bytes))
+        })
+        .collect();
+    let (mut ports, mut train) = crate::link::open_training(run_id, cfg, files)?;
     let pids = ports.wait_hello()?;
     crate::mark_running(run_id, &pids)?;
     let recording = viz::VizConfig::read(run_id)?;

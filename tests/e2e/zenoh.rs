@@ -220,9 +220,10 @@ fn a_robot_started_by_hand_joins_with_dme_agent_connect() {
 
 /// See: issue 11. A training run over Zenoh, one of its robots started by hand (which
 /// asks the server for the actor's network description and the trainer for its weights),
-/// trains to the same weights, metrics and evaluations as over iceoryx2.
+/// and one whose trainer is started by hand, train to the same weights, metrics and
+/// evaluations as over iceoryx2.
 #[test]
-fn training_over_zenoh_with_a_robot_joined_by_hand_matches_iceoryx2() {
+fn training_over_zenoh_with_a_robot_or_the_trainer_joined_by_hand_matches_iceoryx2() {
     use crate::train::{metrics_without_timings, tensors, train_command};
     const MAPS: &str = "office:1-50:size=160x160";
     let args = ["--episodes", "4"];
@@ -264,19 +265,85 @@ fn training_over_zenoh_with_a_robot_joined_by_hand_matches_iceoryx2() {
         "the robot started by hand failed: {}",
         String::from_utf8_lossy(&agent.stderr)
     );
-    let updates: u64 = metrics_without_timings(&z)
-        .last()
-        .and_then(|l| l.split(',').nth(12)?.parse().ok())
-        .expect("updates_total");
-    assert!(updates > 0, "no MADDPG update ran over zenoh");
-    assert_eq!(metrics_without_timings(&shm), metrics_without_timings(&z));
-    for f in ["checkpoint/trainer.safetensors", "best/actor.safetensors"] {
-        assert_eq!(tensors(&shm.join(f)), tensors(&z.join(f)), "{f} differs");
-    }
-    assert_eq!(
-        std::fs::read_to_string(shm.join("eval.csv")).expect("eval"),
-        std::fs::read_to_string(z.join("eval.csv")).expect("eval")
+    let same_training = |z: &std::path::Path, what: &str| {
+        let updates: u64 = metrics_without_timings(z)
+            .last()
+            .and_then(|l| l.split(',').nth(12)?.parse().ok())
+            .expect("updates_total");
+        assert!(updates > 0, "{what}: no MADDPG update ran");
+        assert_eq!(
+            metrics_without_timings(&shm),
+            metrics_without_timings(z),
+            "{what}"
+        );
+        for f in ["checkpoint/trainer.safetensors", "best/actor.safetensors"] {
+            assert_eq!(
+                tensors(&shm.join(f)),
+                tensors(&z.join(f)),
+                "{what}: {f} differs"
+            );
+        }
+        assert_eq!(
+            std::fs::read_to_string(shm.join("eval.csv")).expect("eval"),
+            std::fs::read_to_string(z.join("eval.csv")).expect("eval"),
+            "{what}"
+        );
+    };
+    same_training(&z, "a robot joined by hand");
+    // The trainer joined by hand: it asks the server for the run's configuration, plan,
+    // network and trainer settings, and writes its outputs where it is told.
+    let trun = TestRun::new("ztrt");
+    let endpoint = shared::zlink::free_loopback_endpoint().expect("a free port");
+    let remote = [
+        "--transport",
+        "zenoh",
+        "--listen",
+        &endpoint,
+        "--remote-trainer",
+    ];
+    let launcher = train_command(
+        &trun,
+        &trun.out.join("launcher"),
+        MAPS,
+        1,
+        &[&args[..], &remote].concat(),
+    )
+    .env(shared::zlink::SECRET_ENV, SECRET)
+    .stderr(Stdio::piped())
+    .spawn()
+    .expect("dme train starts");
+    let t = trun.out.join("trainer");
+    let trainer = dme()
+        .args([
+            "trainer",
+            "--connect",
+            &endpoint,
+            "--run-id",
+            &trun.id,
+            "--out",
+        ])
+        .arg(&t)
+        .env(shared::zlink::SECRET_ENV, SECRET)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .output()
+        .expect("dme trainer runs");
+    let out = launcher.wait_with_output().expect("launcher exits");
+    assert!(
+        trainer.status.success(),
+        "the trainer started by hand failed: {}",
+        String::from_utf8_lossy(&trainer.stderr)
     );
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "dme train --remote-trainer failed: {said}"
+    );
+    assert!(
+        said.contains("dme trainer --connect"),
+        "the join command is printed: {said}"
+    );
+    same_training(&t, "the trainer joined by hand");
 }
 
 /// The world server's host and three robot hosts, or `None` (with the reason printed)

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// File in the run directory holding the [`TrainConfig`].
-pub const TRAIN_FILE: &str = "trainer.json";
+pub use shared::rundir::TRAIN_FILE;
 /// Episode index of the summary that ends the run (must match the server's).
 pub const END_OF_RUN: u32 = u32::MAX;
 /// Per-episode metrics.
@@ -52,6 +52,70 @@ pub struct TrainerArgs {
     /// Run id: selects the run's iceoryx2 prefix, services and files.
     #[arg(long)]
     pub run_id: String,
+    /// Join a training run over Zenoh whose world server listens on this endpoint
+    /// (`tcp/ADDR:PORT`; the run was started with `dme train --transport zenoh --listen
+    /// ENDPOINT --remote-trainer`). The run's configuration, plan and networks come from
+    /// the server; the secret from DME_RUN_SECRET.
+    #[arg(long, value_name = "ENDPOINT", requires = "out")]
+    pub connect: Option<String>,
+    /// With `--connect`: the directory on this host for metrics.csv, eval.csv, the
+    /// checkpoints and best/.
+    #[arg(long, value_name = "DIR", requires = "connect")]
+    pub out: Option<PathBuf>,
+    /// With `--connect`: the endpoint this trainer listens on for the robots (default: an
+    /// ephemeral port on every interface, or on loopback when the server is on loopback).
+    #[arg(long, value_name = "ENDPOINT", requires = "connect")]
+    pub listen: Option<String>,
+    /// With `--connect`: seconds to wait for the world server to answer.
+    #[arg(long, value_name = "SECONDS", default_value_t = shared::zlink::JOIN_TIMEOUT.as_secs(), requires = "connect")]
+    pub join_timeout_s: u64,
+}
+
+/// What the trainer reads before it starts: from the run directory, or asked of the world
+/// server by a trainer that joined from another host.
+struct Inputs {
+    cfg: RunConfig,
+    plan: TrainPlan,
+    net: NetConfig,
+    tc: TrainConfig,
+}
+
+impl Inputs {
+    /// The run directory's files of run `run_id`.
+    fn read(run_id: &str) -> Result<Self> {
+        let dir = PathBuf::from(shared::rundir::run_dir(run_id));
+        Ok(Self {
+            cfg: RunConfig::read(&config_path(run_id))?,
+            plan: TrainPlan::read(&TrainPlan::path(run_id))?,
+            net: read_json(&dir.join(robot_agent::NET_FILE))?,
+            tc: read_json(&dir.join(TRAIN_FILE))?,
+        })
+    }
+
+    /// The same, asked of the world server of the joined run; the outputs go to `out`.
+    fn fetch(joined: &shared::zlink::Joined, out: &Path) -> Result<Self> {
+        let parse = |name: &str| -> Result<serde_json::Value> {
+            let bytes = joined.fetch(name)?;
+            serde_json::from_slice(&bytes).with_context(|| format!("the server's {name}"))
+        };
+        let cfg = joined.fetch_config()?;
+        cfg.validate()
+            .context("the world server's run configuration")?;
+        let mut plan: TrainPlan =
+            serde_json::from_value(parse(shared::zlink::PLAN)?).context("the server's plan")?;
+        if plan.resume.is_some() {
+            bail!("a trainer on another host cannot resume a run (its checkpoint is not here)");
+        }
+        plan.out_dir = out.to_string_lossy().into_owned();
+        Ok(Self {
+            cfg,
+            plan,
+            net: serde_json::from_value(parse(shared::zlink::NET)?)
+                .context("the server's network")?,
+            tc: serde_json::from_value(parse(shared::zlink::TRAIN_CONFIG)?)
+                .context("the server's trainer configuration")?,
+        })
+    }
 }
 
 /// What the loop must remember across a resume besides the checkpoint itself.
@@ -581,11 +645,26 @@ fn policy_name(net: &NetConfig) -> &'static str {
 
 /// Runs the trainer process of run `args.run_id`.
 pub fn run(args: &TrainerArgs) -> Result<()> {
-    let dir = PathBuf::from(shared::rundir::run_dir(&args.run_id));
-    let cfg = RunConfig::read(&config_path(&args.run_id))?;
-    let plan = TrainPlan::read(&TrainPlan::path(&args.run_id))?;
-    let net: NetConfig = read_json(&dir.join(robot_agent::NET_FILE))?;
-    let tc: TrainConfig = read_json(&dir.join(TRAIN_FILE))?;
+    let (inputs, joined) = match (&args.connect, &args.out) {
+        (Some(connect), Some(out)) => {
+            let secret = shared::zlink::Secret::from_env()?.with_context(|| {
+                format!(
+                    "a trainer that joins a run needs the run's secret in {} (the launcher prints it with the join command)",
+                    shared::zlink::SECRET_ENV
+                )
+            })?;
+            let joined = shared::zlink::Joined::open(
+                &args.run_id,
+                connect,
+                args.listen.as_deref(),
+                &secret,
+                Duration::from_secs(args.join_timeout_s),
+            )?;
+            (Inputs::fetch(&joined, out)?, Some(joined))
+        }
+        _ => (Inputs::read(&args.run_id)?, None),
+    };
+    let Inputs { cfg, plan, net, tc } = inputs;
     let n = cfg.robots as usize;
     let (maddpg, replay, state) = match &plan.resume {
         Some(ckpt) => {
@@ -624,7 +703,10 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
         } else {
             1
         };
-    let ports = crate::link::open(&args.run_id, &cfg, n_params, ROBOTS_TIMEOUT)?;
+    let ports: Box<dyn TeamLink> = match joined {
+        Some(joined) => Box::new(crate::zlink::ZenohTeam::open(joined, n, cfg.max_rounds)?),
+        None => crate::link::open(&args.run_id, &cfg, n_params, ROBOTS_TIMEOUT)?,
+    };
     let mut lp = Loop {
         ports,
         maddpg,

@@ -1,6 +1,7 @@
 //! The world server's side of a training run over Zenoh: the trainer's readiness in on
-//! `train-ready`, episode summaries out on `to-trainer/summary`, and the actor's network
-//! description served at `net` for robots that joined from another host.
+//! `train-ready`, episode summaries out on `to-trainer/summary`, and the files of the run
+//! directory that a robot or the trainer joining from another host needs
+//! ([`zlink::SERVED_FILES`]: the actor's network, the trainer's configuration, the plan).
 //!
 //! The trainer is watched as robots are: its liveliness token is the hint, its probe the
 //! confirmation, so a trainer whose process or host went away ends the run with that
@@ -29,7 +30,7 @@ pub struct ZenohTrainServer {
     ready: Sub,
     trainer: Sub,
     summary: Publisher<'static>,
-    _net: Option<zenoh::query::Queryable<()>>,
+    _files: Vec<zenoh::query::Queryable<()>>,
     latest: Option<TrainReady>,
     /// The summary publisher reached the trainer once.
     reached: bool,
@@ -39,8 +40,12 @@ pub struct ZenohTrainServer {
 
 impl ZenohTrainServer {
     /// Declares the training ports of run `run_id` in the server's `session`, serving
-    /// the run directory's network description `net` (JSON) if there is one.
-    pub fn create(session: &zenoh::Session, run_id: &str, net: Option<Vec<u8>>) -> Result<Self> {
+    /// `files` (a key of [`zlink::SERVED_FILES`] and its contents).
+    pub fn create(
+        session: &zenoh::Session,
+        run_id: &str,
+        files: Vec<(&'static str, Vec<u8>)>,
+    ) -> Result<Self> {
         let ready = session
             .declare_subscriber(key(run_id, services::TRAIN_READY))
             .with(zenoh::handlers::FifoChannel::new(64))
@@ -63,28 +68,26 @@ impl ZenohTrainServer {
             .congestion_control(CongestionControl::Block)
             .wait()
             .map_err(ZenohError::with("declaring the summary publisher"))?;
-        let net = match net {
-            Some(json) => {
-                let net_key = key(run_id, zlink::NET);
-                let reply_key = net_key.clone();
-                Some(
-                    session
-                        .declare_queryable(&net_key)
-                        .callback(move |q| {
-                            let _ = q.reply(&reply_key, json.as_slice()).wait();
-                        })
-                        .wait()
-                        .map_err(ZenohError::with("declaring the network queryable"))?,
-                )
-            }
-            None => None,
-        };
+        let mut served = Vec::with_capacity(files.len());
+        for (name, bytes) in files {
+            let file_key = key(run_id, name);
+            let reply_key = file_key.clone();
+            served.push(
+                session
+                    .declare_queryable(&file_key)
+                    .callback(move |q| {
+                        let _ = q.reply(&reply_key, bytes.as_slice()).wait();
+                    })
+                    .wait()
+                    .map_err(ZenohError::with("declaring a run file's queryable"))?,
+            );
+        }
         Ok(Self {
             session: session.clone(),
             ready,
             trainer,
             summary,
-            _net: net,
+            _files: served,
             latest: None,
             reached: false,
             frame: Vec::new(),

@@ -221,6 +221,11 @@ pub struct TrainArgs {
     /// here. Same results either way.
     #[command(flatten)]
     pub net_args: crate::transport_args::TransportArgs,
+    /// Zenoh, with --listen: start no trainer here; it joins from its host with the
+    /// printed `dme trainer --connect ...` command and writes the outputs there (not with
+    /// --resume).
+    #[arg(long)]
+    pub remote_trainer: bool,
     /// Run id (selects the iceoryx2 prefix); defaults to a fresh unique id.
     #[arg(long)]
     pub run_id: Option<String>,
@@ -470,6 +475,7 @@ pub fn run_training(
     run_id: Option<&str>,
     quiet: bool,
     recording: Option<&viz::VizConfig>,
+    trainer_at: launch::TrainerAt,
 ) -> Result<()> {
     let out = PathBuf::from(&setup.plan.out_dir);
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
@@ -492,13 +498,15 @@ pub fn run_training(
             dir.join(trainer::TRAIN_FILE),
             serde_json::to_string(&setup.train)?,
         )?;
-        setup.plan.write(&dir.join("plan.json").to_string_lossy())?;
+        setup
+            .plan
+            .write(&dir.join(shared::rundir::PLAN_FILE).to_string_lossy())?;
         if let Some(v) = recording {
             v.write_into(dir)?;
         }
         Ok(())
     };
-    let mut run = Run::start_with(&run_id, &setup.run, true, extra_files)?;
+    let mut run = Run::start_with(&run_id, &setup.run, trainer_at, extra_files)?;
     let total = setup.plan.episodes;
     let bar = if quiet {
         ProgressBar::hidden()
@@ -550,6 +558,19 @@ pub fn run(args: &TrainArgs) -> Result<()> {
         println!("wrote {}", path.display());
         return Ok(());
     }
+    let trainer_at = if args.remote_trainer {
+        if args.resume.is_some() {
+            bail!("--remote-trainer: a run cannot be resumed with its trainer on another host");
+        }
+        if args.net_args.listen.is_none() {
+            bail!(
+                "--remote-trainer needs --transport zenoh and --listen tcp/ADDR:PORT, an endpoint the trainer's host can reach"
+            );
+        }
+        launch::TrainerAt::Remote
+    } else {
+        launch::TrainerAt::Here
+    };
     let recording = args.rerun.start(
         &format!("train-{}", crate::launch::new_run_id()),
         args.rerun_evals,
@@ -577,11 +598,20 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     let trained = run_training(
         &setup,
         args.run_id.as_deref(),
-        args.quiet,
+        args.quiet || args.remote_trainer,
         recording.as_ref().map(|r| &r.cfg),
+        trainer_at,
     );
     let recorded = recording.map_or(Ok(()), crate::recording::Recording::finish);
     trained.and(recorded)?;
+    if args.remote_trainer {
+        eprintln!(
+            "dme train: {} episodes played in {:.1} min; the trainer wrote metrics, evaluations and checkpoints on its host (its --out)",
+            setup.plan.episodes,
+            t0.elapsed().as_secs_f64() / 60.0
+        );
+        return Ok(());
+    }
     write_curve(Path::new(&setup.plan.out_dir))?;
     print_summary(&setup, t0.elapsed())
 }
