@@ -278,8 +278,10 @@ fn join_command(
         None => String::new(),
     };
     let (verb, rest) = role.split_once(' ').unwrap_or((role, ""));
+    // One compute thread, as the launcher gives the processes it starts (design section 8;
+    // the same results need the same arithmetic).
     format!(
-        "{}={secret} dme {verb} --connect {endpoint} --run-id {run_id} {rest}",
+        "RAYON_NUM_THREADS=1 {}={secret} dme {verb} --connect {endpoint} --run-id {run_id} {rest}",
         shared::zlink::SECRET_ENV
     )
 }

@@ -93,8 +93,21 @@ impl Hosts {
 
     /// Joins this process's own namespace to the bridge, at address `subnet.254` (which it
     /// returns), so that it reaches the hosts (a route to the subnet is added; it fails if
-    /// another one exists).
+    /// a route to it exists already).
     pub fn attach_here(&mut self) -> Result<String> {
+        // The kernel would add a second route to a subnet in use without a word, and
+        // traffic would go astray: refuse instead.
+        let net = format!("{}.0/24", self.subnet);
+        let routes = Command::new("ip")
+            .args(["-4", "route", "show", "to", "match", &net])
+            .output()
+            .context("ip route show")?;
+        let used = String::from_utf8_lossy(&routes.stdout)
+            .lines()
+            .any(|l| !l.starts_with("default"));
+        if used {
+            bail!("subnet {net} is in use on this host (another benchmark, or a real network)");
+        }
         let br = self.ns("br");
         let port = self.port("here");
         let local = format!("{}h", self.prefix);

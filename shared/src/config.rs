@@ -421,6 +421,10 @@ pub struct TrainPlan {
     pub resume: Option<String>,
     /// The command line that started the run (recorded in checkpoints).
     pub command: String,
+    /// The trainer joins from another host (`dme train --remote-trainer`): the launcher
+    /// starts none, and only then does the server's plan accept a `dme trainer --connect`.
+    #[serde(default)]
+    pub remote_trainer: bool,
 }
 
 fn one_start() -> u32 {

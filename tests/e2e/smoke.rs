@@ -220,6 +220,11 @@ fn benches_run_quick_and_write_json() {
     if across.is_empty() {
         let skipped = ipc["skipped"].to_string();
         assert!(skipped.contains("zenoh-netns"), "{skipped}");
+        // Skipped only where namespaces cannot be made.
+        assert!(
+            dme::netns::Hosts::new(&["probe"]).is_err(),
+            "namespaces work here, but the bench skipped its rows across hosts: {skipped}"
+        );
     }
     for r in across {
         let n = r["robots"].as_f64().expect("N");

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 const SMALL: &str = "gen:office:seed=3:size=120x120";
 
 /// The run secret of the tests whose launcher and robots get it from the environment.
-const SECRET: &str = "e2e-test-secret-0123456789";
+const SECRET: &str = "e2e-test-secret-0123456789abcdef0123";
 
 fn same(a: &EpisodeResult, b: &EpisodeResult, what: &str) {
     assert_eq!(
@@ -187,7 +187,7 @@ fn a_robot_started_by_hand_joins_with_dme_agent_connect() {
     let said = refused(None, "1", &[]);
     assert!(said.contains(shared::zlink::SECRET_ENV), "{said}");
     let said = refused(
-        Some("not-the-run-secret-at-all"),
+        Some("not-the-run-secret-at-all-0123456789abcdef"),
         "1",
         &["--join-timeout-s", "3"],
     );

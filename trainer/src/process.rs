@@ -103,6 +103,12 @@ impl Inputs {
             .context("the world server's run configuration")?;
         let mut plan: TrainPlan =
             serde_json::from_value(parse(shared::zlink::PLAN)?).context("the server's plan")?;
+        if !plan.remote_trainer {
+            bail!(
+                "run {} has its trainer already (it was started without --remote-trainer)",
+                joined.run_id
+            );
+        }
         if plan.resume.is_some() {
             bail!("a trainer on another host cannot resume a run (its checkpoint is not here)");
         }

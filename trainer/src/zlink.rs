@@ -2,7 +2,9 @@
 //! other hosts.
 //!
 //! Trajectory segments (`to-trainer/traj/<i>`) and the server's episode summaries
-//! (`to-trainer/summary`) arrive in one queue. Weights are not pushed: the trainer keeps
+//! (`to-trainer/summary`) arrive in one queue (first come, first filed: they travel
+//! different links, so an episode's summary may come before its last segments, which
+//! [`crate::process`] waits for). Weights are not pushed: the trainer keeps
 //! the newest frame, and robots ask its queryable `weights` for anything newer than what
 //! they hold (see `robot_agent::zlink::ZenohTrainer`). Readiness goes to the server on
 //! `train-ready`. A liveliness token and a probe let the server notice a trainer whose
@@ -28,6 +30,9 @@ use zenoh::sample::Sample;
 
 /// Frames dropped before the trainer stops naming each one on stderr.
 const REPORTED_DROPS: u32 = 10;
+/// After this long without a frame the server is probed even without a removal notice (a
+/// removal believed false once is not announced again).
+const QUIET: Duration = Duration::from_secs(30);
 
 /// The newest weights frame and its version.
 type Latest = Arc<Mutex<Option<(u32, ZBytes)>>>;
@@ -43,9 +48,16 @@ pub struct ZenohTeam {
     /// Key prefix of the inbox, `dme/<run>/to-trainer/`.
     prefix: String,
     n: usize,
+    /// The world server's liveliness (a trainer on another host has no parent to stop it).
+    server: Subscriber<FifoChannelHandler<Sample>>,
+    /// A removal of the server's token was announced and not yet checked.
+    server_suspect: Cell<bool>,
+    /// When something last arrived, or the server last answered a probe.
+    heard: Cell<Instant>,
+    run_id: String,
     dropped: Cell<u32>,
     frame: RefCell<Vec<u8>>,
-    _session: zenoh::Session,
+    session: zenoh::Session,
 }
 
 /// Samples the inbox holds: every segment of an episode of `max_rounds` rounds of `n`
@@ -95,6 +107,30 @@ impl ZenohTeam {
             .congestion_control(CongestionControl::Block)
             .wait()
             .map_err(ZenohError::with("declaring the readiness publisher"))?;
+        // One trainer per run: a second one would answer the robots' weights queries too.
+        let others = session
+            .liveliness()
+            .get(key(&run_id, zlink::ALIVE_TRAINER))
+            .timeout(zlink::PROBE_TIMEOUT)
+            .wait()
+            .map_err(ZenohError::with("looking for another trainer"))?;
+        while let Ok(reply) = others.recv() {
+            if reply.result().is_ok() {
+                return Err(ZenohError::new(
+                    "joining the run",
+                    format!("run {run_id} has a trainer already"),
+                ));
+            }
+        }
+        let server = session
+            .liveliness()
+            .declare_subscriber(key(&run_id, zlink::ALIVE_SERVER))
+            .history(true)
+            .with(zenoh::handlers::FifoChannel::new(64))
+            .wait()
+            .map_err(ZenohError::with(
+                "declaring the server's liveliness subscriber",
+            ))?;
         let probe = zlink::declare_probe(&session, &zlink::probe_key(&run_id, "trainer"))?;
         let token = session
             .liveliness()
@@ -111,9 +147,13 @@ impl ZenohTeam {
             _probe: probe,
             prefix,
             n,
+            server,
+            server_suspect: Cell::new(false),
+            heard: Cell::new(Instant::now()),
+            run_id,
             dropped: Cell::new(0),
             frame: RefCell::new(Vec::new()),
-            _session: session,
+            session,
         })
     }
 
@@ -197,12 +237,32 @@ impl TeamLink for ZenohTeam {
             .inbox
             .recv_timeout(timeout)
             .map_err(|e| LinkError::new("waiting for trajectory segments", e))?;
+        let got = next.is_some();
         while let Some(s) = next {
             self.file(&s, segments, summaries);
             next = self
                 .inbox
                 .try_recv()
                 .map_err(|e| LinkError::new("receiving a segment", e))?;
+        }
+        // A removal of the server's token counts once its probe does not answer either
+        // (a removal is also announced when only a route through another host closed).
+        while let Ok(Some(s)) = self.server.try_recv() {
+            self.server_suspect
+                .set(s.kind() == zenoh::sample::SampleKind::Delete);
+        }
+        if got {
+            self.heard.set(Instant::now());
+        } else if self.server_suspect.get() || self.heard.get().elapsed() > QUIET {
+            self.server_suspect.set(false);
+            if zlink::answers(&self.session, &zlink::probe_key(&self.run_id, "server")) {
+                self.heard.set(Instant::now());
+                return Ok(());
+            }
+            return Err(LinkError::new(
+                "waiting for trajectory segments",
+                "the world server is gone",
+            ));
         }
         Ok(())
     }

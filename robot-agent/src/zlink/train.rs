@@ -16,8 +16,9 @@ use zenoh::Wait;
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 
-/// Longest wait for the trainer's answer to one weights query.
-const QUERY_TIMEOUT: Duration = Duration::from_secs(5);
+/// Longest wait for the trainer's answer to one weights query: long enough for megabytes
+/// of weights to cross a slow link (a query that times out is asked again, from scratch).
+const QUERY_TIMEOUT: Duration = Duration::from_secs(120);
 
 /// A robot's link to the trainer over Zenoh.
 pub struct ZenohTrainer {

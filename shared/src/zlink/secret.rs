@@ -6,8 +6,9 @@
 //! [`SECRET_ENV`] gives one) and keeps it in the run directory, which only its user can
 //! read; processes it starts read it there, and a process that joins from another host
 //! gets it from [`SECRET_ENV`]. It is not part of the run's configuration, so it is never
-//! served, logged or written into a result. It is the one random value that does not come
-//! from the run's seed: it decides nothing about the run.
+//! served or written into a result. It is the one random value that does not come
+//! from the run's seed: it decides nothing about the run. The launcher prints it (in the
+//! join command), and Zenoh's debug log (`RUST_LOG=zenoh=debug`) shows it.
 
 use super::ZenohError;
 use std::io::{Read, Write};
@@ -19,8 +20,10 @@ use std::path::{Path, PathBuf};
 pub const SECRET_ENV: &str = "DME_RUN_SECRET";
 /// File of the secret in the run directory.
 pub const SECRET_FILE: &str = "zenoh-secret";
-/// Shortest secret accepted, in characters.
-pub const MIN_SECRET_LEN: usize = 16;
+/// Shortest secret accepted, in characters: the 32 hex digits of 128 random bits (the
+/// challenge and its answer cross the link in the clear, so a short secret could be
+/// guessed offline).
+pub const MIN_SECRET_LEN: usize = 32;
 /// The user name every process of a run presents with the secret.
 const USER: &str = "dme";
 
@@ -126,11 +129,10 @@ impl Dictionary {
     /// Writes the dictionary of `secret` into a new private file of the temporary
     /// directory.
     pub(super) fn write(secret: &Secret) -> Result<Self, ZenohError> {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.subsec_nanos());
+        static COUNTER: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let k = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let path = std::env::temp_dir().join(format!(
-            "dme-zenoh-{}-{}-{nanos}.dict",
+            "dme-zenoh-{}-{}-{k}.dict",
             nix::unistd::geteuid().as_raw(),
             std::process::id()
         ));
@@ -159,8 +161,13 @@ mod tests {
     #[test]
     fn secrets_are_checked_and_never_shown() {
         assert!(Secret::new("short").is_err());
-        assert!(Secret::new("has:a:colon-in-it-here").is_err());
-        assert!(Secret::new("has a space in it, too").is_err());
+        assert!(
+            Secret::new("0123456789abcdef0123456789abcde").is_err(),
+            "31 characters"
+        );
+        assert!(Secret::new("0123456789abcdef0123456789abcdef").is_ok());
+        assert!(Secret::new("has:a:colon-in-it-here-and-long-enough").is_err());
+        assert!(Secret::new("has a space in it, too, and is long enough").is_err());
         let s = Secret::generate().expect("random");
         assert_eq!(s.reveal().len(), 32);
         assert_ne!(s, Secret::generate().expect("random"), "two draws differ");

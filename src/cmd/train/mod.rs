@@ -449,6 +449,7 @@ impl TrainArgs {
             checkpoint_every: self.checkpoint_every.max(1),
             resume: None,
             command: command_line(),
+            remote_trainer: false,
         };
         Ok(TrainSetup {
             run,
@@ -498,9 +499,11 @@ pub fn run_training(
             dir.join(trainer::TRAIN_FILE),
             serde_json::to_string(&setup.train)?,
         )?;
-        setup
-            .plan
-            .write(&dir.join(shared::rundir::PLAN_FILE).to_string_lossy())?;
+        let plan = TrainPlan {
+            remote_trainer: trainer_at == launch::TrainerAt::Remote,
+            ..setup.plan.clone()
+        };
+        plan.write(&dir.join(shared::rundir::PLAN_FILE).to_string_lossy())?;
         if let Some(v) = recording {
             v.write_into(dir)?;
         }
