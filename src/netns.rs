@@ -56,6 +56,7 @@ impl Hosts {
         if nodes.len() >= HERE as usize {
             bail!("at most {} hosts", HERE - 1);
         }
+        sweep_stale();
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let hosts = Self {
             prefix: format!("dme{}n{n}", std::process::id()),
@@ -248,6 +249,47 @@ impl Hosts {
     }
 }
 
+/// The process id in a name `dme<pid>n<k>...` of [`Hosts`], if it is one.
+fn owner(name: &str) -> Option<i32> {
+    let rest = name.strip_prefix("dme")?;
+    let (pid, after) = rest.split_once('n')?;
+    after
+        .starts_with(|c: char| c.is_ascii_digit())
+        .then_some(())?;
+    pid.parse().ok()
+}
+
+/// Removes the namespaces and this namespace's veths that processes killed before their
+/// clean-up left (a SIGKILLed benchmark or test): their routes would block the next run.
+fn sweep_stale() {
+    let dead = |name: &str| {
+        owner(name).is_some_and(|pid| {
+            nix::sys::signal::kill(nix::unistd::Pid::from_raw(pid), None).is_err()
+        })
+    };
+    if let Ok(out) = Command::new("ip").args(["netns", "list"]).output() {
+        for line in String::from_utf8_lossy(&out.stdout).lines() {
+            let name = line.split_whitespace().next().unwrap_or_default();
+            if dead(name) {
+                let _ = ip(&["netns", "del", name]);
+            }
+        }
+    }
+    if let Ok(out) = Command::new("ip").args(["-o", "link", "show"]).output() {
+        for line in String::from_utf8_lossy(&out.stdout).lines() {
+            // "7: dme123n0h@if6: <...>"
+            let name = line
+                .split(": ")
+                .nth(1)
+                .and_then(|n| n.split('@').next())
+                .unwrap_or_default();
+            if dead(name) {
+                let _ = ip(&["link", "del", name]);
+            }
+        }
+    }
+}
+
 /// The first number after `key` in `text` (0 if there is none).
 fn number_after(text: &str, key: &str) -> u64 {
     text.split(key)
@@ -265,5 +307,20 @@ impl Drop for Hosts {
         for node in self.nodes.iter().map(String::as_str).chain(["br"]) {
             let _ = ip(&["netns", "del", &self.ns(node)]);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_names_of_hosts_have_an_owner() {
+        assert_eq!(owner("dme123n0-br"), Some(123));
+        assert_eq!(owner("dme123n4h"), Some(123));
+        assert_eq!(owner("dme-iox2"), None);
+        assert_eq!(owner("dmexn1"), None);
+        assert_eq!(owner("dme12nx"), None);
+        assert_eq!(owner("eth0"), None);
     }
 }
