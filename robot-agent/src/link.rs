@@ -2,8 +2,8 @@
 //! commitments out (the world server), peer messages both ways (teammates), and, in
 //! training, trajectory segments out and actor weights in (the trainer).
 //!
-//! [`crate::ipc`] implements these traits over iceoryx2 shared memory; another transport
-//! (Zenoh, for robots on other hosts) implements the same two traits and [`crate::serve`]
+//! `ipc` implements these traits over iceoryx2 shared memory; another transport
+//! (Zenoh, for robots on other hosts) implements the same two traits and `serve`
 //! runs unchanged. They mirror the world server's `Transport` on the other side.
 
 use crate::agent::{Commit, PeerMsg};

@@ -9,6 +9,7 @@ pub mod link;
 pub mod output;
 pub mod service;
 pub mod train;
+pub mod transports;
 pub mod world;
 pub mod zlink;
 

@@ -1,8 +1,8 @@
 //! What the episode service and the training loop need from a transport beyond the
 //! world's [`Transport`]: the robots' hello before the first episode, and the goodbye after
 //! the last ([`ServerLink`]); in training, the trainer's readiness and the episode
-//! summaries ([`TrainServer`]). [`crate::ipc::ServerPorts`] implements it over iceoryx2 on one host,
-//! [`crate::zlink::ZenohServer`] over Zenoh across hosts.
+//! summaries ([`TrainServer`]). `ipc::ServerPorts` implements it over iceoryx2 on one host,
+//! `zlink::ZenohServer` over Zenoh across hosts; `transports` opens the one a run names.
 
 use crate::world::{Transport, Wake};
 use anyhow::Result;
@@ -44,24 +44,6 @@ pub trait ServerLink: Transport {
     }
 }
 
-/// Opens the transport the configuration names, for run `run_id`'s episode service (the
-/// configuration's JSON is served to robots that join over Zenoh).
-pub fn open(run_id: &str, cfg: &shared::config::RunConfig) -> Result<Box<dyn ServerLink>> {
-    let n = cfg.robots as usize;
-    let timeout = std::time::Duration::from_millis(cfg.agent_timeout_ms);
-    Ok(match cfg.transport {
-        shared::config::TransportKind::Iceoryx2 => Box::new(crate::ipc::ServerPorts::create(
-            run_id,
-            n,
-            timeout,
-            cfg.spin(),
-        )?),
-        shared::config::TransportKind::Zenoh => {
-            Box::new(crate::zlink::ZenohServer::create(run_id, cfg, timeout)?)
-        }
-    })
-}
-
 /// The server's side of the trainer (training runs).
 pub trait TrainServer {
     /// Waits until the trainer has published weights for episode `episode`; returns the
@@ -70,30 +52,4 @@ pub trait TrainServer {
 
     /// Sends an episode summary to the trainer.
     fn send_summary(&mut self, summary: EpisodeSummary) -> Result<()>;
-}
-
-/// Opens the transport and the training ports the configuration names, for training run
-/// `run_id` (over Zenoh, processes that join from another host are served `files`, see
-/// `shared::zlink::SERVED_FILES`).
-pub fn open_training(
-    run_id: &str,
-    cfg: &shared::config::RunConfig,
-    files: Vec<(&'static str, Vec<u8>)>,
-) -> Result<(Box<dyn ServerLink>, Box<dyn TrainServer>)> {
-    let n = cfg.robots as usize;
-    let timeout = std::time::Duration::from_millis(cfg.agent_timeout_ms);
-    Ok(match cfg.transport {
-        shared::config::TransportKind::Iceoryx2 => {
-            let ports = crate::ipc::ServerPorts::create(run_id, n, timeout, cfg.spin())?;
-            let train =
-                crate::ipc::TrainServerPorts::create(ports.node(), run_id, n, cfg.max_rounds)?;
-            (Box::new(ports), Box::new(train))
-        }
-        shared::config::TransportKind::Zenoh => {
-            let ports = crate::zlink::ZenohServer::create(run_id, cfg, timeout)?;
-            let train =
-                crate::zlink::train::ZenohTrainServer::create(ports.session(), run_id, files)?;
-            (Box::new(ports), Box::new(train))
-        }
-    })
 }

@@ -125,7 +125,7 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
     }
     let done_dir = ServicePlan::done_dir(run_id);
     std::fs::create_dir_all(&done_dir).with_context(|| format!("creating {done_dir}"))?;
-    let mut ports = crate::link::open(run_id, cfg)?;
+    let mut ports = crate::transports::open(run_id, cfg)?;
     // The first episode's map loads while the robot processes start (a map that does not
     // load is reported by its episode, as before).
     let mut maps = MapCache::default();

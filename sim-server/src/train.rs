@@ -70,7 +70,7 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &TrainPlan) -> Result<()> {
             std::fs::read(path).ok().map(|bytes| (name, bytes))
         })
         .collect();
-    let (mut ports, mut train) = crate::link::open_training(run_id, cfg, files)?;
+    let (mut ports, mut train) = crate::transports::open_training(run_id, cfg, files)?;
     let pids = ports.wait_hello()?;
     crate::mark_running(run_id, &pids)?;
     let recording = viz::VizConfig::read(run_id)?;

@@ -13,6 +13,7 @@ pub mod link;
 pub mod maddpg;
 pub mod process;
 pub mod replay;
+pub mod transports;
 pub mod zlink;
 
 #[cfg(test)]

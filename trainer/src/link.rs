@@ -1,7 +1,7 @@
 //! What the trainer's loop needs from the transport: trajectory segments and episode
-//! summaries in, actor weights and readiness out. [`crate::ipc`] implements [`TeamLink`]
-//! over iceoryx2 on one host, [`crate::zlink`] over Zenoh (robots on other hosts); the
-//! loop in [`crate::process`] runs unchanged on either. The robots' side is
+//! summaries in, actor weights and readiness out. `ipc` implements [`TeamLink`] over
+//! iceoryx2 on one host, `zlink` over Zenoh (robots on other hosts), and `transports`
+//! opens the one a run names; the trainer's loop in `process` runs unchanged on either. The robots' side is
 //! `robot_agent::link`, whose [`LinkError`] this shares.
 
 pub use robot_agent::link::LinkError;
@@ -34,44 +34,4 @@ pub trait TeamLink {
         segments: &mut Vec<Segment>,
         summaries: &mut Vec<EpisodeSummary>,
     ) -> Result<(), LinkError>;
-}
-
-/// Opens the transport the configuration `cfg` of run `run_id` names, for weights of
-/// `n_params` values; over iceoryx2, waits up to `robots_timeout` until every robot
-/// subscribed to the weights.
-pub fn open(
-    run_id: &str,
-    cfg: &shared::config::RunConfig,
-    n_params: usize,
-    robots_timeout: Duration,
-) -> anyhow::Result<Box<dyn TeamLink>> {
-    use anyhow::Context;
-    Ok(match cfg.transport {
-        shared::config::TransportKind::Iceoryx2 => {
-            let ports = crate::ipc::TrainerPorts::open(run_id, n_params)?;
-            ports.wait_for_robots(cfg.robots as usize, robots_timeout)?;
-            Box::new(ports)
-        }
-        shared::config::TransportKind::Zenoh => {
-            let connect = cfg
-                .listen
-                .as_deref()
-                .context("a run over zenoh names the server's endpoint (listen)")?;
-            let secret = shared::zlink::Secret::read_from(std::path::Path::new(
-                &shared::rundir::run_dir(run_id),
-            ))?;
-            let joined = shared::zlink::Joined::open(
-                run_id,
-                connect,
-                None,
-                &secret,
-                shared::zlink::JOIN_TIMEOUT,
-            )?;
-            Box::new(crate::zlink::ZenohTeam::open(
-                joined,
-                cfg.robots as usize,
-                cfg.max_rounds,
-            )?)
-        }
-    })
 }

@@ -711,7 +711,7 @@ pub fn run(args: &TrainerArgs) -> Result<()> {
         };
     let ports: Box<dyn TeamLink> = match joined {
         Some(joined) => Box::new(crate::zlink::ZenohTeam::open(joined, n, cfg.max_rounds)?),
-        None => crate::link::open(&args.run_id, &cfg, n_params, ROBOTS_TIMEOUT)?,
+        None => crate::transports::open(&args.run_id, &cfg, n_params, ROBOTS_TIMEOUT)?,
     };
     let mut lp = Loop {
         ports,

@@ -4,7 +4,7 @@
 //! Trajectory segments (`to-trainer/traj/<i>`) and the server's episode summaries
 //! (`to-trainer/summary`) arrive in one queue (first come, first filed: they travel
 //! different links, so an episode's summary may come before its last segments, which
-//! [`crate::process`] waits for). Weights are not pushed: the trainer keeps
+//! the trainer's loop waits for). Weights are not pushed: the trainer keeps
 //! the newest frame, and robots ask its queryable `weights` for anything newer than what
 //! they hold (see `robot_agent::zlink::ZenohTrainer`). Readiness goes to the server on
 //! `train-ready`. A liveliness token and a probe let the server notice a trainer whose
@@ -12,7 +12,7 @@
 //!
 //! Nothing that arrives is trusted: a frame that does not decode, a segment whose header
 //! names another robot than its key, or one of a robot outside the team is dropped and
-//! counted on stderr, and [`crate::process`] checks what is left as it does on one host.
+//! counted on stderr, and the trainer's loop checks what is left as it does on one host.
 
 use crate::link::{LinkError, Segment, TeamLink};
 use shared::msg::{EpisodeSummary, TrainReady, TrajHeader, WeightsHeader, services};
