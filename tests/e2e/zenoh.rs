@@ -249,6 +249,24 @@ fn training_over_zenoh_with_a_robot_or_the_trainer_joined_by_hand_matches_iceory
         .stderr(Stdio::piped())
         .spawn()
         .expect("dme train starts");
+    // The launcher started this run's trainer (and the run waits for robot 1): a trainer
+    // that tries to join is refused.
+    let intruder = dme()
+        .args([
+            "trainer",
+            "--connect",
+            &endpoint,
+            "--run-id",
+            &zrun.id,
+            "--out",
+        ])
+        .arg(zrun.out.join("intruder"))
+        .env(shared::zlink::SECRET_ENV, SECRET)
+        .output()
+        .expect("dme trainer runs");
+    let said = String::from_utf8_lossy(&intruder.stderr);
+    assert!(!intruder.status.success(), "a second trainer joined");
+    assert!(said.contains("has its trainer already"), "{said}");
     let mut agent = dme();
     agent
         .args(join_args(&endpoint, &zrun.id, "1"))
