@@ -120,6 +120,9 @@ pub const NET_FILE: &str = "net.json";
 pub const TRAIN_FILE: &str = "trainer.json";
 /// File, in the run directory of a training run, holding its `TrainPlan`.
 pub const PLAN_FILE: &str = "plan.json";
+/// File, in a training run's output directory, holding its whole setup (configuration,
+/// plan, trainer settings, network), which `dme train --resume` and `--replot` read.
+pub const TRAIN_SETUP_FILE: &str = "train-config.json";
 
 /// Directory that holds everything of a run outside `/dev/shm`.
 pub fn run_dir(run_id: &str) -> String {

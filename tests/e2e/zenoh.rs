@@ -362,6 +362,18 @@ fn training_over_zenoh_with_a_robot_or_the_trainer_joined_by_hand_matches_iceory
         "the join command is printed: {said}"
     );
     same_training(&t, "the trainer joined by hand");
+    // Its output directory draws its curves as the launcher's does.
+    let replot = dme()
+        .args(["train", "--replot"])
+        .arg(&t)
+        .output()
+        .expect("dme train --replot runs");
+    assert!(
+        replot.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replot.stderr)
+    );
+    assert!(t.join("curve.png").exists());
 }
 
 /// The world server's host and three robot hosts, or `None` (with the reason printed)

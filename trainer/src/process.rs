@@ -113,14 +113,27 @@ impl Inputs {
             bail!("a trainer on another host cannot resume a run (its checkpoint is not here)");
         }
         plan.out_dir = out.to_string_lossy().into_owned();
-        Ok(Self {
+        let inputs = Self {
             cfg,
             plan,
             net: serde_json::from_value(parse(shared::zlink::NET)?)
                 .context("the server's network")?,
             tc: serde_json::from_value(parse(shared::zlink::TRAIN_CONFIG)?)
                 .context("the server's trainer configuration")?,
-        })
+        };
+        // The setup the launcher keeps beside its outputs, so that `dme train --replot`
+        // draws the curves here too.
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        let setup = serde_json::json!({
+            "run": inputs.cfg,
+            "plan": inputs.plan,
+            "train": inputs.tc,
+            "net": inputs.net,
+        });
+        let path = out.join(shared::rundir::TRAIN_SETUP_FILE);
+        std::fs::write(&path, serde_json::to_string_pretty(&setup)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(inputs)
     }
 }
 

@@ -302,7 +302,7 @@ pub fn write_curve(dir: &Path) -> Result<PathBuf> {
 /// Files of a training output directory, as the trainer process writes them.
 pub use trainer::process::{BEST_DIR, CHECKPOINT_DIR, EVAL_FILE, METRICS_FILE, PROGRESS_FILE};
 /// The configuration of the run, to resume it.
-pub const RUN_FILE: &str = "train-config.json";
+pub const RUN_FILE: &str = shared::rundir::TRAIN_SETUP_FILE;
 
 /// Everything needed to (re)start a training run.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
