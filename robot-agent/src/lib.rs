@@ -185,17 +185,11 @@ fn serve_zenoh(args: &AgentArgs, cfg: RunConfig, joined: zlink::Joined) -> Resul
 /// Runs a robot process until the server shuts the run down or goes away.
 pub fn run(args: &AgentArgs) -> Result<()> {
     if let Some(connect) = &args.connect {
-        let secret = shared::zlink::Secret::from_env()?.with_context(|| {
-            format!(
-                "a robot that joins a run needs the run's secret in {} (the launcher prints it with the join command)",
-                shared::zlink::SECRET_ENV
-            )
-        })?;
-        let joined = zlink::Joined::open(
+        let joined = zlink::Joined::by_hand(
+            "a robot",
             &args.run_id,
             connect,
             args.listen.as_deref(),
-            &secret,
             Duration::from_secs(args.join_timeout_s),
         )?;
         let cfg = joined.fetch_config()?;
@@ -216,16 +210,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             .listen
             .clone()
             .context("a run over zenoh names the server's endpoint (listen)")?;
-        let secret = shared::zlink::Secret::read_from(std::path::Path::new(
-            &shared::rundir::run_dir(&args.run_id),
-        ))?;
-        let joined = zlink::Joined::open(
-            &args.run_id,
-            &connect,
-            None,
-            &secret,
-            shared::zlink::JOIN_TIMEOUT,
-        )?;
+        let joined = zlink::Joined::from_run_dir(&args.run_id, &connect)?;
         return serve_zenoh(args, cfg, joined);
     }
     let n = check_robot(args, &cfg)?;

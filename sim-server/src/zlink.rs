@@ -74,8 +74,7 @@ impl ZenohServer {
             .listen
             .clone()
             .context("a run over zenoh needs the endpoint the server listens on")?;
-        let secret =
-            zlink::Secret::read_from(std::path::Path::new(&shared::rundir::run_dir(run_id)))?;
+        let secret = zlink::Secret::of_run(run_id)?;
         let session = zlink::open(std::slice::from_ref(&listen), &[], &secret)?;
         let mut wake = Vec::with_capacity(n);
         for i in 0..n {

@@ -666,17 +666,11 @@ fn policy_name(net: &NetConfig) -> &'static str {
 pub fn run(args: &TrainerArgs) -> Result<()> {
     let (inputs, joined) = match (&args.connect, &args.out) {
         (Some(connect), Some(out)) => {
-            let secret = shared::zlink::Secret::from_env()?.with_context(|| {
-                format!(
-                    "a trainer that joins a run needs the run's secret in {} (the launcher prints it with the join command)",
-                    shared::zlink::SECRET_ENV
-                )
-            })?;
-            let joined = shared::zlink::Joined::open(
+            let joined = shared::zlink::Joined::by_hand(
+                "a trainer",
                 &args.run_id,
                 connect,
                 args.listen.as_deref(),
-                &secret,
                 Duration::from_secs(args.join_timeout_s),
             )?;
             (Inputs::fetch(&joined, out)?, Some(joined))

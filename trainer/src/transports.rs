@@ -25,16 +25,7 @@ pub fn open(
                 .listen
                 .as_deref()
                 .context("a run over zenoh names the server's endpoint (listen)")?;
-            let secret = shared::zlink::Secret::read_from(std::path::Path::new(
-                &shared::rundir::run_dir(run_id),
-            ))?;
-            let joined = shared::zlink::Joined::open(
-                run_id,
-                connect,
-                None,
-                &secret,
-                shared::zlink::JOIN_TIMEOUT,
-            )?;
+            let joined = shared::zlink::Joined::from_run_dir(run_id, connect)?;
             Box::new(crate::zlink::ZenohTeam::open(
                 joined,
                 cfg.robots as usize,

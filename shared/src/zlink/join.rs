@@ -53,6 +53,39 @@ impl Joined {
         })
     }
 
+    /// A session of a process started by hand on another host (`who`: "a robot", "a
+    /// trainer"), with the run's secret from [`super::SECRET_ENV`].
+    pub fn by_hand(
+        who: &str,
+        run_id: &str,
+        connect: &str,
+        listen: Option<&str>,
+        timeout: Duration,
+    ) -> Result<Self, ZenohError> {
+        let secret = Secret::from_env()?.ok_or_else(|| {
+            ZenohError::new(
+                format!("{who} that joins run {run_id}"),
+                format!(
+                    "needs the run's secret in {} (the launcher prints it with the join command)",
+                    super::SECRET_ENV
+                ),
+            )
+        })?;
+        Self::open(run_id, connect, listen, &secret, timeout)
+    }
+
+    /// A session of a process the launcher started on this host, with the secret kept in
+    /// the run directory.
+    pub fn from_run_dir(run_id: &str, connect: &str) -> Result<Self, ZenohError> {
+        Self::open(
+            run_id,
+            connect,
+            None,
+            &Secret::of_run(run_id)?,
+            JOIN_TIMEOUT,
+        )
+    }
+
     /// The bytes the world server's queryable `name` answers with, asked until it answers
     /// (the server may still be starting) or the join's timeout passes.
     pub fn fetch(&self, name: &str) -> Result<Vec<u8>, ZenohError> {

@@ -82,6 +82,11 @@ impl Secret {
         Self::new(text.trim())
     }
 
+    /// The secret of run `run_id`, kept in its run directory on this host.
+    pub fn of_run(run_id: &str) -> Result<Self, ZenohError> {
+        Self::read_from(Path::new(&crate::rundir::run_dir(run_id)))
+    }
+
     /// Keeps the secret in run directory `dir` (a new file only its owner can read).
     pub fn write_into(&self, dir: &Path) -> Result<(), ZenohError> {
         let path = dir.join(SECRET_FILE);
