@@ -793,23 +793,37 @@ fn delta_messages_carry_what_changed_since_the_last_send_and_nothing_of_the_peer
 }
 
 #[test]
-fn random_frontier_keeps_a_target_that_stops_being_a_frontier_and_watches_only_its_path() {
-    let mut a = agent_with(0, cfg(Schedule::Async), PolicyKind::Rf);
-    let pose = Cell::new(6, 4);
-    let c = handle(
-        &mut a,
-        &start(pose, &block(1, 12, 1, 8), 2, EpisodeMode::Explore, 0),
-    );
-    assert_eq!(
-        c.header.n_watch, c.header.n_path,
-        "no watch around rf's target"
-    );
-    let all = free(&block(0, W as i32 - 1, 0, H as i32 - 1));
-    let c = handle(
-        &mut a,
-        &wake(1, WakeKind::Step, WakeFlags::NONE, &[pose], &all),
-    );
-    assert!(!decided(&c), "rf walks on to its target");
+fn the_reference_baselines_keep_a_target_that_stops_being_a_frontier_and_watch_only_its_path() {
+    // rf and nf-sector walk to their target as the reference's `move_to_targets` does; nf
+    // (not a reference baseline) decides again, as the contrast.
+    for (policy, commits) in [
+        (PolicyKind::Rf, true),
+        (PolicyKind::NfSector, true),
+        (PolicyKind::Nf, false),
+    ] {
+        let mut a = agent_with(0, cfg(Schedule::Async), policy);
+        let pose = Cell::new(6, 4);
+        let c = handle(
+            &mut a,
+            &start(pose, &block(1, 12, 1, 8), 2, EpisodeMode::Explore, 0),
+        );
+        assert!(c.header.n_path > 0, "{policy:?}: a path");
+        assert_eq!(
+            c.header.n_watch == c.header.n_path,
+            commits,
+            "{policy:?}: a watch around the target only when it does not commit"
+        );
+        let all = free(&block(0, W as i32 - 1, 0, H as i32 - 1));
+        let c = handle(
+            &mut a,
+            &wake(1, WakeKind::Step, WakeFlags::NONE, &[pose], &all),
+        );
+        assert_eq!(
+            decided(&c),
+            !commits,
+            "{policy:?}: walks on to its target only when it commits"
+        );
+    }
 }
 
 #[test]

@@ -47,12 +47,18 @@ impl Policy for NearestFrontier {
 
 /// `nf-sector`: the reference's greedy. Frontier cells are binned into the 8 sectors around
 /// the robot; the sector whose centroid is nearest (Euclidean) wins, and in it the frontier
-/// cell nearest to the robot (Euclidean). Unlike the reference, only reachable cells count
-/// and cells in the robot's own column fall into the right sector.
+/// cell nearest to the robot (Euclidean). As in the reference (whose `move_to_targets`
+/// walks each robot along its whole path), the robot keeps that target until it is reached
+/// or found unreachable. Unlike the reference, only reachable cells count and cells in the
+/// robot's own column fall into the right sector.
 #[derive(Debug, Default)]
 pub struct SectorGreedy;
 
 impl Policy for SectorGreedy {
+    fn commits_to_target(&self) -> bool {
+        true
+    }
+
     fn choose(&mut self, ctx: &mut DecisionCtx<'_>) -> Option<Choice> {
         let pose = ctx.pose;
         let cells = ctx.reachable_frontiers();

@@ -246,8 +246,10 @@ pub trait Policy {
     fn start_episode(&mut self, _start: &EpisodeStart) {}
 
     /// True if the robot keeps its target until it reaches it or finds it unreachable (the
-    /// reference's random baseline walks its whole path), rather than deciding again as soon
-    /// as the target stops being a frontier (the async schedule's default).
+    /// reference's baselines, random and sector greedy, walk their whole path), rather than
+    /// deciding again as soon as the target stops being a frontier (the async schedule's
+    /// default). Under the rounds schedule every policy keeps its target for the round; a
+    /// committed one also plans a new path to it when its path is blocked.
     fn commits_to_target(&self) -> bool {
         false
     }

@@ -126,6 +126,7 @@ fn nf_sector_picks_the_sector_with_the_nearest_centroid_then_its_nearest_cell() 
 #[test]
 fn rf_draws_only_reachable_frontiers_from_its_seed_and_commits_to_them() {
     assert!(RandomFrontier.commits_to_target());
+    assert!(SectorGreedy.commits_to_target());
     assert!(!NearestFrontier.commits_to_target());
     let first = decide(&mut RandomFrontier, WALLED, &[], 7).map(|c| c.target);
     assert_eq!(
