@@ -20,9 +20,11 @@
 //! one robot and makes the decision.
 
 use crate::grid::{Belief, Cell, Truth, TruthGrid};
+use crate::sensor::BlockNews;
 
-/// Side of a block, as a power of two: 8 cells.
-pub const BLOCK_SHIFT: u32 = 3;
+/// Side of a block, as a power of two: 8 cells (the sensor's blocks, so that its scans can
+/// pass over beams by [`ScanSkip::may_hold_news`]).
+pub const BLOCK_SHIFT: u32 = crate::sensor::BLOCK_SHIFT;
 
 /// The revealable cells of one ground truth, counted per block.
 #[derive(Debug, Clone)]
@@ -131,6 +133,17 @@ impl ScanSkip {
     /// Counts a noise-free scan's news as seen (see [`UnseenCounts::observe`]).
     pub fn observe(&mut self, rev: &Revealable, news: &[(u32, Belief)]) {
         self.unseen.observe(rev, news);
+    }
+
+    /// Per block, whether the robot's scans have left a revealable cell in it unreported:
+    /// where not, a noise-free scan can tell the robot nothing (the news of
+    /// `Sensor::scan_changes_skipping`). `None` for a [`Revealable`] with other blocks than
+    /// the sensor's.
+    pub fn news<'a>(&'a self, rev: &Revealable) -> Option<BlockNews<'a>> {
+        (rev.shift == BLOCK_SHIFT).then_some(BlockNews {
+            counts: &self.unseen.per_block,
+            blocks_w: rev.blocks_w as usize,
+        })
     }
 }
 
@@ -335,5 +348,67 @@ mod tests {
                 pose = next;
             }
         }
+
+        /// Along random walks on random grids, a scan that passes over the beams whose
+        /// blocks hold no news (`Sensor::scan_changes_skipping` with [`ScanSkip::news`])
+        /// reports exactly what a scan of every beam reports, in the same order, and leaves
+        /// the same known map: for full and partial fields of view, grids smaller and larger
+        /// than the sensor's window, and ranges up to past the default.
+        #[test]
+        fn scans_passing_over_blocks_without_news_report_what_full_scans_report(
+            w in 1i32..110,
+            h in 1i32..110,
+            density in 0.0f64..0.4,
+            range in 1u32..50,
+            beams in prop::sample::select(vec![8u32, 90, 360, 720]),
+            fov_deg in prop_oneof![Just(360.0f64), 30.0f64..330.0],
+            seed in any::<u64>(),
+            steps in 1usize..80,
+        ) {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut truth = Grid::new(w as u32, h as u32, Truth::Free);
+            for y in 0..h {
+                for x in 0..w {
+                    if rand::Rng::random_bool(&mut rng, density) {
+                        truth.set(Cell::new(x, y), Truth::Occupied);
+                    }
+                }
+            }
+            let free: Vec<Cell> = truth.iter().filter(|&(_, t)| t == Truth::Free).map(|(c, _)| c).collect();
+            prop_assume!(!free.is_empty());
+            let cfg = SensorConfig { range, beams, fov_deg, noise_std: 0.0 };
+            let (mut full, mut skipping) = (Sensor::new(cfg), Sensor::new(cfg));
+            let rev = Revealable::new(&truth);
+            let mut skip = rev.robot();
+            prop_assert!(skip.news(&rev).is_some());
+            let (mut known_full, mut known_skip) = (vec![Belief::Unknown; truth.len()], vec![Belief::Unknown; truth.len()]);
+            let (mut want, mut got) = (Vec::new(), Vec::new());
+            let mut pose = free[rand::Rng::random_range(&mut rng, 0..free.len())];
+            for step in 0..steps {
+                let heading = step as f64 * 0.7;
+                want.clear();
+                got.clear();
+                full.scan_changes(&truth, pose, heading, &mut rng, &mut known_full, &mut want);
+                let news = skip.news(&rev).expect("blocks of the sensor's size");
+                skipping.scan_changes_skipping(&truth, pose, heading, &mut rng, &mut known_skip, &mut got, news);
+                prop_assert_eq!(&got, &want, "step {} at {:?}", step, pose);
+                prop_assert_eq!(&known_skip, &known_full);
+                skip.observe(&rev, &got);
+                let next = if rand::Rng::random_bool(&mut rng, 0.2) {
+                    free[rand::Rng::random_range(&mut rng, 0..free.len())]
+                } else {
+                    let n = pose.neighbors8()[rand::Rng::random_range(&mut rng, 0..8)];
+                    if truth.get(n) == Some(Truth::Free) { n } else { pose }
+                };
+                pose = next;
+            }
+        }
+    }
+
+    #[test]
+    fn counts_in_other_blocks_give_no_news_to_skip_by() {
+        let truth = Grid::new(20, 20, Truth::Free);
+        let rev = Revealable::with_blocks(&truth, 2);
+        assert!(rev.robot().news(&rev).is_none());
     }
 }

@@ -52,6 +52,10 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 use std::ops::Range;
 
+mod blocks;
+use blocks::BeamBlocks;
+pub use blocks::{BLOCK_SHIFT, BlockNews};
+
 /// Default sensor range in cells (the reference's 40).
 pub const DEFAULT_RANGE: u32 = 40;
 
@@ -149,6 +153,11 @@ pub struct Sensor {
     fresh_below: Vec<u32>,
     /// Grid-exit positions of all templates (see [`Ray`]).
     exit: Vec<u32>,
+    /// The blocks each template touches, for [`Sensor::scan_changes_skipping`] (shared by
+    /// the process's sensors with the same templates).
+    beam_blocks: std::sync::Arc<BeamBlocks>,
+    /// The blocks that may hold news in the current skipping scan.
+    window: Vec<u64>,
 }
 
 /// What the scans use about one template beyond its cells.
@@ -256,6 +265,8 @@ impl Sensor {
             fresh_lin: Vec::new(),
             fresh_below: Vec::new(),
             exit: Vec::new(),
+            beam_blocks: std::sync::Arc::default(),
+            window: Vec::new(),
         };
         sensor.ray_start.push(0);
         for k in 0..n_full {
@@ -271,6 +282,13 @@ impl Sensor {
             .max()
             .unwrap_or(0);
         sensor.index_templates();
+        sensor.beam_blocks = BeamBlocks::shared(blocks::TableKey {
+            templates: n_full,
+            reach: sensor.reach,
+            range: cfg.range,
+            beams: cfg.beams,
+            fov_deg: cfg.fov_deg,
+        });
         sensor
     }
 
@@ -556,6 +574,40 @@ impl Sensor {
         known: &mut [Belief],
         out: &mut Vec<(u32, Belief)>,
     ) {
+        self.changes(truth, pose, heading_rad, rng, known, out, None);
+    }
+
+    /// [`Sensor::scan_changes`] that passes over every beam whose cells all lie in blocks
+    /// without news (see [`BlockNews`]). The caller promises that such a block holds no cell
+    /// a scan could reveal that differs from `known` (as `crate::scan_skip` counts them);
+    /// then the result equals [`Sensor::scan_changes`]'s. With noise, or when the sensor's
+    /// reach makes the per-beam block sets too large, every beam is cast.
+    #[allow(clippy::too_many_arguments)]
+    pub fn scan_changes_skipping(
+        &mut self,
+        truth: &TruthGrid,
+        pose: Cell,
+        heading_rad: f64,
+        rng: &mut impl Rng,
+        known: &mut [Belief],
+        out: &mut Vec<(u32, Belief)>,
+        news: BlockNews<'_>,
+    ) {
+        self.changes(truth, pose, heading_rad, rng, known, out, Some(news));
+    }
+
+    /// [`Sensor::scan_changes`], skipping beams by `news` when it is given.
+    #[allow(clippy::too_many_arguments)]
+    fn changes(
+        &mut self,
+        truth: &TruthGrid,
+        pose: Cell,
+        heading_rad: f64,
+        rng: &mut impl Rng,
+        known: &mut [Belief],
+        out: &mut Vec<(u32, Belief)>,
+        news: Option<BlockNews<'_>>,
+    ) {
         debug_assert_eq!(known.len(), truth.len(), "known map of another size");
         if self.cfg.noise_std > 0.0 || known.len() != truth.len() {
             let mut scan = std::mem::take(&mut self.scratch);
@@ -592,6 +644,34 @@ impl Sensor {
             && i64::from(pose.y) + i64::from(reach) < i64::from(truth.height());
         let margins = Margins::of(truth, pose);
         let (first, count) = self.beam_window(heading_rad);
+        let n_full = self.n_templates();
+        // With `news`: the templates' block sets for this pose, and the blocks around the
+        // robot that may hold news.
+        let mut window = std::mem::take(&mut self.window);
+        let (rays, exit) = (&self.rays, &self.exit);
+        let steps = |k: usize| {
+            let ray: &Ray = &rays[k];
+            let x = ray.exit_start as usize..(ray.exit_start + ray.x_exits) as usize;
+            let y = x.end..x.end + ray.y_exits as usize;
+            blocks::Steps {
+                len: ray.len,
+                x_exits: &exit[x],
+                y_exits: &exit[y],
+                x_neg: ray.x_neg,
+                y_neg: ray.y_neg,
+            }
+        };
+        let side = 1usize << BLOCK_SHIFT;
+        let sets = news
+            .filter(|news| {
+                news.blocks_w == (truth.width() as usize).div_ceil(side)
+                    && news.counts.len() == news.blocks_w * (truth.height() as usize).div_ceil(side)
+            })
+            .and_then(|news| {
+                let sets = self.beam_blocks.sets(pose, steps)?;
+                self.beam_blocks.window(pose, news, &mut window);
+                Some(sets)
+            });
         let cells = truth.cells();
         let mut visit = |idx: usize| {
             let state = cells[idx];
@@ -609,7 +689,17 @@ impl Sensor {
         let (rays, lin) = (&self.rays[..], &self.lin[..]);
         let (fresh_pos, fresh_lin) = (&self.fresh_pos[..], &self.fresh_lin[..]);
         let fresh_below = &self.fresh_below[..];
-        for ray in &rays[first..first + count] {
+        for (j, ray) in rays[first..first + count].iter().enumerate() {
+            if let Some(sets) = &sets {
+                let k = first + j;
+                let k = if k >= n_full { k - n_full } else { k };
+                if !sets.meets(k, &window) {
+                    // Every cell this beam could visit is known: nothing to report. Where it
+                    // stops is not known either, so the next beam walks all its cells.
+                    previous = None;
+                    continue;
+                }
+            }
             let stop = match previous {
                 // The previous beam stopped at a cell the two share (an obstacle, or the
                 // first cell outside the grid): so does this one, after the same free cells.
@@ -642,6 +732,7 @@ impl Sensor {
             };
             previous = Some(stop);
         }
+        self.window = window;
     }
 
     /// Casts one noise-free beam over the in-grid template cells `start..end`.

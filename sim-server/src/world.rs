@@ -486,15 +486,31 @@ impl World {
             self.scan_buf.clear();
             // Only what differs from the robot's own earlier reports matters: the record
             // for the agent, the team map, the watch list and coverage (a cell reported
-            // free before was counted then).
-            self.sensor.scan_changes(
-                &self.map.truth,
-                r.pose,
-                r.heading,
-                &mut r.noise_rng,
-                r.own.cells_mut(),
-                &mut self.scan_buf,
-            );
+            // free before was counted then). Beams that can only cross blocks whose
+            // revealable cells the robot has all been told pass over them.
+            let news = match (&r.skip, &self.revealable) {
+                (Some(s), Some(rev)) => s.news(rev),
+                _ => None,
+            };
+            match news {
+                Some(news) => self.sensor.scan_changes_skipping(
+                    &self.map.truth,
+                    r.pose,
+                    r.heading,
+                    &mut r.noise_rng,
+                    r.own.cells_mut(),
+                    &mut self.scan_buf,
+                    news,
+                ),
+                None => self.sensor.scan_changes(
+                    &self.map.truth,
+                    r.pose,
+                    r.heading,
+                    &mut r.noise_rng,
+                    r.own.cells_mut(),
+                    &mut self.scan_buf,
+                ),
+            }
             for &(idx, b) in &self.scan_buf {
                 self.changed_buf.push(pack_cell(idx, b));
                 self.team[idx as usize] = b;
