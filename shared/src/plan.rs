@@ -29,9 +29,10 @@
 
 use crate::grid::{Belief, BeliefGrid, Cell, Grid, N8};
 use goals::GoalDistance;
-use std::collections::BinaryHeap;
+use open::{Open, RadixHeap, TieHeap};
 
 mod goals;
+mod open;
 use std::f64::consts::SQRT_2;
 
 /// Fixed-point cost of an orthogonal step (`2^32`).
@@ -129,25 +130,6 @@ impl NodeState {
     }
 }
 
-/// A heap entry packed into one integer so that heap comparisons are a single `u128`
-/// compare: the max-heap holds the bitwise complement of `f << 64 | (u32::MAX - g_cells) << 32
-/// | idx`, so it pops the smallest `f`, then the largest `g` (whole cells, `g >> 32`), then the
-/// smallest index.
-fn open_entry(f: u64, g: u64, idx: u32) -> u128 {
-    let deeper_first = u32::MAX - (g >> 32) as u32;
-    !((u128::from(f) << 64) | (u128::from(deeper_first) << 32) | u128::from(idx))
-}
-
-/// The cell index of a heap entry made by [`open_entry`].
-fn entry_index(entry: u128) -> usize {
-    (!entry) as u32 as usize
-}
-
-/// The `f` of a heap entry made by [`open_entry`].
-fn entry_f(entry: u128) -> u64 {
-    ((!entry) >> 64) as u64
-}
-
 /// Buckets in the ring of [`Search::dijkstra`]. While the bucket of whole-cell cost `k` is
 /// settled, every key pushed lies in `[k + 1, k + 1 + sqrt(2))`, so only buckets `k + 1` and
 /// `k + 2` can be non-empty besides `k` itself; four slots never alias.
@@ -211,7 +193,10 @@ struct Search {
     /// For [`Search::dijkstra`]: whether the start cell itself is passable (the start is
     /// always entered, so its stamp does not say).
     start_passable: bool,
-    heap: BinaryHeap<u128>,
+    /// The open list of the searches that stop at the first goal (ties broken by rule).
+    heap: TieHeap,
+    /// The open list of the searches through every tie (see `open.rs`).
+    radix: RadixHeap,
     /// The bucket ring of [`Search::dijkstra`] (cell indices).
     buckets: [Vec<u32>; RING],
     /// The bucket being settled (taken out of the ring while it is processed).
@@ -241,6 +226,7 @@ impl Search {
         }
         self.open += 2;
         self.heap.clear();
+        self.radix.clear();
         self.start = None;
     }
 
@@ -280,11 +266,42 @@ impl Search {
         &mut self,
         passable: impl Fn(usize) -> bool,
         start: usize,
+        heuristic: impl FnMut(i32, i32) -> u64,
+        is_goal: impl Fn(usize) -> bool,
+        max_cost: f64,
+        all_ties: bool,
+    ) -> Option<usize> {
+        // Through every tie the order among equal `f` changes nothing (see `open.rs`).
+        if all_ties {
+            let mut list = std::mem::take(&mut self.radix);
+            let found = self.run_on(
+                &mut list, passable, start, heuristic, is_goal, max_cost, true,
+            );
+            self.radix = list;
+            found
+        } else {
+            let mut list = std::mem::take(&mut self.heap);
+            let found = self.run_on(
+                &mut list, passable, start, heuristic, is_goal, max_cost, false,
+            );
+            self.heap = list;
+            found
+        }
+    }
+
+    /// [`Search::run`] with the open list `list`.
+    #[allow(clippy::too_many_arguments)]
+    fn run_on(
+        &mut self,
+        list: &mut impl Open,
+        passable: impl Fn(usize) -> bool,
+        start: usize,
         mut heuristic: impl FnMut(i32, i32) -> u64,
         is_goal: impl Fn(usize) -> bool,
         max_cost: f64,
         all_ties: bool,
     ) -> Option<usize> {
+        list.clear();
         let (open, closed) = (self.open, self.closed());
         let (w, h) = (self.width as i32, self.height as i32);
         self.start = Some(start as u32);
@@ -299,19 +316,17 @@ impl Search {
             stamp: open,
         };
         self.parents[start] = start as u32;
-        self.heap
-            .push(open_entry(heuristic(s.x, s.y), 0, start as u32));
+        list.push(heuristic(s.x, s.y), 0, start as u32);
         // With `all_ties`: the cheapest goal so far, as `(key, index)`.
         let mut best: Option<(u64, usize)> = None;
-        while let Some(entry) = self.heap.pop() {
-            let idx = entry_index(entry);
+        while let Some((f, idx)) = list.pop() {
             let node = self.nodes[idx];
             if node.stamp == closed {
                 // A stale entry: with a consistent heuristic a node's first pop carries its
                 // best cost, so later entries of a closed node are outdated.
                 continue;
             }
-            if best.is_some_and(|(key, _)| entry_f(entry) > key) {
+            if best.is_some_and(|(key, _)| f > key) {
                 break;
             }
             if node.cost() > max_cost + COST_EPS {
@@ -367,8 +382,7 @@ impl Search {
                         stamp: open,
                     };
                     self.parents[n_idx] = idx as u32;
-                    self.heap
-                        .push(open_entry(n_g + heuristic(nx, ny), n_g, n_idx as u32));
+                    list.push(n_g + heuristic(nx, ny), n_g, n_idx as u32);
                 }
             }
         }
