@@ -364,24 +364,28 @@ pub fn reachable_from(truth: &TruthGrid, start: Cell) -> Grid<bool> {
 /// The largest 4-connected component of free cells; ties go to the component whose first
 /// cell comes first in row-major order. All `false` if there is no free cell.
 pub fn largest_free_component(truth: &TruthGrid) -> Grid<bool> {
-    let mut labels: Grid<u32> = Grid::new(truth.width(), truth.height(), 0);
-    let mut best_label = 0;
-    let mut best_size = 0;
-    let mut next_label = 1;
-    let mut stack = Vec::new();
-    for idx in 0..truth.len() {
-        if truth[idx] != Truth::Free || labels[idx] != 0 {
+    let (w, cells) = (truth.width() as usize, truth.cells());
+    let mut labels = vec![0u32; cells.len()];
+    let (mut best_label, mut best_size, mut next_label) = (0, 0, 1);
+    let mut stack: Vec<usize> = Vec::new();
+    for first in 0..cells.len() {
+        if cells[first] != Truth::Free || labels[first] != 0 {
             continue;
         }
         let label = next_label;
         next_label += 1;
-        labels[idx] = label;
-        stack.push(truth.cell_of(idx));
+        labels[first] = label;
+        stack.push(first);
         let mut size = 0usize;
-        while let Some(c) = stack.pop() {
+        while let Some(idx) = stack.pop() {
             size += 1;
-            for n in c.neighbors4() {
-                if truth.get(n) == Some(Truth::Free) && labels[n] == 0 {
+            let x = idx % w;
+            let left = (x > 0).then(|| idx - 1);
+            let right = (x + 1 < w).then_some(idx + 1);
+            let up = idx.checked_sub(w);
+            let down = Some(idx + w).filter(|&n| n < cells.len());
+            for n in [left, right, up, down].into_iter().flatten() {
+                if cells[n] == Truth::Free && labels[n] == 0 {
                     labels[n] = label;
                     stack.push(n);
                 }
@@ -392,7 +396,12 @@ pub fn largest_free_component(truth: &TruthGrid) -> Grid<bool> {
             best_label = label;
         }
     }
-    labels.map(|l| best_label != 0 && l == best_label)
+    let reachable = labels
+        .iter()
+        .map(|&l| best_label != 0 && l == best_label)
+        .collect();
+    Grid::from_vec(truth.width(), truth.height(), reachable)
+        .unwrap_or_else(|| Grid::new(truth.width(), truth.height(), false))
 }
 
 /// Marks every free cell 4-connected to `start` in `seen`; `start` must be free.

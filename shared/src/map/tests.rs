@@ -416,3 +416,42 @@ fn unsupported_extension_is_named() {
     assert!(matches!(err, MapError::UnsupportedFormat { .. }));
     assert!(err.to_string().contains("maps/thing.png"));
 }
+
+proptest::proptest! {
+    /// The largest component is the biggest of the sets `reachable_from` fills (an
+    /// independent flood fill), the first in row-major order among equal ones; on grids of
+    /// every shape, including single rows and columns.
+    #[test]
+    fn the_largest_component_is_the_biggest_flood_fill_and_the_first_of_a_tie(
+        w in 1u32..24,
+        h in 1u32..24,
+        bits in proptest::collection::vec(proptest::bool::weighted(0.6), 1..600),
+    ) {
+        let cells: Vec<Truth> = (0..(w * h) as usize)
+            .map(|i| if bits[i % bits.len()] { Truth::Free } else { Truth::Occupied })
+            .collect();
+        let truth = Grid::from_vec(w, h, cells).expect("sized");
+        let mut best: Option<Grid<bool>> = None;
+        let mut best_size = 0;
+        let mut done = Grid::new(w, h, false);
+        for (c, t) in truth.iter() {
+            if t != Truth::Free || done[c] {
+                continue;
+            }
+            let comp = reachable_from(&truth, c);
+            let size = comp.cells().iter().filter(|&&r| r).count();
+            for (d, &r) in comp.cells().iter().enumerate() {
+                if r {
+                    done[d] = true;
+                }
+            }
+            if size > best_size {
+                best_size = size;
+                best = Some(comp);
+            }
+        }
+        let want = best.unwrap_or_else(|| Grid::new(w, h, false));
+        let got = largest_free_component(&truth);
+        proptest::prop_assert_eq!(got.cells(), want.cells());
+    }
+}
