@@ -14,12 +14,13 @@ pub use maps::{EVAL_SEED_BASE, MapDistribution, MapDistributionParseError};
 crate::choice_enum! {
     /// An exploration policy, selectable by name.
     pub enum PolicyKind {
-        /// Random frontier: a uniformly random reachable frontier cell.
+        /// Random frontier: a uniformly random reachable frontier cell, kept until reached
+        /// (as in the reference).
         Rf => "rf",
         /// Nearest frontier: the reachable frontier cell with the smallest path cost.
         Nf => "nf",
         /// The reference code's sector greedy: the sector whose frontier centroid is nearest,
-        /// then the nearest frontier cell in it.
+        /// then the nearest frontier cell in it, kept until reached (as in the reference).
         NfSector => "nf-sector",
         /// Coordinated cost-utility (Burgard-style): information gain around a target,
         /// discounted near teammates' announced targets, minus path cost.
