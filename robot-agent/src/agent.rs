@@ -11,8 +11,8 @@
 //! frontier, or its path becomes blocked, and when it is idle and its map changed. In the
 //! rounds schedule the macro-action ends when the path is walked or blocked (the paper's
 //! Algorithm 1 moves along the whole path), and the robot waits for the next round. A policy
-//! that commits to its target (`rf`, as the reference's random baseline) ignores whether the
-//! target is still a frontier: when its path is blocked it plans a new path to the same
+//! that commits to its target (`rf` and `nf-sector`, as the reference's baselines) ignores
+//! whether the target is still a frontier: when its path is blocked it plans a new path to the same
 //! target, and only a reached or unreachable target ends the commitment. Each commitment
 //! carries a watch list (the target and its 4-neighbours unless the policy commits to it,
 //! and the path cells, with their current states), so the server knows when to call again.

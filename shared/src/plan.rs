@@ -23,8 +23,9 @@
 //! paths whose true lengths differ by less than about `1e-10` cells per diagonal step.)
 //! Reported costs are `orthogonal + diagonal * sqrt(2)` in `f64`.
 //!
-//! [`Planner`] and [`DistanceField`] keep their scratch (per-cell state and the binary heap)
-//! between queries and reset it with generation stamps, so steady-state queries allocate only
+//! [`Planner`] and [`DistanceField`] keep their scratch (per-cell state and the open lists:
+//! a binary heap, and a radix heap for the searches through every tie, `open.rs`) between
+//! queries and reset it with generation stamps, so steady-state queries allocate only
 //! the returned path.
 
 use crate::grid::{Belief, BeliefGrid, Cell, Grid, N8};
@@ -187,8 +188,9 @@ struct Search {
     nodes: Vec<NodeState>,
     /// Parents of the heap search ([`Search::run`]), by cell.
     parents: Vec<u32>,
-    /// True if the last search was [`Search::dijkstra`] (parents are found again from the
-    /// keys), false for [`Search::run`] (parents are in `parents`).
+    /// True if the last search was [`Search::dijkstra`] or went through every tie
+    /// ([`Search::exact_astar`]): parents are found again from the keys; false for a
+    /// [`Search::run`] that stopped at its first goal (parents are in `parents`).
     canonical: bool,
     /// For [`Search::dijkstra`]: whether the start cell itself is passable (the start is
     /// always entered, so its stamp does not say).

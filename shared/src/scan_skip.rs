@@ -23,7 +23,7 @@ use crate::grid::{Belief, Cell, Truth, TruthGrid};
 use crate::sensor::BlockNews;
 
 /// Side of a block, as a power of two: 8 cells (the sensor's blocks, so that its scans can
-/// pass over beams by [`ScanSkip::may_hold_news`]).
+/// pass over beams by [`ScanSkip::news`]).
 pub const BLOCK_SHIFT: u32 = crate::sensor::BLOCK_SHIFT;
 
 /// The revealable cells of one ground truth, counted per block.
@@ -403,6 +403,48 @@ mod tests {
                 pose = next;
             }
         }
+    }
+
+    /// In a room seen whole but for one far corner, a scan from the room's other end passes
+    /// over the beams that point away from that corner, and reports what a full scan does.
+    #[test]
+    fn a_scan_near_seen_blocks_passes_over_their_beams() {
+        let mut truth = Grid::new(64, 16, Truth::Occupied);
+        for y in 1..15 {
+            for x in 1..63 {
+                truth.set(Cell::new(x, y), Truth::Free);
+            }
+        }
+        let cfg = SensorConfig {
+            range: 40,
+            beams: 360,
+            fov_deg: 360.0,
+            noise_std: 0.0,
+        };
+        let rev = Revealable::new(&truth);
+        let mut skip = rev.robot();
+        let mut known = vec![Belief::Unknown; truth.len()];
+        // Everything is known but the 8 x 8 block at the far right end.
+        for (idx, k) in known.iter_mut().enumerate() {
+            if (idx as i32 % 64) < 56 {
+                *k = Belief::from(truth[idx]);
+            }
+        }
+        skip.observe(&rev, &news_of(&known));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let (mut sensor, mut full) = (Sensor::new(cfg), Sensor::new(cfg));
+        let mut known_full = known.clone();
+        let (mut got, mut want) = (Vec::new(), Vec::new());
+        let pose = Cell::new(30, 8);
+        let news = skip.news(&rev).expect("the sensor's blocks");
+        sensor.scan_changes_skipping(&truth, pose, 0.0, &mut rng, &mut known, &mut got, news);
+        full.scan_changes(&truth, pose, 0.0, &mut rng, &mut known_full, &mut want);
+        assert_eq!(got, want);
+        assert!(!got.is_empty(), "the unknown end is in range");
+        let passed = sensor.beams_passed_over();
+        assert!(passed > 180, "only {passed} of 360 beams passed over");
+        assert!(passed < 360, "the beams toward the unknown end were cast");
+        assert_eq!(full.beams_passed_over(), 0);
     }
 
     #[test]

@@ -158,6 +158,8 @@ pub struct Sensor {
     beam_blocks: std::sync::Arc<BeamBlocks>,
     /// The blocks that may hold news in the current skipping scan.
     window: Vec<u64>,
+    /// Beams passed over by skipping scans so far.
+    passed_over: u64,
 }
 
 /// What the scans use about one template beyond its cells.
@@ -267,6 +269,7 @@ impl Sensor {
             exit: Vec::new(),
             beam_blocks: std::sync::Arc::default(),
             window: Vec::new(),
+            passed_over: 0,
         };
         sensor.ray_start.push(0);
         for k in 0..n_full {
@@ -282,13 +285,16 @@ impl Sensor {
             .max()
             .unwrap_or(0);
         sensor.index_templates();
-        sensor.beam_blocks = BeamBlocks::shared(blocks::TableKey {
-            templates: n_full,
-            reach: sensor.reach,
-            range: cfg.range,
-            beams: cfg.beams,
-            fov_deg: cfg.fov_deg,
-        });
+        if cfg.noise_std <= 0.0 {
+            // Noisy scans cast every beam: they need no table.
+            sensor.beam_blocks = BeamBlocks::shared(blocks::TableKey {
+                templates: n_full,
+                reach: sensor.reach,
+                range: cfg.range,
+                beams: cfg.beams,
+                fov_deg: cfg.fov_deg,
+            });
+        }
         sensor
     }
 
@@ -392,6 +398,12 @@ impl Sensor {
     /// The configuration after clamping.
     pub fn config(&self) -> &SensorConfig {
         &self.cfg
+    }
+
+    /// How many beams [`Sensor::scan_changes_skipping`] has passed over since the sensor was
+    /// built.
+    pub fn beams_passed_over(&self) -> u64 {
+        self.passed_over
     }
 
     /// Number of precomputed beam directions over the full circle.
@@ -686,6 +698,7 @@ impl Sensor {
         // how many of its cells lie inside the grid. Its cells before that are free and, as
         // it has just walked them, known.
         let mut previous: Option<usize> = None;
+        let mut passed_over = 0;
         let (rays, lin) = (&self.rays[..], &self.lin[..]);
         let (fresh_pos, fresh_lin) = (&self.fresh_pos[..], &self.fresh_lin[..]);
         let fresh_below = &self.fresh_below[..];
@@ -697,6 +710,7 @@ impl Sensor {
                     // Every cell this beam could visit is known: nothing to report. Where it
                     // stops is not known either, so the next beam walks all its cells.
                     previous = None;
+                    passed_over += 1;
                     continue;
                 }
             }
@@ -733,6 +747,7 @@ impl Sensor {
             previous = Some(stop);
         }
         self.window = window;
+        self.passed_over += passed_over;
     }
 
     /// Casts one noise-free beam over the in-grid template cells `start..end`.

@@ -85,6 +85,10 @@ fn nf_takes_the_shortest_path_not_the_nearest_cell() {
 
 #[test]
 fn nf_sector_picks_the_sector_with_the_nearest_centroid_then_its_nearest_cell() {
+    assert!(
+        SectorGreedy.commits_to_target(),
+        "the reference's greedy keeps its target"
+    );
     // Two frontier cells up-left (a short row along the unknown), one far to the right.
     let map = "
         ?????.......
@@ -126,7 +130,6 @@ fn nf_sector_picks_the_sector_with_the_nearest_centroid_then_its_nearest_cell() 
 #[test]
 fn rf_draws_only_reachable_frontiers_from_its_seed_and_commits_to_them() {
     assert!(RandomFrontier.commits_to_target());
-    assert!(SectorGreedy.commits_to_target());
     assert!(!NearestFrontier.commits_to_target());
     let first = decide(&mut RandomFrontier, WALLED, &[], 7).map(|c| c.target);
     assert_eq!(

@@ -175,9 +175,14 @@ mod tests {
                 prop_assert_eq!(radix.pop().map(|g| g.0), Some(key));
             }
             prop_assert_eq!(radix.pop(), None);
+            // Cleared while full (a search that stops early), it starts afresh.
+            radix.push(last + 7, 0, 2);
+            radix.push(last + (1 << 35), 0, 3);
             radix.clear();
+            prop_assert_eq!(radix.pop(), None);
             radix.push(5, 0, 1);
             prop_assert_eq!(radix.pop(), Some((5, 1)));
+            prop_assert_eq!(radix.pop(), None);
         }
     }
 
