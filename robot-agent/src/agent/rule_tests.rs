@@ -928,6 +928,64 @@ fn optimistic_planning_walks_on_and_replans_through_unknown_cells() {
 }
 
 #[test]
+fn in_rounds_a_blocked_path_is_replanned_by_a_committed_policy_and_ends_the_round_of_others() {
+    let cfg = RunConfig {
+        plan: PlanMode::Optimistic,
+        ..cfg(Schedule::Rounds)
+    };
+    let pose = Cell::new(1, 2);
+    // rf commits to its target: a seed whose target is at least three cells down the
+    // corridor; its second path cell turns out to be a wall.
+    let (mut a, path) = (0..50)
+        .find_map(|seed| {
+            let mut a = agent_with(
+                0,
+                RunConfig {
+                    seed,
+                    ..cfg.clone()
+                },
+                PolicyKind::Rf,
+            );
+            let c = handle(
+                &mut a,
+                &start(pose, &corridor(), 0, EpisodeMode::Explore, 0),
+            );
+            let path = path_of(&c);
+            (path.len() >= 3).then_some((a, path))
+        })
+        .expect("a seed with a target three cells away");
+    let target = *path.last().expect("a path");
+    let blocked = |wall: Cell| {
+        wake(
+            1,
+            WakeKind::Step,
+            WakeFlags::NONE,
+            &[pose],
+            &[pack_cell(idx(wall), Belief::Occupied)],
+        )
+    };
+    let c = handle(&mut a, &blocked(path[1]));
+    assert!(!decided(&c), "no decision within a round");
+    assert!(
+        !c.header.flags.contains(IntentFlags::MACRO_DONE),
+        "the committed robot walks on"
+    );
+    let new = path_of(&c);
+    assert_eq!(new.last(), Some(&target), "{new:?}");
+    assert!(!new.contains(&path[1]), "{new:?}");
+    // nf does not commit: the same kind of block ends its round.
+    let mut a = agent_with(0, cfg, PolicyKind::Nf);
+    let c = handle(
+        &mut a,
+        &start(pose, &corridor(), 0, EpisodeMode::Explore, 0),
+    );
+    let first = *path_of(&c).first().expect("a path");
+    let c = handle(&mut a, &blocked(first));
+    assert!(c.header.flags.contains(IntentFlags::MACRO_DONE));
+    assert_eq!(c.header.n_path, 0);
+}
+
+#[test]
 fn a_committed_target_keeps_its_path_while_it_is_not_blocked() {
     // A U of known cells: east along row 1, down column 6, west along row 6; rf's target
     // at the far end of the U. Then the U's open side turns out free: a shorter way
