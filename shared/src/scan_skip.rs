@@ -284,6 +284,45 @@ mod tests {
         assert!(unseen.may_reveal(&rev, Cell::new(5, 20), 30));
     }
 
+    /// A `w` x `h` grid whose cells are occupied with probability `density`, and its free
+    /// cells.
+    fn random_world(
+        w: i32,
+        h: i32,
+        density: f64,
+        rng: &mut impl rand::Rng,
+    ) -> (TruthGrid, Vec<Cell>) {
+        let mut truth = Grid::new(w as u32, h as u32, Truth::Free);
+        for y in 0..h {
+            for x in 0..w {
+                if rng.random_bool(density) {
+                    truth.set(Cell::new(x, y), Truth::Occupied);
+                }
+            }
+        }
+        let free = truth
+            .iter()
+            .filter(|&(_, t)| t == Truth::Free)
+            .map(|(c, _)| c)
+            .collect();
+        (truth, free)
+    }
+
+    /// The next pose of a random walk: mostly a step to a free neighbour (or staying, which
+    /// revisits), sometimes a jump to any free cell.
+    fn walk_on(truth: &TruthGrid, free: &[Cell], pose: Cell, rng: &mut impl rand::Rng) -> Cell {
+        if rng.random_bool(0.2) {
+            free[rng.random_range(0..free.len())]
+        } else {
+            let n = pose.neighbors8()[rng.random_range(0..8)];
+            if truth.get(n) == Some(Truth::Free) {
+                n
+            } else {
+                pose
+            }
+        }
+    }
+
     /// Every known cell of `known` as a scan's news.
     fn news_of(known: &[Belief]) -> Vec<(u32, Belief)> {
         known
@@ -312,15 +351,7 @@ mod tests {
             shift in 0u32..=3,
         ) {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            let mut truth = Grid::new(w as u32, h as u32, Truth::Free);
-            for y in 0..h {
-                for x in 0..w {
-                    if rand::Rng::random_bool(&mut rng, density) {
-                        truth.set(Cell::new(x, y), Truth::Occupied);
-                    }
-                }
-            }
-            let free: Vec<Cell> = truth.iter().filter(|&(_, t)| t == Truth::Free).map(|(c, _)| c).collect();
+            let (truth, free) = random_world(w, h, density, &mut rng);
             prop_assume!(!free.is_empty());
             let mut sensor = Sensor::new(SensorConfig { range, beams, fov_deg: 360.0, noise_std: 0.0 });
             prop_assert!(sensor.repeats_exactly());
@@ -338,14 +369,7 @@ mod tests {
                 }
                 unseen.observe(&rev, &news);
                 prop_assert_eq!(&unseen, &recount(&rev, &known));
-                // Mostly short moves (revisits), sometimes a jump anywhere.
-                let next = if rand::Rng::random_bool(&mut rng, 0.2) {
-                    free[rand::Rng::random_range(&mut rng, 0..free.len())]
-                } else {
-                    let n = pose.neighbors8()[rand::Rng::random_range(&mut rng, 0..8)];
-                    if truth.get(n) == Some(Truth::Free) { n } else { pose }
-                };
-                pose = next;
+                pose = walk_on(&truth, &free, pose, &mut rng);
             }
         }
 
@@ -366,15 +390,7 @@ mod tests {
             steps in 1usize..80,
         ) {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            let mut truth = Grid::new(w as u32, h as u32, Truth::Free);
-            for y in 0..h {
-                for x in 0..w {
-                    if rand::Rng::random_bool(&mut rng, density) {
-                        truth.set(Cell::new(x, y), Truth::Occupied);
-                    }
-                }
-            }
-            let free: Vec<Cell> = truth.iter().filter(|&(_, t)| t == Truth::Free).map(|(c, _)| c).collect();
+            let (truth, free) = random_world(w, h, density, &mut rng);
             prop_assume!(!free.is_empty());
             let cfg = SensorConfig { range, beams, fov_deg, noise_std: 0.0 };
             let (mut full, mut skipping) = (Sensor::new(cfg), Sensor::new(cfg));
@@ -390,17 +406,11 @@ mod tests {
                 got.clear();
                 full.scan_changes(&truth, pose, heading, &mut rng, &mut known_full, &mut want);
                 let news = skip.news(&rev).expect("blocks of the sensor's size");
-                skipping.scan_changes_skipping(&truth, pose, heading, &mut rng, &mut known_skip, &mut got, news);
+                skipping.scan_changes_skipping(&truth, pose, heading, &mut rng, &mut known_skip, &mut got, Some(news));
                 prop_assert_eq!(&got, &want, "step {} at {:?}", step, pose);
                 prop_assert_eq!(&known_skip, &known_full);
                 skip.observe(&rev, &got);
-                let next = if rand::Rng::random_bool(&mut rng, 0.2) {
-                    free[rand::Rng::random_range(&mut rng, 0..free.len())]
-                } else {
-                    let n = pose.neighbors8()[rand::Rng::random_range(&mut rng, 0..8)];
-                    if truth.get(n) == Some(Truth::Free) { n } else { pose }
-                };
-                pose = next;
+                pose = walk_on(&truth, &free, pose, &mut rng);
             }
         }
     }
@@ -437,7 +447,15 @@ mod tests {
         let (mut got, mut want) = (Vec::new(), Vec::new());
         let pose = Cell::new(30, 8);
         let news = skip.news(&rev).expect("the sensor's blocks");
-        sensor.scan_changes_skipping(&truth, pose, 0.0, &mut rng, &mut known, &mut got, news);
+        sensor.scan_changes_skipping(
+            &truth,
+            pose,
+            0.0,
+            &mut rng,
+            &mut known,
+            &mut got,
+            Some(news),
+        );
         full.scan_changes(&truth, pose, 0.0, &mut rng, &mut known_full, &mut want);
         assert_eq!(got, want);
         assert!(!got.is_empty(), "the unknown end is in range");

@@ -158,7 +158,9 @@ pub struct Sensor {
     beam_blocks: std::sync::Arc<BeamBlocks>,
     /// The blocks that may hold news in the current skipping scan.
     window: Vec<u64>,
-    /// Beams passed over by skipping scans so far.
+    /// Beams passed over by skipping scans so far (counted in test builds only: the count
+    /// in the beam loop cost 6 % of the scans' instructions).
+    #[cfg(test)]
     passed_over: u64,
 }
 
@@ -269,6 +271,7 @@ impl Sensor {
             exit: Vec::new(),
             beam_blocks: std::sync::Arc::default(),
             window: Vec::new(),
+            #[cfg(test)]
             passed_over: 0,
         };
         sensor.ray_start.push(0);
@@ -287,13 +290,11 @@ impl Sensor {
         sensor.index_templates();
         if cfg.noise_std <= 0.0 {
             // Noisy scans cast every beam: they need no table.
-            sensor.beam_blocks = BeamBlocks::shared(blocks::TableKey {
+            let key = blocks::TableKey {
                 templates: n_full,
-                reach: sensor.reach,
                 range: cfg.range,
-                beams: cfg.beams,
-                fov_deg: cfg.fov_deg,
-            });
+            };
+            sensor.beam_blocks = BeamBlocks::shared(key, sensor.reach);
         }
         sensor
     }
@@ -401,7 +402,8 @@ impl Sensor {
     }
 
     /// How many beams [`Sensor::scan_changes_skipping`] has passed over since the sensor was
-    /// built.
+    /// built (test builds only).
+    #[cfg(test)]
     pub fn beams_passed_over(&self) -> u64 {
         self.passed_over
     }
@@ -586,31 +588,17 @@ impl Sensor {
         known: &mut [Belief],
         out: &mut Vec<(u32, Belief)>,
     ) {
-        self.changes(truth, pose, heading_rad, rng, known, out, None);
+        self.scan_changes_skipping(truth, pose, heading_rad, rng, known, out, None);
     }
 
-    /// [`Sensor::scan_changes`] that passes over every beam whose cells all lie in blocks
-    /// without news (see [`BlockNews`]). The caller promises that such a block holds no cell
-    /// a scan could reveal that differs from `known` (as `crate::scan_skip` counts them);
-    /// then the result equals [`Sensor::scan_changes`]'s. With noise, or when the sensor's
-    /// reach makes the per-beam block sets too large, every beam is cast.
+    /// [`Sensor::scan_changes`] that, given `news`, passes over every beam whose cells all
+    /// lie in blocks without news (see [`BlockNews`]). The caller promises that such a block
+    /// holds no cell a scan could reveal that differs from `known` (as `crate::scan_skip`
+    /// counts them); then the result equals [`Sensor::scan_changes`]'s. Without `news`, with
+    /// noise, or when the sensor's reach makes the per-beam block sets too large, every beam
+    /// is cast.
     #[allow(clippy::too_many_arguments)]
     pub fn scan_changes_skipping(
-        &mut self,
-        truth: &TruthGrid,
-        pose: Cell,
-        heading_rad: f64,
-        rng: &mut impl Rng,
-        known: &mut [Belief],
-        out: &mut Vec<(u32, Belief)>,
-        news: BlockNews<'_>,
-    ) {
-        self.changes(truth, pose, heading_rad, rng, known, out, Some(news));
-    }
-
-    /// [`Sensor::scan_changes`], skipping beams by `news` when it is given.
-    #[allow(clippy::too_many_arguments)]
-    fn changes(
         &mut self,
         truth: &TruthGrid,
         pose: Cell,
@@ -698,6 +686,7 @@ impl Sensor {
         // how many of its cells lie inside the grid. Its cells before that are free and, as
         // it has just walked them, known.
         let mut previous: Option<usize> = None;
+        #[cfg(test)]
         let mut passed_over = 0;
         let (rays, lin) = (&self.rays[..], &self.lin[..]);
         let (fresh_pos, fresh_lin) = (&self.fresh_pos[..], &self.fresh_lin[..]);
@@ -710,7 +699,10 @@ impl Sensor {
                     // Every cell this beam could visit is known: nothing to report. Where it
                     // stops is not known either, so the next beam walks all its cells.
                     previous = None;
-                    passed_over += 1;
+                    #[cfg(test)]
+                    {
+                        passed_over += 1;
+                    }
                     continue;
                 }
             }
@@ -747,7 +739,10 @@ impl Sensor {
             previous = Some(stop);
         }
         self.window = window;
-        self.passed_over += passed_over;
+        #[cfg(test)]
+        {
+            self.passed_over += passed_over;
+        }
     }
 
     /// Casts one noise-free beam over the in-grid template cells `start..end`.

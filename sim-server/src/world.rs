@@ -492,25 +492,15 @@ impl World {
                 (Some(s), Some(rev)) => s.news(rev),
                 _ => None,
             };
-            match news {
-                Some(news) => self.sensor.scan_changes_skipping(
-                    &self.map.truth,
-                    r.pose,
-                    r.heading,
-                    &mut r.noise_rng,
-                    r.own.cells_mut(),
-                    &mut self.scan_buf,
-                    news,
-                ),
-                None => self.sensor.scan_changes(
-                    &self.map.truth,
-                    r.pose,
-                    r.heading,
-                    &mut r.noise_rng,
-                    r.own.cells_mut(),
-                    &mut self.scan_buf,
-                ),
-            }
+            self.sensor.scan_changes_skipping(
+                &self.map.truth,
+                r.pose,
+                r.heading,
+                &mut r.noise_rng,
+                r.own.cells_mut(),
+                &mut self.scan_buf,
+                news,
+            );
             for &(idx, b) in &self.scan_buf {
                 self.changed_buf.push(pack_cell(idx, b));
                 self.team[idx as usize] = b;

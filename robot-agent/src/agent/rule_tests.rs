@@ -866,16 +866,10 @@ fn corridor() -> Vec<Cell> {
     block(1, 12, 2, 2)
 }
 
-#[test]
-fn optimistic_planning_walks_on_and_replans_through_unknown_cells() {
-    let cfg = RunConfig {
-        plan: PlanMode::Optimistic,
-        ..cfg(Schedule::Async)
-    };
-    // rf commits to a random target: take the first seed whose target is at least three
-    // cells down the corridor.
-    let pose = Cell::new(1, 2);
-    let (mut a, path) = (0..50)
+/// An `rf` agent under `cfg` started at `pose` in the [`corridor`], with the first seed whose
+/// committed target is at least three cells down it, and its path.
+fn rf_far_down_the_corridor(cfg: &RunConfig, pose: Cell) -> (Agent, Vec<Cell>) {
+    (0..50)
         .find_map(|seed| {
             let mut a = agent_with(
                 0,
@@ -892,7 +886,18 @@ fn optimistic_planning_walks_on_and_replans_through_unknown_cells() {
             let path = path_of(&c);
             (path.len() >= 3).then_some((a, path))
         })
-        .expect("a seed with a target three cells away");
+        .expect("a seed with a target three cells away")
+}
+
+#[test]
+fn optimistic_planning_walks_on_and_replans_through_unknown_cells() {
+    let cfg = RunConfig {
+        plan: PlanMode::Optimistic,
+        ..cfg(Schedule::Async)
+    };
+    // rf commits to a random target, three cells or more down the corridor.
+    let pose = Cell::new(1, 2);
+    let (mut a, path) = rf_far_down_the_corridor(&cfg, pose);
     let target = *path.last().expect("a path");
     // Nothing changed: the path (free cells) is not blocked and nobody decides.
     let c = handle(
@@ -936,24 +941,7 @@ fn in_rounds_a_blocked_path_is_replanned_by_a_committed_policy_and_ends_the_roun
     let pose = Cell::new(1, 2);
     // rf commits to its target: a seed whose target is at least three cells down the
     // corridor; its second path cell turns out to be a wall.
-    let (mut a, path) = (0..50)
-        .find_map(|seed| {
-            let mut a = agent_with(
-                0,
-                RunConfig {
-                    seed,
-                    ..cfg.clone()
-                },
-                PolicyKind::Rf,
-            );
-            let c = handle(
-                &mut a,
-                &start(pose, &corridor(), 0, EpisodeMode::Explore, 0),
-            );
-            let path = path_of(&c);
-            (path.len() >= 3).then_some((a, path))
-        })
-        .expect("a seed with a target three cells away");
+    let (mut a, path) = rf_far_down_the_corridor(&cfg, pose);
     let target = *path.last().expect("a path");
     let blocked = |wall: Cell| {
         wake(

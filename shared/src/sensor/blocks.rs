@@ -24,15 +24,12 @@ const MAX_TABLE_BYTES: usize = 32 << 20;
 /// Number of alignments of a cell inside its block.
 const ALIGNMENTS: usize = 1 << (2 * BLOCK_SHIFT);
 
-/// What the sets of a sensor's templates depend on: their number, the sensor's reach and
-/// the configuration they were traced for.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// What a sensor's templates depend on: their number (evenly spaced over the circle) and the
+/// range they were traced to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) struct TableKey {
     pub(super) templates: usize,
-    pub(super) reach: i32,
     pub(super) range: u32,
-    pub(super) beams: u32,
-    pub(super) fov_deg: f64,
 }
 
 /// The tables of the process, most recent last (a handful of configurations at most).
@@ -57,16 +54,17 @@ pub(super) struct BeamBlocks {
 }
 
 impl BeamBlocks {
-    /// The process's table for templates traced as `key` says, made (empty) if there is
-    /// none yet. Built sets depend on the templates alone, so sharing them changes nothing.
-    pub(super) fn shared(key: TableKey) -> Arc<Self> {
+    /// The process's table for templates traced as `key` says (reaching `reach` cells on
+    /// each axis, which follows from the key), made (empty) if there is none yet. Built sets
+    /// depend on the templates alone, so sharing them changes nothing.
+    pub(super) fn shared(key: TableKey, reach: i32) -> Arc<Self> {
         let mut tables = TABLES
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
         if let Some((_, t)) = tables.iter().find(|(k, _)| *k == key) {
             return Arc::clone(t);
         }
-        let table = Arc::new(Self::new(key.templates, key.reach));
+        let table = Arc::new(Self::new(key.templates, reach));
         if tables.len() >= KEPT_TABLES {
             tables.remove(0);
         }
