@@ -114,6 +114,14 @@ pub fn cleanup_run(run_id: &str) {
     let _ = std::fs::remove_dir_all(run_dir(run_id));
 }
 
+/// [`cleanup_run`] for a run whose processes all exited successfully: no dead nodes to
+/// clean up, only the shared-memory objects iceoryx2 leaves (its node counter) and the run
+/// directory.
+fn cleanup_clean_run(run_id: &str) {
+    shared::iox::remove_run_shm(run_id);
+    let _ = std::fs::remove_dir_all(run_dir(run_id));
+}
+
 /// The transport objects of run `run_id` that still exist (`/dev/shm` names).
 pub fn leftovers(run_id: &str) -> Vec<String> {
     shared::iox::leftovers(run_id)
@@ -202,6 +210,22 @@ pub struct RoleProcess {
     pub child: Child,
     /// Exit status once it exited.
     pub status: Option<ExitStatus>,
+    /// A pidfd of the process, readable once it exited (none where the kernel has no pidfds).
+    exit_fd: Option<std::os::fd::OwnedFd>,
+}
+
+impl RoleProcess {
+    fn new(role: impl Into<String>, child: Child) -> Self {
+        let exit_fd = rustix::process::Pid::from_raw(child.id() as i32).and_then(|pid| {
+            rustix::process::pidfd_open(pid, rustix::process::PidfdFlags::empty()).ok()
+        });
+        Self {
+            role: role.into(),
+            child,
+            status: None,
+            exit_fd,
+        }
+    }
 }
 
 /// The processes of a running run; dropping it kills what is left and cleans up.
@@ -340,11 +364,7 @@ impl Run {
             let server_pid = server.id();
             let mut run = Self {
                 run_id: run_id.to_string(),
-                server: RoleProcess {
-                    role: "server".into(),
-                    child: server,
-                    status: None,
-                },
+                server: RoleProcess::new("server", server),
                 agents: Vec::new(),
                 trainer: None,
                 cleaned: false,
@@ -364,11 +384,8 @@ impl Run {
                     .arg(server_pid.to_string())
                     .spawn()
                     .with_context(|| format!("starting robot {i}"))?;
-                run.agents.push(RoleProcess {
-                    role: format!("robot {i}"),
-                    child,
-                    status: None,
-                });
+                run.agents
+                    .push(RoleProcess::new(format!("robot {i}"), child));
             }
             if with_trainer == TrainerAt::Remote {
                 // The malloc thresholds of a trainer the launcher starts (read at start).
@@ -385,11 +402,7 @@ impl Run {
                     cmd.env("GLIBC_TUNABLES", TRAINER_MALLOC_TUNABLES);
                 }
                 let child = cmd.spawn().context("starting the trainer")?;
-                run.trainer = Some(RoleProcess {
-                    role: "trainer".into(),
-                    child,
-                    status: None,
-                });
+                run.trainer = Some(RoleProcess::new("trainer", child));
             }
             Ok(run)
         })();
@@ -413,6 +426,31 @@ impl Run {
         std::iter::once(&mut self.server)
             .chain(self.agents.iter_mut())
             .chain(self.trainer.iter_mut())
+    }
+
+    fn all(&self) -> impl Iterator<Item = &RoleProcess> {
+        std::iter::once(&self.server)
+            .chain(self.agents.iter())
+            .chain(self.trainer.iter())
+    }
+
+    /// Sleeps for [`POLL`] at most, waking as soon as a child that has not been reaped
+    /// exits (on the children's pidfds; a plain sleep where there are none).
+    fn pause(&self) {
+        use rustix::event::{PollFd, PollFlags, Timespec, poll};
+        let mut fds: Vec<PollFd<'_>> = self
+            .all()
+            .filter(|p| p.status.is_none())
+            .filter_map(|p| p.exit_fd.as_ref())
+            .map(|fd| PollFd::new(fd, PollFlags::IN))
+            .collect();
+        let timeout = Timespec {
+            tv_sec: 0,
+            tv_nsec: POLL.as_nanos() as i64,
+        };
+        if fds.is_empty() || poll(&mut fds, Some(&timeout)).is_err() {
+            std::thread::sleep(POLL);
+        }
     }
 
     fn reap(&mut self) {
@@ -476,12 +514,12 @@ impl Run {
                     if interrupted() {
                         break;
                     }
-                    std::thread::sleep(POLL);
+                    self.pause();
                 }
                 self.stop();
                 return Ok(RunEnd::Finished);
             }
-            std::thread::sleep(POLL);
+            self.pause();
         }
     }
 
@@ -498,7 +536,7 @@ impl Run {
         let t0 = Instant::now();
         while t0.elapsed() < TERM_GRACE && self.all_mut().any(|p| p.status.is_none()) {
             self.reap();
-            std::thread::sleep(POLL);
+            self.pause();
         }
         for p in self.all_mut() {
             if p.status.is_none() {
@@ -512,7 +550,11 @@ impl Run {
     pub fn cleanup(&mut self) {
         if !self.cleaned {
             self.stop();
-            cleanup_run(&self.run_id);
+            if self.all().all(|p| p.status.is_some_and(|s| s.success())) {
+                cleanup_clean_run(&self.run_id);
+            } else {
+                cleanup_run(&self.run_id);
+            }
             self.cleaned = true;
         }
     }
@@ -527,6 +569,38 @@ impl Drop for Run {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Whether `p`'s pidfd reports the process's exit, without waiting.
+    fn exit_reported(p: &RoleProcess) -> bool {
+        use rustix::event::{PollFd, PollFlags, Timespec, poll};
+        let fd = p.exit_fd.as_ref().expect("Linux hands out pidfds");
+        let mut fds = [PollFd::new(fd, PollFlags::IN)];
+        let zero = Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        poll(&mut fds, Some(&zero)).expect("poll") == 1
+    }
+
+    #[test]
+    fn a_role_process_pidfd_reports_its_exit_and_only_then() {
+        let mut alive = RoleProcess::new(
+            "sleeper",
+            Command::new("sleep")
+                .arg("30")
+                .spawn()
+                .expect("spawn sleep"),
+        );
+        assert!(!exit_reported(&alive), "a sleeping process has not exited");
+        alive.child.kill().expect("kill sleep");
+        alive.child.wait().expect("reap sleep");
+        let mut done = RoleProcess::new("true", Command::new("true").spawn().expect("spawn true"));
+        let status = done.child.wait().expect("reap true");
+        assert!(status.success());
+        // Reaped or not, a process that exited is reported at once.
+        assert!(exit_reported(&done));
+        assert!(exit_reported(&alive));
+    }
 
     #[test]
     fn fresh_dir_never_hands_out_a_name_twice() {

@@ -45,8 +45,12 @@ pub enum IoxSetupError {
 
 /// How long [`open_with_retry`] keeps retrying to open a service the server creates.
 pub const OPEN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
-/// Pause between attempts to open a service.
-const OPEN_RETRY: std::time::Duration = std::time::Duration::from_millis(10);
+/// First pause between attempts to open a service; it doubles after every failed attempt up
+/// to [`OPEN_RETRY_MAX`]. The server creates its services within milliseconds of the robots'
+/// start, so a fixed pause of 10 ms cost every run up to that much at its start.
+const OPEN_RETRY: std::time::Duration = std::time::Duration::from_micros(250);
+/// Longest pause between attempts to open a service.
+const OPEN_RETRY_MAX: std::time::Duration = std::time::Duration::from_millis(10);
 
 /// Calls `open` (the opening of service `what`) until it succeeds or [`OPEN_TIMEOUT`]
 /// passes: the processes of a run start concurrently, and the server creates the services.
@@ -55,6 +59,7 @@ pub fn open_with_retry<T, E: std::fmt::Debug>(
     mut open: impl FnMut() -> Result<T, E>,
 ) -> Result<T, IoxSetupError> {
     let t0 = std::time::Instant::now();
+    let mut pause = OPEN_RETRY;
     loop {
         match open() {
             Ok(v) => return Ok(v),
@@ -65,7 +70,10 @@ pub fn open_with_retry<T, E: std::fmt::Debug>(
                     reason: format!("{e:?}"),
                 });
             }
-            Err(_) => std::thread::sleep(OPEN_RETRY),
+            Err(_) => {
+                std::thread::sleep(pause);
+                pause = (pause * 2).min(OPEN_RETRY_MAX);
+            }
         }
     }
 }
@@ -113,6 +121,13 @@ pub fn remove_run(run_id: &str) {
     if let Ok(node) = node(run_id, "cleanup") {
         let _ = node.try_cleanup_dead_nodes();
     }
+    remove_run_shm(run_id);
+}
+
+/// Removes every `/dev/shm` object with the prefix of run `run_id`, and nothing else: after
+/// a run whose processes all exited cleanly (each removed its own node and ports), this is
+/// all that is left, and it spares [`remove_run`]'s creation of a node (a few ms).
+pub fn remove_run_shm(run_id: &str) {
     let prefix = iox_prefix(run_id);
     if let Ok(entries) = std::fs::read_dir(SHM_DIR) {
         for e in entries.flatten() {
@@ -135,4 +150,20 @@ pub fn leftovers(run_id: &str) -> Vec<String> {
                 .collect()
         })
         .unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn opening_is_retried_until_the_service_exists() {
+        let mut calls = 0;
+        let opened = open_with_retry("test/service", || {
+            calls += 1;
+            if calls < 8 { Err("not yet") } else { Ok(calls) }
+        });
+        assert_eq!(opened.expect("opens on the eighth attempt"), 8);
+        assert_eq!(calls, 8, "no attempt after the one that succeeded");
+    }
 }

@@ -168,17 +168,29 @@ pub fn save_png(img: &RgbImage, path: &Path) -> Result<(), RenderError> {
         })
 }
 
-/// An image of `w` x `h` cells of `scale` pixels, each painted `colour_of(cell)`.
+/// An image of `w` x `h` cells of `scale` pixels, each painted `colour_of(cell)`. Each row
+/// of cells is painted into its first pixel row, which is then copied `scale - 1` times.
 fn paint_cells(w: u32, h: u32, scale: u32, colour_of: impl Fn(Cell) -> Rgb<u8>) -> RgbImage {
     let mut img = RgbImage::new(w * scale, h * scale);
-    for y in 0..h {
-        for x in 0..w {
-            let colour = colour_of(Cell::new(x as i32, y as i32));
-            for py in y * scale..(y + 1) * scale {
-                for px in x * scale..(x + 1) * scale {
-                    img.put_pixel(px, py, colour);
-                }
+    let cell_bytes = 3 * scale as usize;
+    let row_bytes = w as usize * cell_bytes;
+    if row_bytes == 0 {
+        return img;
+    }
+    let pixels: &mut [u8] = &mut img;
+    for (y, band) in pixels
+        .chunks_exact_mut(row_bytes * scale as usize)
+        .enumerate()
+    {
+        let (first, rest) = band.split_at_mut(row_bytes);
+        for (x, cell) in first.chunks_exact_mut(cell_bytes).enumerate() {
+            let Rgb(colour) = colour_of(Cell::new(x as i32, y as i32));
+            for px in cell.chunks_exact_mut(3) {
+                px.copy_from_slice(&colour);
             }
+        }
+        for row in rest.chunks_exact_mut(row_bytes) {
+            row.copy_from_slice(first);
         }
     }
     img
@@ -261,6 +273,39 @@ mod tests {
         assert_eq!(*img.get_pixel(0, 0), UNKNOWN_COLOUR);
         assert_eq!(*img.get_pixel(1, 0), FREE_COLOUR);
         assert_eq!(*img.get_pixel(2, 0), WALL_COLOUR);
+    }
+
+    proptest::proptest! {
+        /// Every pixel of a rendered belief has the colour of the cell it lies in, whatever
+        /// the grid's sides and the scale (each cell row is painted once and copied).
+        #[test]
+        fn every_pixel_has_the_colour_of_its_cell(
+            width in 1u32..12,
+            height in 1u32..12,
+            scale in 1u32..6,
+            states in proptest::collection::vec(0u8..3, 144),
+        ) {
+            let mut belief = Grid::new(width, height, Belief::Unknown);
+            for y in 0..height {
+                for x in 0..width {
+                    belief[Cell::new(x as i32, y as i32)] = match states[(y * 12 + x) as usize] {
+                        0 => Belief::Unknown,
+                        1 => Belief::Free,
+                        _ => Belief::Occupied,
+                    };
+                }
+            }
+            let img = render_belief(&belief, scale);
+            proptest::prop_assert_eq!((img.width(), img.height()), (width * scale, height * scale));
+            for (px, py, &pixel) in img.enumerate_pixels() {
+                let expected = match belief[Cell::new((px / scale) as i32, (py / scale) as i32)] {
+                    Belief::Unknown => UNKNOWN_COLOUR,
+                    Belief::Free => FREE_COLOUR,
+                    Belief::Occupied => WALL_COLOUR,
+                };
+                proptest::prop_assert_eq!(pixel, expected, "pixel ({}, {})", px, py);
+            }
+        }
     }
 
     #[test]

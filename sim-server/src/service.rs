@@ -30,8 +30,8 @@ pub fn unix_ns() -> u64 {
 
 /// How one episode of the plan went, as far as the service is concerned.
 enum Played {
-    /// Played and its outputs written; `failed` lists the robots that failed in it.
-    Done { failed: Vec<RobotId> },
+    /// Played and its outputs written; `last` when a robot failed in it (the service stops).
+    Done { last: bool },
     /// Could not be set up; the processes are unaffected.
     Skipped(anyhow::Error),
     /// The transport broke or the outputs could not be written: the service stops.
@@ -61,15 +61,39 @@ fn setup(cfg: &RunConfig, maps: &mut MapCache) -> Result<World> {
     Ok(World::new(map, cfg.clone())?)
 }
 
+/// What the service knows of its robots while it plays.
+struct Robots<'a> {
+    /// Their process ids, in robot order.
+    pids: &'a [u32],
+    /// Those that have not failed.
+    live: Vec<usize>,
+    /// Set once they were told to shut down: how that went.
+    shut: Option<Result<()>>,
+}
+
+impl Robots<'_> {
+    /// Tells the live robots to shut down, once.
+    fn shut_down(&mut self, ports: &mut dyn ServerLink) {
+        if self.shut.is_none() {
+            self.shut = Some(ports.shutdown(&self.live, u64::MAX));
+        }
+    }
+}
+
+/// Plays episode `cfg` in `world` (its freshly set-up world, or why it could not be set up).
+/// After the plan's `final_one`, or an episode a robot failed in (the service's last), the
+/// robots are told to shut down before the outputs are written, so their exits overlap the
+/// writing.
 fn play(
     ports: &mut dyn ServerLink,
-    pids: &[u32],
+    robots: &mut Robots<'_>,
     cfg: &RunConfig,
-    maps: &mut MapCache,
+    world: Result<World>,
+    final_one: bool,
     run_id: &str,
     recording: Option<(&viz::VizConfig, String)>,
 ) -> Played {
-    let mut world = match setup(cfg, maps) {
+    let mut world = match world {
         Ok(world) => world,
         Err(e) => return Played::Skipped(e),
     };
@@ -80,19 +104,25 @@ fn play(
             Err(e) => return Played::Broken(e),
         }
     }
-    for (i, &pid) in pids.iter().enumerate() {
+    for (i, &pid) in robots.pids.iter().enumerate() {
         world.set_pid(i, pid);
     }
     let outputs = match world.run(ports) {
         Ok(outputs) => outputs,
         Err(e) => return Played::Broken(e),
     };
+    let failed = &outputs.result.failed_robots;
+    robots
+        .live
+        .retain(|&i| !failed.contains(&RobotId::from_index(i)));
+    let last = !failed.is_empty();
+    if final_one || last {
+        robots.shut_down(ports);
+    }
     if let Err(e) = crate::output::write_all(&crate::output_dir(cfg, run_id), &outputs) {
         return Played::Broken(e);
     }
-    Played::Done {
-        failed: outputs.result.failed_robots.clone(),
-    }
+    Played::Done { last }
 }
 
 /// Writes `report` to its file in the run directory, atomically.
@@ -126,27 +156,40 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
     let done_dir = ServicePlan::done_dir(run_id);
     std::fs::create_dir_all(&done_dir).with_context(|| format!("creating {done_dir}"))?;
     let mut ports = crate::transports::open(run_id, cfg)?;
-    // The first episode's map loads while the robot processes start (a map that does not
-    // load is reported by its episode, as before).
+    // The first episode's world (its map loaded, sensor tables built) is set up while the
+    // robot processes start; one that cannot be set up is reported by its episode, as the
+    // others are.
     let mut maps = MapCache::default();
-    if let Some(first) = episodes.first() {
-        let _ = maps.get(&first.map);
-    }
+    let mut first_world = episodes.first().map(|e| setup(e, &mut maps));
     let pids = ports.wait_hello()?;
+    let mut robots = Robots {
+        pids: &pids,
+        live: (0..n).collect(),
+        shut: None,
+    };
     crate::mark_running(run_id, &pids)?;
     let recording = viz::VizConfig::read(run_id)?;
     let mut broken = None;
-    let mut live: Vec<usize> = (0..n).collect();
     for (index, episode) in episodes.iter().enumerate() {
         let started_unix_ns = unix_ns();
         let key = format!("{index:03}-episode-{}", episode.episode);
         let rec = recording.as_ref().map(|v| (v, key));
-        let played = play(ports.as_mut(), &pids, episode, &mut maps, run_id, rec);
+        let world = match first_world.take() {
+            Some(world) => world,
+            None => setup(episode, &mut maps),
+        };
+        let final_one = index + 1 == episodes.len();
+        let played = play(
+            ports.as_mut(),
+            &mut robots,
+            episode,
+            world,
+            final_one,
+            run_id,
+            rec,
+        );
         let (error, last) = match played {
-            Played::Done { failed } => {
-                live.retain(|&i| !failed.contains(&RobotId::from_index(i)));
-                (None, !failed.is_empty())
-            }
+            Played::Done { last } => (None, last),
             Played::Skipped(e) => (Some(format!("{e:#}")), false),
             Played::Broken(e) => {
                 let text = format!("{e:#}");
@@ -171,5 +214,6 @@ pub fn run(run_id: &str, cfg: &RunConfig, plan: &ServicePlan) -> Result<()> {
     if let Some(e) = broken {
         return Err(e.context("the episode service stopped"));
     }
-    ports.shutdown(&live, u64::MAX)
+    robots.shut_down(ports.as_mut());
+    robots.shut.unwrap_or(Ok(()))
 }
