@@ -86,6 +86,13 @@ pub fn run_config(run_id: &str) -> Result<Config, IoxSetupError> {
     cfg.global.prefix = FileName::new(iox_prefix(run_id).as_bytes()).map_err(|_| bad())?;
     cfg.global
         .set_root_path(&Path::new(iox_root(run_id).as_bytes()).map_err(|_| bad())?);
+    // No scans for dead nodes when a node is created or dropped or a service is opened: a
+    // run's root is its own, and the launcher cleans up after a run whose processes did not
+    // all exit cleanly (`remove_run`). Each scan reads and parses the details of every node
+    // of the run, so the processes of a 16-robot run spent most of their start there.
+    cfg.global.node.cleanup_dead_nodes_on_creation = false;
+    cfg.global.node.cleanup_dead_nodes_on_destruction = false;
+    cfg.global.service.cleanup_dead_nodes_on_open = false;
     Ok(cfg)
 }
 
