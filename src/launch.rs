@@ -455,10 +455,14 @@ impl Run {
 
     fn reap(&mut self) {
         for p in self.all_mut() {
-            if p.status.is_none()
-                && let Ok(Some(s)) = p.child.try_wait()
-            {
-                p.status = Some(s);
+            if p.status.is_none() {
+                match p.child.try_wait() {
+                    Ok(Some(s)) => p.status = Some(s),
+                    Ok(None) => {}
+                    // It cannot be waited for (SIGCHLD ignored, say): its pidfd, readable
+                    // once it exits, would make every pause return at once.
+                    Err(_) => p.exit_fd = None,
+                }
             }
         }
     }

@@ -56,7 +56,16 @@ const OPEN_RETRY_MAX: std::time::Duration = std::time::Duration::from_millis(10)
 /// passes: the processes of a run start concurrently, and the server creates the services.
 pub fn open_with_retry<T, E: std::fmt::Debug>(
     what: &str,
+    open: impl FnMut() -> Result<T, E>,
+) -> Result<T, IoxSetupError> {
+    retry_open(what, open, std::thread::sleep)
+}
+
+/// [`open_with_retry`], pausing with `sleep` between attempts.
+fn retry_open<T, E: std::fmt::Debug>(
+    what: &str,
     mut open: impl FnMut() -> Result<T, E>,
+    mut sleep: impl FnMut(std::time::Duration),
 ) -> Result<T, IoxSetupError> {
     let t0 = std::time::Instant::now();
     let mut pause = OPEN_RETRY;
@@ -71,7 +80,7 @@ pub fn open_with_retry<T, E: std::fmt::Debug>(
                 });
             }
             Err(_) => {
-                std::thread::sleep(pause);
+                sleep(pause);
                 pause = (pause * 2).min(OPEN_RETRY_MAX);
             }
         }
@@ -164,13 +173,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn opening_is_retried_until_the_service_exists() {
+    fn opening_is_retried_with_pauses_that_double_up_to_the_longest() {
         let mut calls = 0;
-        let opened = open_with_retry("test/service", || {
-            calls += 1;
-            if calls < 8 { Err("not yet") } else { Ok(calls) }
-        });
-        assert_eq!(opened.expect("opens on the eighth attempt"), 8);
-        assert_eq!(calls, 8, "no attempt after the one that succeeded");
+        let mut pauses = Vec::new();
+        let opened = retry_open(
+            "test/service",
+            || {
+                calls += 1;
+                if calls < 9 { Err("not yet") } else { Ok(calls) }
+            },
+            |d| pauses.push(d.as_micros()),
+        );
+        assert_eq!(opened.expect("opens on the ninth attempt"), 9);
+        assert_eq!(calls, 9, "no attempt after the one that succeeded");
+        assert_eq!(pauses, [250, 500, 1000, 2000, 4000, 8000, 10_000, 10_000]);
     }
 }
