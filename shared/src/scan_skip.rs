@@ -239,18 +239,8 @@ mod tests {
     #[test]
     fn a_room_seen_whole_rules_out_every_scan_in_it_and_only_then() {
         // A 10 x 6 room inside walls, in a 40 x 20 grid of rock.
-        let mut truth = Grid::new(40, 20, Truth::Occupied);
-        for y in 5..11 {
-            for x in 5..15 {
-                truth.set(Cell::new(x, y), Truth::Free);
-            }
-        }
-        let mut sensor = Sensor::new(SensorConfig {
-            range: 30,
-            beams: 360,
-            fov_deg: 360.0,
-            noise_std: 0.0,
-        });
+        let truth = room(40, 20, 5..15, 5..11);
+        let mut sensor = Sensor::new(full_circle(30));
         let rev = Revealable::new(&truth);
         let mut unseen = rev.unseen();
         let mut known = vec![Belief::Unknown; truth.len()];
@@ -282,6 +272,27 @@ mod tests {
         // A pose outside the grid is never ruled out.
         assert!(unseen.may_reveal(&rev, Cell::new(-1, 5), 30));
         assert!(unseen.may_reveal(&rev, Cell::new(5, 20), 30));
+    }
+
+    /// A `w` x `h` grid of rock with the free room `xs` x `ys`.
+    fn room(w: u32, h: u32, xs: std::ops::Range<i32>, ys: std::ops::Range<i32>) -> TruthGrid {
+        let mut truth = Grid::new(w, h, Truth::Occupied);
+        for y in ys {
+            for x in xs.clone() {
+                truth.set(Cell::new(x, y), Truth::Free);
+            }
+        }
+        truth
+    }
+
+    /// A noise-free sensor of 360 beams over the full circle.
+    fn full_circle(range: u32) -> SensorConfig {
+        SensorConfig {
+            range,
+            beams: 360,
+            fov_deg: 360.0,
+            noise_std: 0.0,
+        }
     }
 
     /// A `w` x `h` grid whose cells are occupied with probability `density`, and its free
@@ -419,18 +430,8 @@ mod tests {
     /// over the beams that point away from that corner, and reports what a full scan does.
     #[test]
     fn a_scan_near_seen_blocks_passes_over_their_beams() {
-        let mut truth = Grid::new(64, 16, Truth::Occupied);
-        for y in 1..15 {
-            for x in 1..63 {
-                truth.set(Cell::new(x, y), Truth::Free);
-            }
-        }
-        let cfg = SensorConfig {
-            range: 40,
-            beams: 360,
-            fov_deg: 360.0,
-            noise_std: 0.0,
-        };
+        let truth = room(64, 16, 1..63, 1..15);
+        let cfg = full_circle(40);
         let rev = Revealable::new(&truth);
         let mut skip = rev.robot();
         let mut known = vec![Belief::Unknown; truth.len()];

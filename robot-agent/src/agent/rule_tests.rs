@@ -76,6 +76,18 @@ fn start_walking(
 
 /// A wake-up of `kind` at `tick` whose records put the robot at each pose in turn, the
 /// last one also sensing the cell words `cells`.
+/// A step wake-up at `tick` whose last record, at the last of `poses`, senses `wall`
+/// occupied.
+fn wall_seen(tick: u64, poses: &[Cell], wall: Cell) -> Wake {
+    wake(
+        tick,
+        WakeKind::Step,
+        WakeFlags::NONE,
+        poses,
+        &[pack_cell(idx(wall), Belief::Occupied)],
+    )
+}
+
 fn wake(tick: u64, kind: WakeKind, flags: WakeFlags, poses: &[Cell], cells: &[u32]) -> Wake {
     let mut w = WakeWriter::default();
     for (k, &p) in poses.iter().enumerate() {
@@ -338,16 +350,7 @@ fn random_frontier_replans_to_its_target_around_a_cell_found_blocked() {
     let walked = &path[..k - 1];
     let mut poses = vec![pose];
     poses.extend_from_slice(walked);
-    let c = handle(
-        &mut a,
-        &wake(
-            1,
-            WakeKind::Step,
-            WakeFlags::NONE,
-            &poses,
-            &[pack_cell(idx(wall), Belief::Occupied)],
-        ),
-    );
+    let c = handle(&mut a, &wall_seen(1, &poses, wall));
     assert!(!decided(&c), "rf keeps its target");
     let new = path_of(&c);
     assert_eq!(new.last(), Some(&target), "{new:?}");
@@ -487,16 +490,7 @@ fn nearest_frontier_decides_again_when_its_path_is_blocked_instead_of_replanning
     let path = path_of(&c);
     assert_eq!(path.len(), 3, "{path:?}");
     let wall = path[1];
-    let c = handle(
-        &mut a,
-        &wake(
-            1,
-            WakeKind::Step,
-            WakeFlags::NONE,
-            &[pose],
-            &[pack_cell(idx(wall), Belief::Occupied)],
-        ),
-    );
+    let c = handle(&mut a, &wall_seen(1, &[pose], wall));
     assert!(decided(&c), "a blocked path ends nf's commitment");
     assert_eq!(a.stats().decisions, 2);
 }
@@ -908,16 +902,7 @@ fn optimistic_planning_walks_on_and_replans_through_unknown_cells() {
     assert_eq!(path_of(&c), path);
     // The next corridor cell is a wall: the detour crosses unknown cells.
     let wall = path[1];
-    let c = handle(
-        &mut a,
-        &wake(
-            2,
-            WakeKind::Step,
-            WakeFlags::NONE,
-            &[pose],
-            &[pack_cell(idx(wall), Belief::Occupied)],
-        ),
-    );
+    let c = handle(&mut a, &wall_seen(2, &[pose], wall));
     assert!(
         !decided(&c),
         "the target stays reachable through unknown cells"
@@ -943,15 +928,7 @@ fn in_rounds_a_blocked_path_is_replanned_by_a_committed_policy_and_ends_the_roun
     // corridor; its second path cell turns out to be a wall.
     let (mut a, path) = rf_far_down_the_corridor(&cfg, pose);
     let target = *path.last().expect("a path");
-    let blocked = |wall: Cell| {
-        wake(
-            1,
-            WakeKind::Step,
-            WakeFlags::NONE,
-            &[pose],
-            &[pack_cell(idx(wall), Belief::Occupied)],
-        )
-    };
+    let blocked = |wall: Cell| wall_seen(1, &[pose], wall);
     let c = handle(&mut a, &blocked(path[1]));
     assert!(!decided(&c), "no decision within a round");
     assert!(
@@ -1024,16 +1001,7 @@ fn the_wall_fault_walks_next_to_the_nearest_known_wall_and_steps_into_it() {
     // No wall is known yet: the commitment stays the policy's own (and the fault pending).
     let c = handle(&mut a, &start(pose, &room, 0, EpisodeMode::Explore, 0));
     assert_ne!(path_of(&c).last(), Some(&wall));
-    let c = handle(
-        &mut a,
-        &wake(
-            1,
-            WakeKind::Step,
-            WakeFlags::NONE,
-            &[pose],
-            &[pack_cell(idx(wall), Belief::Occupied)],
-        ),
-    );
+    let c = handle(&mut a, &wall_seen(1, &[pose], wall));
     let path = path_of(&c);
     assert_eq!(path.last(), Some(&wall), "{path:?}");
     let before = path[path.len() - 2];

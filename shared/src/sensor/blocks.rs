@@ -129,19 +129,12 @@ impl BeamBlocks {
             // The positions at which the template's cells enter the next block column or
             // row: where `|dx|` reaches `side - ax`, `2 side - ax`, ... (or `ax + 1`, ...
             // going left), read off its exits. The two lists are merged as they are walked.
-            let first = |neg: bool, a: i32| if neg { a } else { side - 1 - a } as usize;
-            let mut xs = t
-                .x_exits
-                .iter()
-                .skip(first(t.x_neg, ax))
-                .step_by(side as usize)
-                .peekable();
-            let mut ys = t
-                .y_exits
-                .iter()
-                .skip(first(t.y_neg, ay))
-                .step_by(side as usize)
-                .peekable();
+            let crossings = |exits: &'a [u32], neg: bool, a: i32| {
+                let first = if neg { a } else { side - 1 - a } as usize;
+                exits.iter().skip(first).step_by(side as usize).peekable()
+            };
+            let mut xs = crossings(t.x_exits, t.x_neg, ax);
+            let mut ys = crossings(t.y_exits, t.y_neg, ay);
             let (sx, sy) = (if t.x_neg { -1 } else { 1 }, if t.y_neg { -1 } else { 1 });
             let at = k * self.words;
             let (mut rx, mut ry, mut from) = (0, 0, 0);
