@@ -110,15 +110,18 @@ fn pid_alive(pid: i32) -> bool {
 /// Removes everything run `run_id` left: its transport's objects (iceoryx2's in
 /// `/dev/shm`, see `shared::iox::remove_run`) and its run directory.
 pub fn cleanup_run(run_id: &str) {
-    shared::iox::remove_run(run_id);
-    let _ = std::fs::remove_dir_all(run_dir(run_id));
+    remove_run(run_id, true);
 }
 
-/// [`cleanup_run`] for a run whose processes all exited successfully: no dead nodes to
-/// clean up, only the shared-memory objects iceoryx2 leaves (its node counter) and the run
-/// directory.
-fn cleanup_clean_run(run_id: &str) {
-    shared::iox::remove_run_shm(run_id);
+/// [`cleanup_run`], scanning for iceoryx2's dead nodes only if `dead_nodes`: a run whose
+/// processes all exited successfully left no dead node, only the shared-memory objects
+/// iceoryx2 leaves (its node counter) and the run directory.
+fn remove_run(run_id: &str, dead_nodes: bool) {
+    if dead_nodes {
+        shared::iox::remove_run(run_id);
+    } else {
+        shared::iox::remove_run_shm(run_id);
+    }
     let _ = std::fs::remove_dir_all(run_dir(run_id));
 }
 
@@ -554,11 +557,8 @@ impl Run {
     pub fn cleanup(&mut self) {
         if !self.cleaned {
             self.stop();
-            if self.all().all(|p| p.status.is_some_and(|s| s.success())) {
-                cleanup_clean_run(&self.run_id);
-            } else {
-                cleanup_run(&self.run_id);
-            }
+            let clean = self.all().all(|p| p.status.is_some_and(|s| s.success()));
+            remove_run(&self.run_id, !clean);
             self.cleaned = true;
         }
     }
