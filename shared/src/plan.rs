@@ -1,5 +1,5 @@
-//! Grid path planning: A* between two cells, nearest-goal search (A* toward a goal set, with
-//! the distance to the set as heuristic, `goals.rs`), and Dijkstra distance fields.
+//! Grid path planning: A* between two cells, nearest-goal search (a search from the goal set
+//! toward the start, `toward_start.rs`), and Dijkstra distance fields.
 //!
 //! All searches share one model:
 //! - 8-connected moves, orthogonal steps cost 1 and diagonal steps sqrt(2);
@@ -29,11 +29,11 @@
 //! the returned path.
 
 use crate::grid::{Belief, BeliefGrid, Cell, Grid, N8};
-use goals::GoalDistance;
 use open::{Open, RadixHeap, TieHeap};
+use toward_start::Tight;
 
-mod goals;
 mod open;
+mod toward_start;
 use std::f64::consts::SQRT_2;
 
 /// Fixed-point cost of an orthogonal step (`2^32`).
@@ -391,26 +391,6 @@ impl Search {
         best.map(|(_, idx)| idx)
     }
 
-    /// A* from `start` to the nearest of `goals` (whose cells are those where `is_goal`
-    /// holds), with the distance to the goal set as heuristic: the same goal, costs and
-    /// paths as [`Search::dijkstra`] (see `all_ties` in [`Search::run`]), with far fewer
-    /// cells settled.
-    fn nearest_astar(
-        &mut self,
-        passable: impl Fn(usize) -> bool,
-        start: usize,
-        goals: &mut GoalDistance,
-        is_goal: impl Fn(usize) -> bool,
-    ) -> Option<usize> {
-        if goals.is_empty() {
-            self.start_passable = passable(start);
-            self.start = Some(start as u32);
-            self.canonical = true;
-            return None;
-        }
-        self.exact_astar(passable, start, |x, y| goals.distance(x, y), is_goal)
-    }
-
     /// A* from `start` to the nearest cell where `is_goal` holds, with the consistent
     /// `heuristic`: the same goal, costs and paths as [`Search::dijkstra`] (see `all_ties` in
     /// [`Search::run`]).
@@ -696,12 +676,8 @@ impl Search {
 #[derive(Debug, Clone, Default)]
 pub struct Planner {
     search: Search,
-    /// Goal marks for [`Planner::nearest_among_by`]: a cell is a goal when its mark equals
-    /// `goal_epoch`.
-    goal_mark: Vec<u32>,
-    goal_epoch: u32,
-    /// The heuristic of [`Planner::nearest_among_by`].
-    goals: GoalDistance,
+    /// The tight walk of [`Planner::nearest_among_by`] (`toward_start.rs`).
+    tight: Tight,
 }
 
 impl Planner {
@@ -805,9 +781,10 @@ impl Planner {
     /// `width` x `height` grid with passability `passable`: the same path as
     /// [`Planner::nearest_by`] with the predicate "is one of `goals`" (ties go to the smallest
     /// row-major index; goals other than `start` must be passable to be reached; indices
-    /// beyond the grid are ignored), found
-    /// by A* with the obstacle-free distance to the nearest goal as heuristic, which settles
-    /// only the cells around the way to the nearest goal instead of every cell nearer than it.
+    /// beyond the grid are ignored), found by a search from every goal toward `start` with
+    /// the octile distance to `start` as heuristic (`toward_start.rs`), which settles only
+    /// the cells around the ways between `start` and the goals nearest it instead of every
+    /// cell nearer than the nearest goal.
     pub fn nearest_among_by(
         &mut self,
         width: u32,
@@ -816,34 +793,10 @@ impl Planner {
         start: Cell,
         goals: impl IntoIterator<Item = usize>,
     ) -> Option<Path> {
-        let n_cells = width as usize * height as usize;
-        if self.goal_mark.len() != n_cells {
-            self.goal_mark.clear();
-            self.goal_mark.resize(n_cells, 0);
-        }
-        self.goal_epoch = self.goal_epoch.wrapping_add(1);
-        if self.goal_epoch == 0 {
-            self.goal_mark.fill(0);
-            self.goal_epoch = 1;
-        }
         self.search.begin(width, height);
-        self.goals.begin(width, height);
-        // `idx / width` without a divide instruction (exact for 32-bit indices).
-        let magic = (1u128 << 64) / u128::from(width.max(1)) + 1;
-        for idx in goals {
-            if idx < n_cells && self.goal_mark[idx] != self.goal_epoch {
-                self.goal_mark[idx] = self.goal_epoch;
-                let y = ((magic * idx as u128) >> 64) as usize;
-                let x = idx - y * width as usize;
-                self.goals.push(x as i32, y as i32);
-            }
-        }
         let start_idx = self.search.index(start)?;
-        let (marks, epoch) = (&self.goal_mark, self.goal_epoch);
-        let reached = self
-            .search
-            .nearest_astar(passable, start_idx, &mut self.goals, |i| marks[i] == epoch)?;
-        self.search.path_to(reached)
+        self.search
+            .nearest_toward_start(passable, start_idx, goals, &mut self.tight)
     }
 
     /// The cheapest path from `start` to any cell where `is_goal(row-major index)` holds, on
@@ -1687,12 +1640,13 @@ mod tests {
             );
         }
 
-        /// A* toward the goal set finds what Dijkstra finds, the same goal by the same path
-        /// (cells and cost), on open and cluttered grids, with goals that are blocked,
-        /// repeated, outside the grid, the start itself or none at all, and with scratch
-        /// left over from an earlier search.
+        /// The search from the goals toward the start finds what Dijkstra from the start
+        /// finds, the same goal by the same path (cells and cost), on open and cluttered
+        /// grids, from passable and blocked starts, with goals that are blocked, repeated,
+        /// outside the grid, the start itself or none at all, and with scratch left over
+        /// from an earlier search.
         #[test]
-        fn astar_toward_the_goals_finds_the_path_dijkstra_finds(
+        fn the_search_from_the_goals_finds_the_path_dijkstra_finds(
             (grid, start, _goal) in arb_grid(40),
             picks in proptest::collection::vec(any::<proptest::sample::Index>(), 0..40),
             earlier in proptest::collection::vec(any::<proptest::sample::Index>(), 0..5),
