@@ -120,6 +120,11 @@ pub struct ReferenceRow {
     pub inproc_median_s: f64,
     /// `batch_median_s / inproc_median_s`: the cost of the processes and the IPC.
     pub over_inproc: f64,
+    /// Median wake-up phases per episode (server -> woken robots -> server round trips).
+    pub median_phases: u64,
+    /// Median over the episodes of (batch share - in-process time) / phases, microseconds:
+    /// what the processes and their wake-ups add per phase.
+    pub batch_us_per_phase: f64,
 }
 
 /// One scaling row: ticks per second as the map or the team grows.
@@ -319,6 +324,12 @@ fn reference_row(
         .collect();
     let mut walls: Vec<f64> = results.iter().map(|r| r.timing.wall_time_s).collect();
     let mut ticks: Vec<f64> = results.iter().map(|r| r.ticks as f64).collect();
+    let mut phases: Vec<f64> = results.iter().map(|r| r.wake_phases as f64).collect();
+    let mut per_phase: Vec<f64> = results
+        .iter()
+        .zip(&inproc)
+        .map(|(r, &t)| 1e6 * (r.timing.launcher_wall_time_s - t) / r.wake_phases.max(1) as f64)
+        .collect();
     let batch_median_s = median(&mut shares);
     let spin_median_s = median(&mut spin_shares);
     let command_median_s = median(&mut commands);
@@ -348,6 +359,8 @@ fn reference_row(
         },
         inproc_median_s,
         over_inproc: batch_median_s / inproc_median_s.max(1e-9),
+        median_phases: median(&mut phases) as u64,
+        batch_us_per_phase: median(&mut per_phase),
     })
 }
 
@@ -414,11 +427,11 @@ fn scale_row(
 /// The reference table printed by `dme bench sim`.
 pub fn reference_table(rows: &[ReferenceRow]) -> String {
     let mut s = String::from(
-        "map       policy     eps  ticks  reached  distance  moves  ref s  batch ms  eps/s  x ref  spin ms  x ref  command ms  x ref  inproc ms  x inproc\n",
+        "map       policy     eps  ticks  reached  distance  moves  ref s  batch ms  eps/s  x ref  spin ms  x ref  command ms  x ref  inproc ms  x inproc  phases  us/phase\n",
     );
     for r in rows {
         s.push_str(&format!(
-            "{:<9} {:<9} {:>4} {:>6} {:>8} {:>9.0} {:>6.0} {:>6.2} {:>9.2} {:>6.1} {:>6.0} {:>8.2} {:>6.0} {:>11.1} {:>6.0} {:>10.2} {:>9.2}\n",
+            "{:<9} {:<9} {:>4} {:>6} {:>8} {:>9.0} {:>6.0} {:>6.2} {:>9.2} {:>6.1} {:>6.0} {:>8.2} {:>6.0} {:>11.1} {:>6.0} {:>10.2} {:>9.2} {:>7} {:>9.1}\n",
             r.map,
             r.policy,
             r.episodes,
@@ -435,7 +448,9 @@ pub fn reference_table(rows: &[ReferenceRow]) -> String {
             1e3 * r.command_median_s,
             r.command_ratio,
             1e3 * r.inproc_median_s,
-            r.over_inproc
+            r.over_inproc,
+            r.median_phases,
+            r.batch_us_per_phase
         ));
     }
     s
@@ -518,6 +533,7 @@ pub fn run(args: &BenchSimArgs) -> Result<()> {
             "batch ms = median of each episode's share of the wall time of one persistent episode service playing them all (from the previous episode's end, or from the processes' start, to its end); x ref = ref s / batch ms; eps/s = episodes / the batch's whole wall time, start-up and teardown included".into(),
             format!("command ms = median wall time of {n_commands} whole `dme explore` commands (spawn to exit: launcher, map loading, process start, episode, outputs, teardown); x ref = ref s / command ms"),
             "inproc ms = median of the same episodes in one thread without IPC (src/loopback.rs), the lower bound, on the map loaded once beforehand (as the episode service loads each map once); x inproc = batch ms / inproc ms".into(),
+            "phases = median wake-up phases per episode (the server wakes the robots that have a reason, they answer; a robot walking its path is not woken); us/phase = median over the episodes of (batch share - in-process time) / phases, what the processes and their wake-ups add per phase (compare `dme bench ipc`'s tick round trip)".into(),
             format!("scaling rows: nf, comm lc, async, generated offices with map seeds 1..=reps, one batch per row, to 95 % coverage or {} ticks; ticks/s over the server's episode wall time; us/tick/kcell = microseconds per tick per 1000 map cells", args.max_ticks),
             format!("batch and command columns: event wake-ups, each process blocks at once; spin columns: the same batch again with every process polling {} us (yielding the CPU between polls) before it blocks on the event (`--spin-us`), checked to give every episode the same result as the first batch (all but timings); it always runs second, on warm caches; x ref = ref s / spin ms; nothing pinned, no priorities changed; other work on the machine changes every timing (see machine.load_average)", args.spin_us),
         ],
