@@ -467,9 +467,9 @@ impl Agent {
     fn sync_frontiers(&mut self) {
         let traversal = self.traversal();
         let cells = self.belief.cells();
+        self.frontiers.update_many(&self.belief, &self.changed);
         for &idx in &self.changed {
             let idx = idx as usize;
-            self.frontiers.update(&self.belief, idx);
             if self.reach_fresh {
                 if traversal.passable(cells[idx]) {
                     self.reach.grow_by(|i| traversal.passable(cells[i]), idx);

@@ -81,13 +81,26 @@ pub fn frontier_cells(belief: &BeliefGrid, out: &mut Vec<Cell>) {
 /// ([`FrontierSet::cells_into`]) is a scan of `cells / 64` words, and membership is one bit
 /// test. After any sequence of belief changes, each followed by an `update` of the changed
 /// index (in any order, repeated or not), the set equals [`frontier_cells`] of the map.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default)]
 pub struct FrontierSet {
     width: u32,
     height: u32,
     bits: Vec<u64>,
     count: usize,
+    /// Scratch of [`FrontierSet::update_many`]: the cells to re-evaluate, one bit per cell
+    /// (all zero between calls), and the words that hold any.
+    dirty: Vec<u64>,
+    touched: Vec<u32>,
 }
+
+impl PartialEq for FrontierSet {
+    fn eq(&self, other: &Self) -> bool {
+        (self.width, self.height, self.count) == (other.width, other.height, other.count)
+            && self.bits == other.bits
+    }
+}
+
+impl Eq for FrontierSet {}
 
 impl FrontierSet {
     /// An empty set for a map of `width` x `height` cells, all unknown (no frontiers).
@@ -185,6 +198,65 @@ impl FrontierSet {
         if idx + w < cells.len() {
             self.refresh(cells, idx + w);
         }
+    }
+
+    /// Re-evaluates, each once, the cells of `changed` (row-major indices of cells of
+    /// `belief` that changed; out-of-grid ones are ignored) and their 4-neighbours: the same
+    /// set as an [`FrontierSet::update`] per index, without re-evaluating a cell once for
+    /// each changed neighbour.
+    pub fn update_many(&mut self, belief: &BeliefGrid, changed: &[u32]) {
+        debug_assert_eq!(
+            (belief.width(), belief.height()),
+            (self.width, self.height),
+            "frontier set of another map size"
+        );
+        let w = self.width as usize;
+        let cells = belief.cells();
+        let n = cells.len();
+        if self.dirty.len() != self.bits.len() {
+            self.dirty.clear();
+            self.dirty.resize(self.bits.len(), 0);
+        }
+        let (dirty, touched) = (&mut self.dirty, &mut self.touched);
+        let mut mark = |i: usize| {
+            let word = &mut dirty[i / 64];
+            if *word == 0 {
+                touched.push((i / 64) as u32);
+            }
+            *word |= 1 << (i % 64);
+        };
+        for &idx in changed {
+            let idx = idx as usize;
+            if idx >= n {
+                continue;
+            }
+            let x = idx % w;
+            mark(idx);
+            if x > 0 {
+                mark(idx - 1);
+            }
+            if x + 1 < w {
+                mark(idx + 1);
+            }
+            if idx >= w {
+                mark(idx - w);
+            }
+            if idx + w < n {
+                mark(idx + w);
+            }
+        }
+        let touched = std::mem::take(&mut self.touched);
+        for &k in &touched {
+            let k = k as usize;
+            let mut rest = std::mem::take(&mut self.dirty[k]);
+            while rest != 0 {
+                let idx = k * 64 + rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                self.refresh(cells, idx);
+            }
+        }
+        self.touched = touched;
+        self.touched.clear();
     }
 
     /// Sets the bit of `idx` from the cells' current states.
@@ -722,6 +794,40 @@ mod tests {
                 .filter(|&c| is_frontier(&belief, c))
                 .collect();
             prop_assert_eq!(cells, expected);
+        }
+
+        /// Changes applied in batches, each followed by one `update_many` of the batch's
+        /// indices (repeats, out-of-grid ones and a set reused on another map size
+        /// included), leave the set equal to the extraction after every batch.
+        #[test]
+        fn updating_a_batch_of_changes_at_once_equals_extraction(
+            belief in arb_belief(),
+            batches in proptest::collection::vec(
+                proptest::collection::vec((any::<proptest::sample::Index>(), 0u8..3), 0..40),
+                0..6,
+            ),
+            other in arb_belief(),
+        ) {
+            let mut set = FrontierSet::from_belief(&other);
+            set.update_many(&other, &[0, other.len() as u32 + 5]);
+            let mut belief = belief;
+            set.reset(belief.width(), belief.height());
+            set.update_many(&belief, &(0..belief.len() as u32).collect::<Vec<_>>());
+            prop_assert_eq!(&set, &FrontierSet::from_belief(&belief));
+            for batch in batches {
+                let mut changed: Vec<u32> = Vec::new();
+                for (at, code) in batch {
+                    let idx = at.index(belief.len());
+                    belief[idx] = Belief::from_code(code);
+                    changed.push(idx as u32);
+                }
+                changed.push(belief.len() as u32);
+                set.update_many(&belief, &changed);
+                let mut expected = Vec::new();
+                frontier_cells(&belief, &mut expected);
+                prop_assert_eq!(&set.iter().collect::<Vec<_>>(), &expected);
+                prop_assert_eq!(set.len(), expected.len());
+            }
         }
 
         #[test]
