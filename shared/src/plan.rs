@@ -1649,9 +1649,20 @@ mod tests {
         fn the_search_from_the_goals_finds_the_path_dijkstra_finds(
             (grid, start, _goal) in arb_grid(40),
             picks in proptest::collection::vec(any::<proptest::sample::Index>(), 0..40),
+            (other, other_start, _) in arb_grid(12),
             earlier in proptest::collection::vec(any::<proptest::sample::Index>(), 0..5),
             outside in any::<bool>(),
+            start_state in 0u8..3,
+            goal_at_start in prop::bool::weighted(0.15),
         ) {
+            // The start as drawn, blocked, or free (a blocked start changes the corner rule of
+            // the steps around it).
+            let mut grid = grid;
+            match start_state {
+                1 => grid[start] = false,
+                2 => grid[start] = true,
+                _ => {}
+            }
             let cells = grid.cells();
             let passable = |i: usize| cells[i];
             let (w, h) = (grid.width(), grid.height());
@@ -1660,8 +1671,15 @@ mod tests {
                 goals.push(Cell::new(w as i32, 0));
                 goals.push(Cell::new(-1, -1));
             }
+            if goal_at_start {
+                goals.push(start);
+            }
             let goal_idx: Vec<usize> = goals.iter().filter(|&&c| grid.contains(c)).map(|&c| grid.index_of(c)).collect();
+            // Scratch left by searches on a grid of another size and on this one.
             let mut planner = Planner::new();
+            let other_cells = other.cells();
+            let old = earlier.iter().map(|p| p.index(other.len()));
+            planner.nearest_among_by(other.width(), other.height(), |i| other_cells[i], other_start, old);
             let old = earlier.iter().map(|p| p.index(grid.len()));
             planner.nearest_among_by(w, h, passable, start, old);
             let beyond = outside.then_some([grid.len(), grid.len() + 3]).into_iter().flatten();

@@ -121,7 +121,7 @@ pub struct ReferenceRow {
     /// `batch_median_s / inproc_median_s`: the cost of the processes and the IPC.
     pub over_inproc: f64,
     /// Median wake-up phases per episode (server -> woken robots -> server round trips).
-    pub median_phases: u64,
+    pub median_phases: f64,
     /// Median over the episodes of (batch share - in-process time) / phases, microseconds:
     /// what the processes and their wake-ups add per phase.
     pub batch_us_per_phase: f64,
@@ -359,7 +359,7 @@ fn reference_row(
         },
         inproc_median_s,
         over_inproc: batch_median_s / inproc_median_s.max(1e-9),
-        median_phases: median(&mut phases) as u64,
+        median_phases: median(&mut phases),
         batch_us_per_phase: median(&mut per_phase),
     })
 }
@@ -431,7 +431,7 @@ pub fn reference_table(rows: &[ReferenceRow]) -> String {
     );
     for r in rows {
         s.push_str(&format!(
-            "{:<9} {:<9} {:>4} {:>6} {:>8} {:>9.0} {:>6.0} {:>6.2} {:>9.2} {:>6.1} {:>6.0} {:>8.2} {:>6.0} {:>11.1} {:>6.0} {:>10.2} {:>9.2} {:>7} {:>9.1}\n",
+            "{:<9} {:<9} {:>4} {:>6} {:>8} {:>9.0} {:>6.0} {:>6.2} {:>9.2} {:>6.1} {:>6.0} {:>8.2} {:>6.0} {:>11.1} {:>6.0} {:>10.2} {:>9.2} {:>7.1} {:>9.1}\n",
             r.map,
             r.policy,
             r.episodes,
