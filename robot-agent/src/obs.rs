@@ -218,9 +218,90 @@ fn count_state(out: &mut [f32], plane: usize, block: usize, state: Belief) {
     out[ch * plane + block] += 1.0;
 }
 
+/// The counting slot of a state in [`PooledMap`] (free, occupied, unknown).
+fn slot(state: Belief) -> usize {
+    match state {
+        Belief::Free => 0,
+        Belief::Occupied => 1,
+        Belief::Unknown => 2,
+    }
+}
+
+/// The channels of the counting slots.
+const SLOT_CHANNELS: [usize; 3] = [CH_FREE, CH_OCCUPIED, CH_UNKNOWN];
+
+/// The global view of the frames, kept from one frame to the next: per block of the padded
+/// square map, how many of its cells are free, occupied and unknown (cells beyond the map
+/// count as occupied), recounted only for the cells whose state differs from the belief of
+/// the last frame. A robot's belief changes in a few cells between two decisions, so a frame
+/// no longer pools the whole map.
+#[derive(Debug, Clone, Default)]
+pub struct PooledMap {
+    /// `(width, height, size)` the counts are for.
+    dims: (u32, u32, usize),
+    /// Per map cell, its block (`row * size + column` of the S x S global view).
+    block: Vec<u32>,
+    /// The belief the counts were taken from.
+    seen: Vec<Belief>,
+    /// Per block, the cells of each slot.
+    counts: Vec<[u32; 3]>,
+    /// Per block, its cells.
+    totals: Vec<u32>,
+}
+
+impl PooledMap {
+    /// Brings the counts up to `belief` for an S x S global view (S = `size`).
+    fn sync(&mut self, belief: &BeliefGrid, size: usize) {
+        let (w, h) = (belief.width(), belief.height());
+        let cells = belief.cells();
+        if self.dims != (w, h, size) {
+            self.rebuild(belief, size);
+            return;
+        }
+        for ((seen, &now), &b) in self.seen.iter_mut().zip(cells).zip(&self.block) {
+            if *seen != now {
+                let counts = &mut self.counts[b as usize];
+                counts[slot(*seen)] -= 1;
+                counts[slot(now)] += 1;
+                *seen = now;
+            }
+        }
+    }
+
+    fn rebuild(&mut self, belief: &BeliefGrid, size: usize) {
+        let (w, h) = (belief.width() as usize, belief.height() as usize);
+        self.dims = (belief.width(), belief.height(), size);
+        let side = w.max(h).max(1);
+        let block_of = |v: usize| v * size / side;
+        self.counts.clear();
+        self.counts.resize(size * size, [0; 3]);
+        self.totals.clear();
+        self.totals.resize(size * size, 0);
+        self.block.clear();
+        self.block.reserve(w * h);
+        self.seen.clear();
+        self.seen.extend_from_slice(belief.cells());
+        for y in 0..side {
+            let row = block_of(y) * size;
+            for x in 0..side {
+                let b = row + block_of(x);
+                self.totals[b] += 1;
+                let state = if x < w && y < h {
+                    self.block.push(b as u32);
+                    belief.cells()[y * w + x]
+                } else {
+                    Belief::Occupied
+                };
+                self.counts[b][slot(state)] += 1;
+            }
+        }
+    }
+}
+
 /// Writes the frame of `belief` seen by a robot at `pose` into `out`
 /// ([`ObsSpec::frame_len`] values, channel-major, views side by side); `mates` are the
-/// other robots (not this one).
+/// other robots (not this one). The same as [`encode_frame_with`] and a fresh
+/// [`PooledMap`].
 pub fn encode_frame(
     belief: &BeliefGrid,
     pose: Cell,
@@ -228,27 +309,39 @@ pub fn encode_frame(
     spec: &ObsSpec,
     out: &mut [f32],
 ) {
+    encode_frame_with(belief, pose, mates, spec, &mut PooledMap::default(), out);
+}
+
+/// [`encode_frame`] with the global view's counts kept in `pooled` from the frames before
+/// (any belief of any size may come next: the counts follow it).
+pub fn encode_frame_with(
+    belief: &BeliefGrid,
+    pose: Cell,
+    mates: &[MateView],
+    spec: &ObsSpec,
+    pooled: &mut PooledMap,
+    out: &mut [f32],
+) {
     let (_, size, width) = spec.frame_dims();
     debug_assert_eq!(out.len(), spec.frame_len());
     out.fill(0.0);
     let plane = size * width;
-    let mut totals = vec![0u32; plane];
-    // Global view: the padded square map in S x S blocks.
-    let side = belief.width().max(belief.height()).max(1) as usize;
-    let block_of = |v: usize| v * size / side;
-    for y in 0..side {
-        let row = block_of(y) * width;
-        for x in 0..side {
-            let b = row + block_of(x);
-            totals[b] += 1;
-            count_state(
-                out,
-                plane,
-                b,
-                state_or_wall(belief, Cell::new(x as i32, y as i32)),
-            );
+    // Global view: the padded square map in S x S blocks, each a fraction of its cells.
+    pooled.sync(belief, size);
+    for r in 0..size {
+        for c in 0..size {
+            let k = r * size + c;
+            let t = pooled.totals[k];
+            if t > 0 {
+                for (n, ch) in pooled.counts[k].iter().zip(SLOT_CHANNELS) {
+                    out[ch * plane + r * width + c] = *n as f32 / t as f32;
+                }
+            }
         }
     }
+    let side = belief.width().max(belief.height()).max(1) as usize;
+    let block_of = |v: usize| v * size / side;
+    let mut totals = vec![0u32; plane];
     // Local view: the window around the robot, at native resolution pooled by `q`.
     let window = spec.local_window as i32;
     let half = window / 2;

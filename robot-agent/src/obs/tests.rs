@@ -315,3 +315,124 @@ proptest! {
         prop_assert_eq!(local_view(&frame_small, &spec), local_view(&frame_big, &spec));
     }
 }
+
+/// The frame as `encode_frame` built it before the global view's counts were kept between
+/// frames (every cell of the padded map pooled at every frame): the oracle of
+/// `a_kept_pooled_map_gives_the_frames_of_a_fresh_count`.
+fn frame_by_cells(
+    belief: &BeliefGrid,
+    pose: Cell,
+    mates: &[MateView],
+    spec: &ObsSpec,
+    out: &mut [f32],
+) {
+    let (_, size, width) = spec.frame_dims();
+    debug_assert_eq!(out.len(), spec.frame_len());
+    out.fill(0.0);
+    let plane = size * width;
+    let mut totals = vec![0u32; plane];
+    // Global view: the padded square map in S x S blocks.
+    let side = belief.width().max(belief.height()).max(1) as usize;
+    let block_of = |v: usize| v * size / side;
+    for y in 0..side {
+        let row = block_of(y) * width;
+        for x in 0..side {
+            let b = row + block_of(x);
+            totals[b] += 1;
+            count_state(
+                out,
+                plane,
+                b,
+                state_or_wall(belief, Cell::new(x as i32, y as i32)),
+            );
+        }
+    }
+    // Local view: the window around the robot, at native resolution pooled by `q`.
+    let window = spec.local_window as i32;
+    let half = window / 2;
+    if window > 0 {
+        let q = spec.local_window / size;
+        for wy in 0..spec.local_window {
+            let row = (wy / q) * width + size;
+            for wx in 0..spec.local_window {
+                let b = row + wx / q;
+                totals[b] += 1;
+                let c = Cell::new(pose.x - half + wx as i32, pose.y - half + wy as i32);
+                count_state(out, plane, b, state_or_wall(belief, c));
+            }
+        }
+    }
+    for (b, &t) in totals.iter().enumerate() {
+        if t > 0 {
+            for ch in [CH_FREE, CH_OCCUPIED, CH_UNKNOWN] {
+                out[ch * plane + b] /= t as f32;
+            }
+        }
+    }
+    let mut mark = |c: Cell, ch: usize| {
+        if c.x >= 0 && c.y >= 0 && (c.x as usize) < side && (c.y as usize) < side {
+            out[ch * plane + block_of(c.y as usize) * width + block_of(c.x as usize)] = 1.0;
+        }
+        if window > 0 {
+            let (wx, wy) = (c.x - pose.x + half, c.y - pose.y + half);
+            if (0..window).contains(&wx) && (0..window).contains(&wy) {
+                let q = (spec.local_window / size) as i32;
+                out[ch * plane + (wy / q) as usize * width + size + (wx / q) as usize] = 1.0;
+            }
+        }
+    };
+    mark(pose, CH_SELF);
+    if spec.mates_channel {
+        for p in mates.iter().filter_map(|m| m.pose) {
+            mark(p, CH_MATES);
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// A pooled map kept across frames, with cells changing between them (and a map of
+    /// another size in between), gives every frame exactly as pooling every cell afresh.
+    #[test]
+    fn a_kept_pooled_map_gives_the_frames_of_a_fresh_count(
+        (w, h) in (1u32..70, 1u32..70),
+        (w2, h2) in (1u32..30, 1u32..30),
+        size in prop_oneof![Just(8usize), Just(16)],
+        window in prop_oneof![Just(0usize), Just(16), Just(32)],
+        mates_channel in any::<bool>(),
+        batches in proptest::collection::vec(
+            (
+                proptest::collection::vec((any::<proptest::sample::Index>(), 0u8..3), 0..60),
+                any::<proptest::sample::Index>(),
+            ),
+            1..6,
+        ),
+        switch_at in 0usize..6,
+    ) {
+        let spec = ObsSpec { size, frames: 1, local_window: window, mates_channel };
+        prop_assert!(spec.validate().is_ok());
+        let code = |c: u8| match c {
+            0 => Belief::Unknown,
+            1 => Belief::Free,
+            _ => Belief::Occupied,
+        };
+        let mut pooled = PooledMap::default();
+        let mut belief = Grid::new(w, h, Belief::Unknown);
+        let mut other = Grid::new(w2, h2, Belief::Free);
+        for (k, (changes, at)) in batches.into_iter().enumerate() {
+            let map = if k == switch_at { &mut other } else { &mut belief };
+            for (i, c) in changes {
+                let idx = i.index(map.len());
+                map[idx] = code(c);
+            }
+            let pose = map.cell_of(at.index(map.len()));
+            let mates = [MateView { pose: Some(map.cell_of(0)), target: None }];
+            let mut kept = vec![0.0; spec.frame_len()];
+            encode_frame_with(map, pose, &mates, &spec, &mut pooled, &mut kept);
+            let mut fresh = vec![0.0; spec.frame_len()];
+            frame_by_cells(map, pose, &mates, &spec, &mut fresh);
+            prop_assert_eq!(kept, fresh);
+        }
+    }
+}

@@ -9,8 +9,8 @@
 use super::{Choice, DecisionCtx, EpisodeStart, Policy, StepOut, WeightsError};
 use crate::actor::{ActorRuntime, NetConfig, load_flat};
 use crate::obs::{
-    AUX_DIM, CostedFrontier, FeatureScratch, LASER_BEAMS, MateView, SectorFeatures, encode_aux,
-    encode_frame, encode_laser,
+    AUX_DIM, CostedFrontier, FeatureScratch, LASER_BEAMS, MateView, PooledMap, SectorFeatures,
+    encode_aux, encode_frame_with, encode_laser,
 };
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -39,6 +39,8 @@ pub struct LearnedPolicy {
     rng: ChaCha8Rng,
     record: Option<StepOut>,
     scratch: FeatureScratch,
+    /// The global view's counts, kept from one frame to the next.
+    pooled: PooledMap,
     /// The sector probabilities of the last decision.
     probs: Option<[f32; N_SECTORS]>,
 }
@@ -56,6 +58,7 @@ impl LearnedPolicy {
             rng: rng_for(0, Stream::Exploration, 0),
             record: None,
             scratch: FeatureScratch::default(),
+            pooled: PooledMap::default(),
             probs: None,
         }
     }
@@ -112,7 +115,14 @@ impl LearnedPolicy {
         }
         let len = self.net.obs.frame_len();
         let mut frame = vec![0.0; len];
-        encode_frame(ctx.belief, ctx.pose, &mates, &self.net.obs, &mut frame);
+        encode_frame_with(
+            ctx.belief,
+            ctx.pose,
+            &mates,
+            &self.net.obs,
+            &mut self.pooled,
+            &mut frame,
+        );
         self.history.push_back(frame);
         while self.history.len() > self.net.obs.frames {
             self.history.pop_front();
