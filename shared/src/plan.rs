@@ -428,11 +428,32 @@ impl Search {
         is_goal: Option<impl Fn(usize) -> bool>,
         max_cost: f64,
     ) -> Option<usize> {
+        self.dijkstra_until(passable, start, is_goal, max_cost, |_| false)
+    }
+
+    /// [`Search::dijkstra`] that also stops after the first bucket of whole-cell cost once
+    /// `done(cells settled from that bucket)` holds (an index may repeat; each is settled).
+    /// Every cell cheaper than the next whole cell is then settled, with its final cost.
+    fn dijkstra_until(
+        &mut self,
+        passable: impl Fn(usize) -> bool,
+        start: usize,
+        is_goal: Option<impl Fn(usize) -> bool>,
+        max_cost: f64,
+        mut done: impl FnMut(&[u32]) -> bool,
+    ) -> Option<usize> {
         for bucket in &mut self.buckets {
             bucket.clear();
         }
         let mut batch = std::mem::take(&mut self.batch);
-        let found = self.settle_buckets(&passable, start, is_goal.as_ref(), max_cost, &mut batch);
+        let found = self.settle_buckets(
+            &passable,
+            start,
+            is_goal.as_ref(),
+            max_cost,
+            &mut batch,
+            &mut done,
+        );
         batch.clear();
         self.batch = batch;
         found
@@ -445,6 +466,7 @@ impl Search {
         is_goal: Option<&impl Fn(usize) -> bool>,
         max_cost: f64,
         batch: &mut Vec<u32>,
+        done: &mut impl FnMut(&[u32]) -> bool,
     ) -> Option<usize> {
         let (open, closed) = (self.open, self.closed());
         let (w, h) = (self.width as usize, self.height as usize);
@@ -575,8 +597,9 @@ impl Search {
                     relax.step(n_idx, diagonal);
                 }
             }
+            let stop = done(batch);
             batch.clear();
-            if beyond_cutoff {
+            if beyond_cutoff || stop {
                 return None;
             }
             whole += 1;
@@ -1006,6 +1029,32 @@ impl DistanceField {
         if let Some(start_idx) = self.search.index(start) {
             self.search
                 .dijkstra(passable, start_idx, None::<fn(usize) -> bool>, max_cost);
+        }
+    }
+
+    /// Computes the costs from `start` on a `width` x `height` grid with passability
+    /// `passable` in order of whole-cell cost, and stops after the first whole cell of cost
+    /// at whose end `done` holds, given the row-major indices of that cost's bucket (each
+    /// settled; one settled at a lower cost may come again): every cell whose cost is below
+    /// the next whole cell then has its cost and path, every other one answers `None`.
+    /// `done` sees every settled cell, in order of whole-cell cost.
+    pub fn compute_until(
+        &mut self,
+        width: u32,
+        height: u32,
+        passable: impl Fn(usize) -> bool,
+        start: Cell,
+        done: impl FnMut(&[u32]) -> bool,
+    ) {
+        self.search.begin(width, height);
+        if let Some(start_idx) = self.search.index(start) {
+            self.search.dijkstra_until(
+                passable,
+                start_idx,
+                None::<fn(usize) -> bool>,
+                f64::INFINITY,
+                done,
+            );
         }
     }
 
@@ -1714,6 +1763,36 @@ mod tests {
                 Planner::new().nearest_by(w, h, passable, start, |i| i == g)
             });
             prop_assert_eq!(&a, &b);
+        }
+
+        /// A field stopped after the bucket of whole-cell cost `j - 1` (the `j`-th call of
+        /// `done`) holds exactly the cells cheaper than `j`, with the full field's costs and
+        /// paths, and `done` saw each of them.
+        #[test]
+        fn a_field_stopped_after_a_whole_cell_equals_the_full_field_below_it(
+            (grid, start, _goal) in arb_grid(40),
+            j in 1usize..30,
+        ) {
+            let cells = grid.cells();
+            let passable = |i: usize| cells[i];
+            let (w, h) = (grid.width(), grid.height());
+            let mut full = DistanceField::new();
+            full.compute_by(w, h, passable, start, f64::INFINITY);
+            let mut partial = DistanceField::new();
+            let (mut calls, mut seen) = (0usize, std::collections::HashSet::new());
+            partial.compute_until(w, h, passable, start, |batch: &[u32]| {
+                calls += 1;
+                seen.extend(batch.iter().copied());
+                calls == j
+            });
+            for (c, _) in grid.iter() {
+                let want = full.dist(c).filter(|&d| d < j as f64 - 1e-9);
+                prop_assert_eq!(partial.dist(c), want, "cell {:?}", c);
+                if want.is_some() {
+                    prop_assert_eq!(partial.path_to(c), full.path_to(c));
+                    prop_assert!(seen.contains(&(grid.index_of(c) as u32)));
+                }
+            }
         }
 
         #[test]

@@ -72,10 +72,15 @@ impl LearnedPolicy {
     /// path costs and what the robot heard of its teammates, then the obs encoders.
     fn observe(&mut self, ctx: &mut DecisionCtx<'_>) -> Observation {
         let cells = ctx.reachable_frontiers().to_vec();
-        let field = ctx.field();
+        // Only each sector's cheapest cells need their cost (the sector features keep the
+        // cheapest per sector): the others are reachable at a cost the field did not reach.
+        let field = ctx.sector_field();
         let costed: Vec<CostedFrontier> = cells
             .iter()
-            .filter_map(|&cell| field.dist(cell).map(|cost| CostedFrontier { cell, cost }))
+            .map(|&cell| CostedFrontier {
+                cell,
+                cost: field.dist(cell).unwrap_or(f64::INFINITY),
+            })
             .collect();
         let mates: Vec<MateView> = ctx
             .teammates

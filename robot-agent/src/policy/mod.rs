@@ -78,6 +78,8 @@ pub struct DecisionCtx<'a> {
     view: DecisionView<'a>,
     scratch: Scratch<'a>,
     field_ready: bool,
+    /// The field holds [`DecisionCtx::sector_field`]'s costs (not every reachable cell's).
+    field_sectors: bool,
     reachable_ready: bool,
     /// A path found by [`DecisionCtx::nearest`], reused if that target is chosen.
     found: Option<Path>,
@@ -97,6 +99,7 @@ impl<'a> DecisionCtx<'a> {
             view,
             scratch,
             field_ready: false,
+            field_sectors: false,
             reachable_ready: false,
             found: None,
         }
@@ -113,6 +116,46 @@ impl<'a> DecisionCtx<'a> {
             let v = &self.view;
             self.scratch.field.compute(v.belief, v.pose, v.traversal);
             self.field_ready = true;
+        }
+        self.scratch.field
+    }
+
+    /// Path costs from the robot's cell as far as the sector features need them: the field
+    /// is settled in order of cost up to the end of the whole cell of cost in which every
+    /// sector around the robot that holds a reachable frontier cell (other than the robot's
+    /// own) has one, so each such sector's cheapest frontier cells, ties included, and their
+    /// paths are in it with their exact costs; cells beyond answer `None`. The full
+    /// [`DecisionCtx::field`], if computed, serves too.
+    pub fn sector_field(&mut self) -> &DistanceField {
+        if !self.field_ready && !self.field_sectors {
+            let mut needed = 0u32;
+            let pose = self.view.pose;
+            for &c in self.reachable_frontiers() {
+                if let Some(k) = shared::frontier::sector_of(pose, c) {
+                    needed |= 1 << k;
+                }
+            }
+            let v = &self.view;
+            let (w, h) = (v.belief.width(), v.belief.height());
+            let frontiers = v.frontiers;
+            let mut found = 0u32;
+            let done = |settled: &[u32]| {
+                for &idx in settled {
+                    let idx = idx as usize;
+                    if frontiers.contains_index(idx) {
+                        let c = Cell::new((idx % w as usize) as i32, (idx / w as usize) as i32);
+                        if let Some(k) = shared::frontier::sector_of(pose, c) {
+                            found |= 1 << k;
+                        }
+                    }
+                }
+                found & needed == needed
+            };
+            let field = &mut *self.scratch.field;
+            shared::with_passable!(v.traversal, v.belief.cells(), |passable| {
+                field.compute_until(w, h, passable, pose, done)
+            });
+            self.field_sectors = true;
         }
         self.scratch.field
     }
@@ -176,6 +219,11 @@ impl<'a> DecisionCtx<'a> {
         }
         if self.field_ready {
             return self.scratch.field.path_to(target);
+        }
+        if self.field_sectors
+            && let Some(p) = self.scratch.field.path_to(target)
+        {
+            return Some(p);
         }
         let v = &self.view;
         shortest_path(self.scratch.planner, v.belief, v.pose, target, v.traversal)

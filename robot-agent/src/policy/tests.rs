@@ -209,3 +209,102 @@ fn utility_trades_gain_against_cost() {
     let c = decide(&mut CostUtility::default(), map, &[], 1).expect("a frontier");
     assert_eq!(c.target.x, 11, "chose {:?}", c.target);
 }
+
+mod sector_field {
+    use super::*;
+    use crate::obs::{CostedFrontier, FeatureScratch, SectorFeatures};
+    use proptest::prelude::*;
+
+    /// The sector features and each sector target's path from `field`, with the cost of a
+    /// reachable frontier cell the field did not settle taken as infinite.
+    fn features(
+        belief: &BeliefGrid,
+        pose: Cell,
+        cells: &[Cell],
+        field: &DistanceField,
+    ) -> (SectorFeatures, Vec<Option<Path>>) {
+        let costed: Vec<CostedFrontier> = cells
+            .iter()
+            .map(|&cell| CostedFrontier {
+                cell,
+                cost: field.dist(cell).unwrap_or(f64::INFINITY),
+            })
+            .collect();
+        let f = SectorFeatures::compute(
+            belief,
+            pose,
+            &costed,
+            &[],
+            6,
+            &mut FeatureScratch::default(),
+        );
+        let paths = f
+            .nearest
+            .iter()
+            .map(|t| t.and_then(|t| field.path_to(t)))
+            .collect();
+        (f, paths)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        /// The field that stops once every sector holding a reachable frontier cell has
+        /// one gives the same sector features, and the same path to every sector's target,
+        /// as the field over every reachable cell.
+        #[test]
+        fn the_sector_field_gives_the_features_of_the_full_field(
+            (w, h) in (2u32..40, 2u32..40),
+            codes in proptest::collection::vec(0u8..10, 1600),
+            at in any::<proptest::sample::Index>(),
+            optimistic in any::<bool>(),
+        ) {
+            let mut belief = Grid::new(w, h, Belief::Unknown);
+            for idx in 0..belief.len() {
+                belief[idx] = match codes[idx] {
+                    0..=1 => Belief::Occupied,
+                    2..=3 => Belief::Unknown,
+                    _ => Belief::Free,
+                };
+            }
+            let pose = belief.cell_of(at.index(belief.len()));
+            belief.set(pose, Belief::Free);
+            let traversal = if optimistic { Traversal::Optimistic } else { Traversal::KnownFree };
+            let frontiers = FrontierSet::from_belief(&belief);
+            let mut rng = rng_for(1, Stream::Policy, 0);
+            let (mut planner, mut field, mut reach) =
+                (Planner::new(), DistanceField::new(), Reachable::new());
+            let (mut reach_fresh, mut reachable) = (false, Vec::new());
+            let mut ctx = DecisionCtx::new(
+                DecisionView {
+                    robot: shared::msg::RobotId::new(0),
+                    belief: &belief,
+                    pose,
+                    frontiers: &frontiers,
+                    teammates: &[],
+                    sensor_range: 3,
+                    tick: 0,
+                    rng: &mut rng,
+                    traversal,
+                },
+                Scratch {
+                    planner: &mut planner,
+                    field: &mut field,
+                    reach: &mut reach,
+                    reach_fresh: &mut reach_fresh,
+                    reachable: &mut reachable,
+                },
+            );
+            let cells = ctx.reachable_frontiers().to_vec();
+            let partial = features(&belief, pose, &cells, ctx.sector_field());
+            let targets: Vec<Option<Path>> =
+                partial.0.nearest.iter().map(|t| t.and_then(|t| ctx.path_to(t))).collect();
+            let mut full_field = DistanceField::new();
+            full_field.compute(&belief, pose, traversal);
+            let full = features(&belief, pose, &cells, &full_field);
+            prop_assert_eq!(&partial.0, &full.0);
+            prop_assert_eq!(&partial.1, &full.1);
+            prop_assert_eq!(&targets, &full.1);
+        }
+    }
+}
