@@ -216,18 +216,24 @@ mod sector_field {
     use proptest::prelude::*;
 
     /// The sector features and each sector target's path from `field`, with the cost of a
-    /// reachable frontier cell the field did not settle taken as infinite.
+    /// reachable frontier cell the field did not settle taken as infinite (the partial
+    /// field), or with such cells left out (the full field, as the features were computed
+    /// before).
     fn features(
         belief: &BeliefGrid,
         pose: Cell,
         cells: &[Cell],
         field: &DistanceField,
+        partial: bool,
     ) -> (SectorFeatures, Vec<Option<Path>>) {
         let costed: Vec<CostedFrontier> = cells
             .iter()
-            .map(|&cell| CostedFrontier {
-                cell,
-                cost: field.dist(cell).unwrap_or(f64::INFINITY),
+            .filter_map(|&cell| match field.dist(cell) {
+                Some(cost) => Some(CostedFrontier { cell, cost }),
+                None => partial.then_some(CostedFrontier {
+                    cell,
+                    cost: f64::INFINITY,
+                }),
             })
             .collect();
         let f = SectorFeatures::compute(
@@ -296,12 +302,12 @@ mod sector_field {
                 },
             );
             let cells = ctx.reachable_frontiers().to_vec();
-            let partial = features(&belief, pose, &cells, ctx.sector_field());
+            let partial = features(&belief, pose, &cells, ctx.sector_field(), true);
             let targets: Vec<Option<Path>> =
                 partial.0.nearest.iter().map(|t| t.and_then(|t| ctx.path_to(t))).collect();
             let mut full_field = DistanceField::new();
             full_field.compute(&belief, pose, traversal);
-            let full = features(&belief, pose, &cells, &full_field);
+            let full = features(&belief, pose, &cells, &full_field, false);
             prop_assert_eq!(&partial.0, &full.0);
             prop_assert_eq!(&partial.1, &full.1);
             prop_assert_eq!(&targets, &full.1);
