@@ -429,6 +429,28 @@ pub struct FeatureScratch {
     clusterer: FrontierClusterer,
     clusters: Vec<Frontier>,
     cells: Vec<Cell>,
+    /// For a near radius, the cells of its disc per sector (they depend on the offsets
+    /// alone).
+    near_seen: Option<(i32, [u32; N_SECTORS])>,
+}
+
+/// The half-width of row `dy` of the disc of radius `r`: the largest `dx` with `dx^2 + dy^2
+/// <= r^2` (`None` outside the disc).
+fn disc_half_width(r: i32, dy: i32) -> Option<i32> {
+    let rest = r * r - dy * dy;
+    (r >= 0 && rest >= 0).then(|| (rest as u32).isqrt() as i32)
+}
+
+/// The cells of row `y` of `belief` from column `x0` to `x1` (inclusive) that lie on the map
+/// (empty if none).
+fn row_slice(belief: &BeliefGrid, y: i32, x0: i32, x1: i32) -> &[Belief] {
+    let (w, h) = (belief.width() as i32, belief.height() as i32);
+    let (lo, hi) = (x0.max(0), x1.min(w - 1));
+    if y < 0 || y >= h || lo > hi {
+        return &[];
+    }
+    let start = (y * w + lo) as usize;
+    &belief.cells()[start..start + (hi - lo + 1) as usize]
 }
 
 /// Fraction of unknown cells of `belief` in the disc of radius `r` around `centre`
@@ -436,15 +458,12 @@ pub struct FeatureScratch {
 fn unknown_fraction(belief: &BeliefGrid, centre: Cell, r: i32) -> f32 {
     let (mut seen, mut unknown) = (0u32, 0u32);
     for dy in -r..=r {
-        for dx in -r..=r {
-            if dx * dx + dy * dy > r * r {
-                continue;
-            }
-            seen += 1;
-            if state_or_wall(belief, centre.offset(dx, dy)) == Belief::Unknown {
-                unknown += 1;
-            }
-        }
+        let Some(hw) = disc_half_width(r, dy) else {
+            continue;
+        };
+        seen += (2 * hw + 1) as u32;
+        let row = row_slice(belief, centre.y + dy, centre.x - hw, centre.x + hw);
+        unknown += row.iter().filter(|&&b| b == Belief::Unknown).count() as u32;
     }
     if seen == 0 {
         0.0
@@ -516,19 +535,38 @@ impl SectorFeatures {
         }
         // Unknown cells near the robot, per sector.
         let rn = near as i32;
-        let mut seen = [0u32; N_SECTORS];
+        // Every cell of the disc is seen in its sector (a function of its offset alone);
+        // only those on the map can be unknown (off the map reads as a wall).
+        let seen = match scratch.near_seen {
+            Some((r, seen)) if r == rn => seen,
+            _ => {
+                let mut seen = [0u32; N_SECTORS];
+                for dy in -rn..=rn {
+                    let Some(hw) = disc_half_width(rn, dy) else {
+                        continue;
+                    };
+                    for dx in -hw..=hw {
+                        if let Some(k) = sector_of(Cell::new(0, 0), Cell::new(dx, dy)) {
+                            seen[k] += 1;
+                        }
+                    }
+                }
+                scratch.near_seen = Some((rn, seen));
+                seen
+            }
+        };
         let mut unknown = [0u32; N_SECTORS];
         for dy in -rn..=rn {
-            for dx in -rn..=rn {
-                if dx * dx + dy * dy > rn * rn {
-                    continue;
-                }
-                let c = pose.offset(dx, dy);
-                let Some(k) = sector_of(pose, c) else {
-                    continue;
-                };
-                seen[k] += 1;
-                if state_or_wall(belief, c) == Belief::Unknown {
+            let Some(hw) = disc_half_width(rn, dy) else {
+                continue;
+            };
+            let (x0, y) = (pose.x - hw, pose.y + dy);
+            let row = row_slice(belief, y, x0, pose.x + hw);
+            let first = x0.max(0);
+            for (i, &b) in row.iter().enumerate() {
+                if b == Belief::Unknown
+                    && let Some(k) = sector_of(pose, Cell::new(first + i as i32, y))
+                {
                     unknown[k] += 1;
                 }
             }

@@ -436,3 +436,82 @@ proptest! {
         }
     }
 }
+
+/// The fraction of unknown cells in the disc of radius `r` around `centre`, cell by cell
+/// (off the map counts as known): the oracle of the row-wise `unknown_fraction`.
+fn unknown_fraction_by_cells(belief: &BeliefGrid, centre: Cell, r: i32) -> f32 {
+    let (mut seen, mut unknown) = (0u32, 0u32);
+    for dy in -r..=r {
+        for dx in -r..=r {
+            if dx * dx + dy * dy > r * r {
+                continue;
+            }
+            seen += 1;
+            if belief.get(centre.offset(dx, dy)) == Some(Belief::Unknown) {
+                unknown += 1;
+            }
+        }
+    }
+    if seen == 0 {
+        0.0
+    } else {
+        unknown as f32 / seen as f32
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(96))]
+
+    /// The unknown fractions near the robot (per sector) and around each sector's target,
+    /// summed row by row, equal a count cell by cell, for robots anywhere on maps of any
+    /// shape (discs reaching over every edge) and with a scratch reused across radii.
+    #[test]
+    fn unknown_fractions_by_rows_equal_a_count_by_cells(
+        (w, h) in (1u32..50, 1u32..50),
+        codes in proptest::collection::vec(0u8..3, 2500),
+        at in any::<proptest::sample::Index>(),
+        ranges in proptest::collection::vec(1u32..20, 1..3),
+    ) {
+        let mut belief = Grid::new(w, h, Belief::Unknown);
+        for idx in 0..belief.len() {
+            belief[idx] = match codes[idx] {
+                0 => Belief::Unknown,
+                1 => Belief::Free,
+                _ => Belief::Occupied,
+            };
+        }
+        let pose = belief.cell_of(at.index(belief.len()));
+        let mut cells = Vec::new();
+        frontier_cells(&belief, &mut cells);
+        cells.retain(|&c| c != pose);
+        let costed: Vec<CostedFrontier> = cells
+            .iter()
+            .map(|&cell| CostedFrontier { cell, cost: pose.dist(cell) })
+            .collect();
+        let mut scratch = FeatureScratch::default();
+        for range in ranges {
+            let f = SectorFeatures::compute(&belief, pose, &costed, &[], range, &mut scratch);
+            let rn = (range * GAIN_RADIUS_FACTOR) as i32;
+            let (mut seen, mut unknown) = ([0u32; N_SECTORS], [0u32; N_SECTORS]);
+            for dy in -rn..=rn {
+                for dx in -rn..=rn {
+                    if dx * dx + dy * dy > rn * rn {
+                        continue;
+                    }
+                    let c = pose.offset(dx, dy);
+                    let Some(k) = sector_of(pose, c) else { continue };
+                    seen[k] += 1;
+                    if belief.get(c) == Some(Belief::Unknown) {
+                        unknown[k] += 1;
+                    }
+                }
+            }
+            for k in 0..N_SECTORS {
+                let want = if seen[k] > 0 { unknown[k] as f32 / seen[k] as f32 } else { 0.0 };
+                prop_assert_eq!(f.unknown_near[k], want, "sector {} range {}", k, range);
+                let gain = f.nearest[k].map_or(0.0, |t| unknown_fraction_by_cells(&belief, t, range as i32));
+                prop_assert_eq!(f.target_gain[k], gain, "sector {} range {}", k, range);
+            }
+        }
+    }
+}
