@@ -174,29 +174,8 @@ impl FrontierSet {
     /// Re-evaluates the status of cell `idx` of `belief` (the map this set follows, of the
     /// same size) and of its 4-neighbours, after `idx` changed.
     pub fn update(&mut self, belief: &BeliefGrid, idx: usize) {
-        debug_assert_eq!(
-            (belief.width(), belief.height()),
-            (self.width, self.height),
-            "frontier set of another map size"
-        );
-        let w = self.width as usize;
-        let cells = belief.cells();
-        if idx >= cells.len() {
-            return;
-        }
-        let (x, y) = (idx % w, idx / w);
-        self.refresh(cells, idx);
-        if x > 0 {
-            self.refresh(cells, idx - 1);
-        }
-        if x + 1 < w {
-            self.refresh(cells, idx + 1);
-        }
-        if y > 0 {
-            self.refresh(cells, idx - w);
-        }
-        if idx + w < cells.len() {
-            self.refresh(cells, idx + w);
+        if idx < belief.cells().len() {
+            self.update_many(belief, &[idx as u32]);
         }
     }
 

@@ -30,9 +30,11 @@
 
 use crate::grid::{Belief, BeliefGrid, Cell, Grid, N8};
 use open::{Open, RadixHeap, TieHeap};
+use steps::Steps;
 use toward_start::Tight;
 
 mod open;
+mod steps;
 mod toward_start;
 use std::f64::consts::SQRT_2;
 
@@ -305,7 +307,7 @@ impl Search {
     ) -> Option<usize> {
         list.clear();
         let (open, closed) = (self.open, self.closed());
-        let (w, h) = (self.width as i32, self.height as i32);
+        let steps = Steps::new(self.width as usize, self.height as usize);
         self.start = Some(start as u32);
         self.canonical = false;
         if self.parents.len() != self.nodes.len() {
@@ -344,33 +346,14 @@ impl Search {
                     best = Some((node.key, idx));
                 }
             }
-            let (x, y) = ((idx % w as usize) as i32, (idx / w as usize) as i32);
-            // Orthogonal neighbours first (N8 order); their passability gates the diagonals.
-            let mut ortho_ok = [false; 4];
-            for (k, &(dx, dy)) in N8.iter().enumerate() {
-                let (nx, ny) = (x + dx, y + dy);
-                if nx < 0 || ny < 0 || nx >= w || ny >= h {
-                    continue;
+            let (nodes, parents) = (&mut self.nodes, &mut self.parents);
+            steps.each(idx, &passable, |n, nx, ny, diagonal, open_n| {
+                if !open_n {
+                    return;
                 }
-                let diagonal = k >= 4;
-                if diagonal {
-                    // Corner rule: both orthogonal cells passed between must be passable.
-                    let horizontal = if dx > 0 { 0 } else { 2 };
-                    let vertical = if dy > 0 { 1 } else { 3 };
-                    if !(ortho_ok[horizontal] && ortho_ok[vertical]) {
-                        continue;
-                    }
-                }
-                let n_idx = ny as usize * w as usize + nx as usize;
-                if !passable(n_idx) {
-                    continue;
-                }
-                if !diagonal {
-                    ortho_ok[k] = true;
-                }
-                let state = &mut self.nodes[n_idx];
+                let state = &mut nodes[n];
                 if state.stamp == closed {
-                    continue;
+                    return;
                 }
                 let (n_g, diag) = if diagonal {
                     (node.key + DIAG, node.diag + 1)
@@ -383,10 +366,10 @@ impl Search {
                         diag,
                         stamp: open,
                     };
-                    self.parents[n_idx] = idx as u32;
-                    list.push(n_g + heuristic(nx, ny), n_g, n_idx as u32);
+                    parents[n] = idx as u32;
+                    list.push(n_g + heuristic(nx, ny), n_g, n as u32);
                 }
-            }
+            });
         }
         best.map(|(_, idx)| idx)
     }
@@ -469,7 +452,7 @@ impl Search {
         done: &mut impl FnMut(&[u32]) -> bool,
     ) -> Option<usize> {
         let (open, closed) = (self.open, self.closed());
-        let (w, h) = (self.width as usize, self.height as usize);
+        let steps = Steps::new(self.width as usize, self.height as usize);
         self.start = Some(start as u32);
         self.canonical = true;
         self.start_passable = passable(start);
@@ -481,10 +464,6 @@ impl Search {
         self.buckets[0].push(start as u32);
         let mut pending = 1usize;
         let mut whole = 0usize;
-        // Division by the width without a divide instruction (exact for 32-bit indices):
-        // `idx / w == (idx * ceil(2^64 / w)) >> 64`.
-        let magic = (1u128 << 64) / w as u128 + 1;
-        let row_of = |idx: usize| ((magic * idx as u128) >> 64) as usize;
         while pending > 0 {
             std::mem::swap(batch, &mut self.buckets[whole % RING]);
             pending -= batch.len();
@@ -536,66 +515,11 @@ impl Search {
                     open,
                     closed,
                 };
-                let y = row_of(idx);
-                let x = idx - y * w;
-                if x > 0 && y > 0 && x + 1 < w && y + 1 < h {
-                    // Interior cell: no bounds checks. N8 order: E, S, W, N, then the
-                    // diagonals, each needing both orthogonal cells it passes between.
-                    let (east, south, west, north) = (idx + 1, idx + w, idx - 1, idx - w);
-                    let pe = passable(east);
-                    let ps = passable(south);
-                    let pw = passable(west);
-                    let pn = passable(north);
-                    if pe {
-                        relax.step(east, false);
+                steps.each(idx, passable, |n, _, _, diagonal, open_n| {
+                    if open_n {
+                        relax.step(n, diagonal);
                     }
-                    if ps {
-                        relax.step(south, false);
-                    }
-                    if pw {
-                        relax.step(west, false);
-                    }
-                    if pn {
-                        relax.step(north, false);
-                    }
-                    if pe && ps && passable(south + 1) {
-                        relax.step(south + 1, true);
-                    }
-                    if pw && ps && passable(south - 1) {
-                        relax.step(south - 1, true);
-                    }
-                    if pw && pn && passable(north - 1) {
-                        relax.step(north - 1, true);
-                    }
-                    if pe && pn && passable(north + 1) {
-                        relax.step(north + 1, true);
-                    }
-                    continue;
-                }
-                let mut ortho_ok = [false; 4];
-                for (k, &(dx, dy)) in N8.iter().enumerate() {
-                    let (nx, ny) = (x as isize + dx as isize, y as isize + dy as isize);
-                    if nx < 0 || ny < 0 || nx >= w as isize || ny >= h as isize {
-                        continue;
-                    }
-                    let n_idx = ny as usize * w + nx as usize;
-                    let diagonal = k >= 4;
-                    if diagonal {
-                        // Corner rule: both orthogonal cells passed between must be passable.
-                        let horizontal = if dx > 0 { 0 } else { 2 };
-                        let vertical = if dy > 0 { 1 } else { 3 };
-                        if !(ortho_ok[horizontal] && ortho_ok[vertical]) {
-                            continue;
-                        }
-                    }
-                    if !passable(n_idx) {
-                        continue;
-                    }
-                    if !diagonal {
-                        ortho_ok[k] = true;
-                    }
-                    relax.step(n_idx, diagonal);
-                }
+                });
             }
             let stop = done(batch);
             batch.clear();

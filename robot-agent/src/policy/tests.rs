@@ -34,10 +34,17 @@ fn belief(rows: &str) -> (BeliefGrid, Cell) {
     (g, pose.expect("the map marks the robot with R"))
 }
 
-/// What `policy` chooses on `map` with the given teammates and policy seed.
-fn decide(policy: &mut dyn Policy, map: &str, teammates: &[Teammate], seed: u64) -> Option<Choice> {
-    let (belief, pose) = belief(map);
-    let frontiers = FrontierSet::from_belief(&belief);
+/// Runs `f` on a decision context over `belief` for a robot at `pose` (sensor range 3, fresh
+/// scratch), with the given teammates, policy seed and traversal.
+fn with_ctx<R>(
+    belief: &BeliefGrid,
+    pose: Cell,
+    teammates: &[Teammate],
+    seed: u64,
+    traversal: Traversal,
+    f: impl FnOnce(&mut DecisionCtx<'_>) -> R,
+) -> R {
+    let frontiers = FrontierSet::from_belief(belief);
     let mut rng = rng_for(seed, Stream::Policy, 0);
     let (mut planner, mut field, mut reach) =
         (Planner::new(), DistanceField::new(), Reachable::new());
@@ -45,14 +52,14 @@ fn decide(policy: &mut dyn Policy, map: &str, teammates: &[Teammate], seed: u64)
     let mut ctx = DecisionCtx::new(
         DecisionView {
             robot: shared::msg::RobotId::new(0),
-            belief: &belief,
+            belief,
             pose,
             frontiers: &frontiers,
             teammates,
             sensor_range: 3,
             tick: 0,
             rng: &mut rng,
-            traversal: Traversal::KnownFree,
+            traversal,
         },
         Scratch {
             planner: &mut planner,
@@ -62,7 +69,20 @@ fn decide(policy: &mut dyn Policy, map: &str, teammates: &[Teammate], seed: u64)
             reachable: &mut reachable,
         },
     );
-    policy.choose(&mut ctx)
+    f(&mut ctx)
+}
+
+/// What `policy` chooses on `map` with the given teammates and policy seed.
+fn decide(policy: &mut dyn Policy, map: &str, teammates: &[Teammate], seed: u64) -> Option<Choice> {
+    let (belief, pose) = belief(map);
+    with_ctx(
+        &belief,
+        pose,
+        teammates,
+        seed,
+        Traversal::KnownFree,
+        |ctx| policy.choose(ctx),
+    )
 }
 
 /// Two frontier cells: (1,2) on the left, 4 cells away in a straight line but behind a wall
@@ -276,35 +296,13 @@ mod sector_field {
             let pose = belief.cell_of(at.index(belief.len()));
             belief.set(pose, Belief::Free);
             let traversal = if optimistic { Traversal::Optimistic } else { Traversal::KnownFree };
-            let frontiers = FrontierSet::from_belief(&belief);
-            let mut rng = rng_for(1, Stream::Policy, 0);
-            let (mut planner, mut field, mut reach) =
-                (Planner::new(), DistanceField::new(), Reachable::new());
-            let (mut reach_fresh, mut reachable) = (false, Vec::new());
-            let mut ctx = DecisionCtx::new(
-                DecisionView {
-                    robot: shared::msg::RobotId::new(0),
-                    belief: &belief,
-                    pose,
-                    frontiers: &frontiers,
-                    teammates: &[],
-                    sensor_range: 3,
-                    tick: 0,
-                    rng: &mut rng,
-                    traversal,
-                },
-                Scratch {
-                    planner: &mut planner,
-                    field: &mut field,
-                    reach: &mut reach,
-                    reach_fresh: &mut reach_fresh,
-                    reachable: &mut reachable,
-                },
-            );
-            let cells = ctx.reachable_frontiers().to_vec();
-            let partial = features(&belief, pose, &cells, ctx.sector_field(), true);
-            let targets: Vec<Option<Path>> =
-                partial.0.nearest.iter().map(|t| t.and_then(|t| ctx.path_to(t))).collect();
+            let (cells, partial, targets) = with_ctx(&belief, pose, &[], 1, traversal, |ctx| {
+                let cells = ctx.reachable_frontiers().to_vec();
+                let partial = features(&belief, pose, &cells, ctx.sector_field(), true);
+                let targets: Vec<Option<Path>> =
+                    partial.0.nearest.iter().map(|t| t.and_then(|t| ctx.path_to(t))).collect();
+                (cells, partial, targets)
+            });
             let mut full_field = DistanceField::new();
             full_field.compute(&belief, pose, traversal);
             let full = features(&belief, pose, &cells, &full_field, false);
